@@ -1,0 +1,21 @@
+//! # fracref-core
+//!
+//! The pure-Rust core of fracref: every piece of geometry and simulation behind the
+//! *Physics-Inspired Adaptive Fracture Refinement* pipeline (Chen, Yao, Feng, Wang, ACM TOG
+//! 33(4), 2014). It never links Python, so `cargo test` runs on its own; the `fracref-py`
+//! crate wraps it.
+//!
+//! Modules follow the pipeline of `DESIGN.md`, and dependencies point down it:
+//!
+//! - [`mesh`]: tet and triangle connectivity, small vector algebra, validation helpers.
+//! - [`lowres`]: the low-resolution fracture animation, its validation, and stage ① (crack
+//!   extraction: pieces, separated faces, separation times).
+//!
+//! Naming follows the libigl convention: `V` #V × 3 positions, `F` #F × 3 triangles
+//! (counter-clockwise seen from outside), `T` #T × 4 tets (positively oriented).
+#![warn(missing_docs)]
+// `!(x > y)` is used on purpose throughout: unlike `x <= y`, it is also true when x is NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod lowres;
+pub mod mesh;

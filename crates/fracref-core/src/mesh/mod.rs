@@ -1,0 +1,9 @@
+//! Mesh connectivity and the small amount of vector algebra everything else shares.
+//!
+//! Connectivity is kept apart from positions: a [`tet::RestFaces`] table is built once from
+//! the tets and the rest-vertex identification, and then serves every frame of an animation.
+
+pub mod tet;
+pub mod vec3;
+
+pub use vec3::Vec3;

@@ -1,0 +1,84 @@
+//! NumPy ⇄ Rust conversions. Inputs arrive C-contiguous with the documented dtype (the Python
+//! layer ensures it with `np.ascontiguousarray`); shapes are checked here.
+
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+fn shape_error(name: &str, expected: &str, shape: &[usize]) -> PyErr {
+    PyValueError::new_err(format!("{name}: expected shape {expected}, got {shape:?}"))
+}
+
+/// `(n, 3)` float64 → `Vec<[f64; 3]>`.
+pub fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 3]>> {
+    let v = a.as_array();
+    if v.ncols() != 3 {
+        return Err(shape_error(name, "(n, 3)", v.shape()));
+    }
+    Ok(v.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect())
+}
+
+/// `(f, n, 3)` float64 → frame-major `Vec<[f64; 3]>`.
+pub fn frames(name: &str, a: &PyReadonlyArray3<'_, f64>) -> PyResult<Vec<[f64; 3]>> {
+    let v = a.as_array();
+    if v.shape()[2] != 3 {
+        return Err(shape_error(name, "(f, n, 3)", v.shape()));
+    }
+    let flat = v
+        .as_slice()
+        .ok_or_else(|| PyValueError::new_err(format!("{name}: not contiguous")))?;
+    Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+}
+
+/// `(n, K)` int64 → `Vec<[u32; K]>`; negative or oversized ids are a `ValueError`.
+pub fn index_rows<const K: usize>(
+    name: &str,
+    a: &PyReadonlyArray2<'_, i64>,
+) -> PyResult<Vec<[u32; K]>> {
+    let v = a.as_array();
+    if v.ncols() != K {
+        return Err(shape_error(name, &format!("(n, {K})"), v.shape()));
+    }
+    let mut out = Vec::with_capacity(v.nrows());
+    for (i, r) in v.rows().into_iter().enumerate() {
+        let mut row = [0u32; K];
+        for (k, &x) in r.iter().enumerate() {
+            row[k] = u32::try_from(x).map_err(|_| {
+                PyValueError::new_err(format!("{name}[{i}, {k}] = {x} is not a valid index"))
+            })?;
+        }
+        out.push(row);
+    }
+    Ok(out)
+}
+
+/// `(n,)` int64 → `Vec<u32>`.
+pub fn indices(name: &str, a: &PyReadonlyArray1<'_, i64>) -> PyResult<Vec<u32>> {
+    a.as_array()
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| {
+            u32::try_from(x).map_err(|_| {
+                PyValueError::new_err(format!("{name}[{i}] = {x} is not a valid index"))
+            })
+        })
+        .collect()
+}
+
+/// `(n,)` float64 → `Vec<f64>`.
+pub fn scalars(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
+    a.as_array().iter().copied().collect()
+}
+
+/// Rows of `K` values → a `(n, K)` array.
+pub fn rows_to_py<'py, T: numpy::Element + Copy, const K: usize>(
+    py: Python<'py>,
+    rows: &[[T; K]],
+) -> Bound<'py, PyArray2<T>> {
+    let flat: Vec<T> = rows.iter().flatten().copied().collect();
+    PyArray1::from_vec(py, flat)
+        .reshape([rows.len(), K])
+        .expect("length is rows × K")
+}

@@ -1,0 +1,24 @@
+//! The one place where core errors become Python exceptions of the `fracref.errors` family.
+
+use fracref_core::lowres::LowresProblem;
+use pyo3::prelude::*;
+use pyo3::types::PyList;
+
+/// `(key, message)` pairs for a list of low-res problems.
+pub fn problem_list<'py>(
+    py: Python<'py>,
+    problems: &[LowresProblem],
+) -> PyResult<Bound<'py, PyList>> {
+    PyList::new(py, problems.iter().map(|p| (p.key(), p.to_string())))
+}
+
+/// A `fracref.errors.LowresError` carrying every problem.
+pub fn lowres_error(py: Python<'_>, problems: &[LowresProblem]) -> PyErr {
+    let build = || -> PyResult<PyErr> {
+        let cls = py.import("fracref.errors")?.getattr("LowresError")?;
+        let list = problem_list(py, problems)?;
+        let exc = cls.call_method1("from_problems", (list,))?;
+        Ok(PyErr::from_value(exc))
+    };
+    build().unwrap_or_else(|e| e)
+}

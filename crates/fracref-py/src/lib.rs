@@ -1,0 +1,18 @@
+//! `fracref._core`: the PyO3 bindings of `fracref-core`.
+//!
+//! Only conversion, error mapping and releasing the GIL live here; every algorithm is in the
+//! core crate. The Python package (`python/fracref`) validates arguments before calling in and
+//! wraps these functions in its public API; `_core.pyi` is their typed signature.
+
+use pyo3::prelude::*;
+
+mod convert;
+mod errors;
+mod lowres;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    lowres::register(m)?;
+    Ok(())
+}

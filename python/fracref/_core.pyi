@@ -1,0 +1,34 @@
+# Typed signatures of the native module `fracref._core` (crates/fracref-py).
+# tests/test_core_stub.py keeps this file and the module in step.
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+F64 = npt.NDArray[np.float64]
+I64 = npt.NDArray[np.int64]
+
+def validate_lowres(
+    rest_positions: F64,
+    tets: I64,
+    times: F64,
+    frames: F64,
+    crack_tets: I64 | None = None,
+    crack_times: F64 | None = None,
+    node_origin: I64 | None = None,
+) -> list[tuple[str, str]]: ...
+def extract_crack(
+    rest_positions: F64,
+    tets: I64,
+    times: F64,
+    frames: F64,
+    crack_tets: I64 | None = None,
+    crack_times: F64 | None = None,
+    node_origin: I64 | None = None,
+    *,
+    separation_tolerance: float = 1e-3,
+) -> dict[str, Any]: ...
+def duplicate_nodes(tets: I64, rest_vertex: I64, separated_pairs: I64) -> tuple[I64, I64]: ...
+def rest_vertices(rest_positions: F64, node_origin: I64 | None = None) -> I64: ...

@@ -1,0 +1,65 @@
+"""The ``fracref`` command line. One module per verb, each with ``add_parser`` and ``run``.
+
+Errors fracref raises on purpose (:class:`fracref.FracrefError`) print one line and exit with
+code 2; nothing is half-written, since every writer is atomic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+from .. import __version__
+from ..errors import FracrefError
+from . import convert, info
+
+COMMANDS = (info, convert)
+"""The verb modules, in the order ``--help`` lists them."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser (also used to check the README against ``--help``)."""
+    parser = argparse.ArgumentParser(
+        prog="fracref",
+        description=(
+            "Physics-inspired adaptive fracture refinement: turn a coarse fracture simulation "
+            "into a detailed one."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"fracref {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in COMMANDS:
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fracref`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args.run(args) or 0)
+    except FracrefError as exc:
+        print(f"fracref {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"fracref {args.command}: interrupted; no partial output was left", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug, not bad input: say so, keep the traceback on request
+        if os.environ.get("FRACREF_DEBUG"):
+            raise
+        print(
+            f"fracref {args.command}: internal error: {type(exc).__name__}: {exc}\n"
+            "This is a bug in fracref. Run again with FRACREF_DEBUG=1 for the traceback and report it.",
+            file=sys.stderr,
+        )
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

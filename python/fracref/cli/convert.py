@@ -1,0 +1,31 @@
+"""``fracref convert IN OUT``: between ``.lowres.npz`` and PVD/VTU series."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import InputError
+from ..lowres import load_animation, save_lowres, save_pvd
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "convert",
+        help="convert a low-res animation between .lowres.npz and .pvd (+ VTU frames)",
+        description="Read IN (.npz or .pvd), validate it, and write OUT (.npz or .pvd) atomically.",
+    )
+    p.add_argument("input", help="a .lowres.npz file or a .pvd series")
+    p.add_argument("output", help="a .npz file, or a .pvd (its VTU frames go in a folder of the same name)")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    suffix = out.suffix.lower()
+    if suffix not in (".npz", ".pvd"):
+        raise InputError(f"{out}: unknown output format; use .lowres.npz or .pvd")
+    anim = load_animation(args.input)
+    written = save_pvd(anim, out) if suffix == ".pvd" else save_lowres(anim, out)
+    print(f"wrote {written} ({anim.node_count:,} nodes, {anim.tet_count:,} tets, {anim.frame_count} frames)")
+    return 0

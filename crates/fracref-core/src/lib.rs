@@ -10,6 +10,8 @@
 //! - [`mesh`]: tet and triangle connectivity, small vector algebra, validation helpers.
 //! - [`lowres`]: the low-resolution fracture animation, its validation, and stage ① (crack
 //!   extraction: pieces, separated faces, separation times).
+//! - [`field`]: stage ②, the separation field ψ sampled by refinement.
+//! - [`refine`]: stage ③, the refined crack network.
 //!
 //! Naming follows the libigl convention: `V` #V × 3 positions, `F` #F × 3 triangles
 //! (counter-clockwise seen from outside), `T` #T × 4 tets (positively oriented).
@@ -17,5 +19,7 @@
 // `!(x > y)` is used on purpose throughout: unlike `x <= y`, it is also true when x is NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod field;
 pub mod lowres;
 pub mod mesh;
+pub mod refine;

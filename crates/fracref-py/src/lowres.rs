@@ -1,7 +1,8 @@
 //! Bindings of `fracref_core::lowres` and the node-duplication kernel.
 
-use fracref_core::lowres::{extract_crack as core_extract, ExtractOptions, LowresAnimation};
+use fracref_core::lowres::{extract_crack as core_extract, Crack, ExtractOptions, LowresAnimation};
 use fracref_core::mesh::tet::{duplicate_nodes as core_duplicate, RestFaces};
+use fracref_core::refine::RefinedCrack;
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -92,6 +93,10 @@ fn extract_crack<'py>(
     let crack = py
         .detach(|| core_extract(&anim, &options))
         .map_err(|p| lowres_error(py, &p))?;
+    crack_dict(py, &crack)
+}
+
+fn crack_dict<'py>(py: Python<'py>, crack: &Crack) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("vertices", rows_to_py(py, &crack.vertices))?;
     let as_i64 = |v: &[u32]| v.iter().map(|&x| x as i64).collect::<Vec<_>>();
@@ -117,6 +122,35 @@ fn extract_crack<'py>(
     let on_cage: Vec<bool> = crack.edges.iter().map(|e| e.on_cage).collect();
     d.set_item("edge_on_cage", on_cage.into_pyarray(py))?;
     Ok(d)
+}
+
+/// The low-res crack of an animation as a `RefinedCrack` dict, unchanged.
+#[pyfunction]
+#[pyo3(signature = (rest_positions, tets, times, frames, crack_tets=None, crack_times=None, node_origin=None))]
+#[allow(clippy::too_many_arguments)]
+fn unrefined_crack<'py>(
+    py: Python<'py>,
+    rest_positions: PyReadonlyArray2<'py, f64>,
+    tets: PyReadonlyArray2<'py, i64>,
+    times: PyReadonlyArray1<'py, f64>,
+    frames: PyReadonlyArray3<'py, f64>,
+    crack_tets: Option<PyReadonlyArray2<'py, i64>>,
+    crack_times: Option<PyReadonlyArray1<'py, f64>>,
+    node_origin: Option<PyReadonlyArray1<'py, i64>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let anim = animation(
+        rest_positions,
+        tets,
+        times,
+        frames,
+        crack_tets,
+        crack_times,
+        node_origin,
+    )?;
+    let crack = py
+        .detach(|| core_extract(&anim, &ExtractOptions::default()))
+        .map_err(|p| lowres_error(py, &p))?;
+    crate::refine::refined_dict(py, &RefinedCrack::from_crack(&crack))
 }
 
 /// The rest vertex of every node (twins share one, named by the smallest twin).
@@ -198,5 +232,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(extract_crack, m)?)?;
     m.add_function(wrap_pyfunction!(duplicate_nodes, m)?)?;
     m.add_function(wrap_pyfunction!(rest_vertices, m)?)?;
+    m.add_function(wrap_pyfunction!(unrefined_crack, m)?)?;
     Ok(())
 }

@@ -10,20 +10,37 @@ import fracref
 from fracref import _core
 
 
-def stub_functions() -> dict[str, list[str]]:
+def params(fn: ast.FunctionDef) -> list[str]:
+    a = fn.args
+    return [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
+
+
+def stub() -> tuple[dict[str, list[str]], dict[str, dict[str, list[str]]]]:
     tree = ast.parse((Path(fracref.__file__).parent / "_core.pyi").read_text())
-    out = {}
+    functions, classes = {}, {}
     for node in tree.body:
         if isinstance(node, ast.FunctionDef):
-            a = node.args
-            out[node.name] = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
-    return out
+            functions[node.name] = params(node)
+        elif isinstance(node, ast.ClassDef):
+            classes[node.name] = {n.name: params(n) for n in node.body if isinstance(n, ast.FunctionDef)}
+    return functions, classes
 
 
 def test_every_native_function_is_in_the_stub_with_its_parameters():
-    stub = stub_functions()
-    native = {name for name, obj in vars(_core).items() if callable(obj) and not name.startswith("_")}
-    assert native == set(stub)
+    functions, _ = stub()
+    native = {n for n, o in vars(_core).items() if inspect.isbuiltin(o) and not n.startswith("_")}
+    assert native == set(functions)
     for name in native:
-        params = list(inspect.signature(getattr(_core, name)).parameters)
-        assert params == stub[name], name
+        assert list(inspect.signature(getattr(_core, name)).parameters) == functions[name], name
+
+
+def test_every_native_class_and_method_is_in_the_stub():
+    _, classes = stub()
+    native = {n: o for n, o in vars(_core).items() if inspect.isclass(o)}
+    assert set(native) == set(classes)
+    for name, cls in native.items():
+        methods = {m for m in vars(cls) if not m.startswith("_")}
+        assert methods == {m for m in classes[name] if not m.startswith("_")}, name
+        for m in methods:
+            sig = list(inspect.signature(getattr(cls, m)).parameters)
+            assert [p for p in sig if p != "self"] == [p for p in classes[name][m] if p != "self"], f"{name}.{m}"

@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 
 mod convert;
 mod errors;
+mod field;
 mod lowres;
 mod refine;
 
@@ -15,5 +16,6 @@ mod refine;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     lowres::register(m)?;
+    field::register(m)?;
     Ok(())
 }

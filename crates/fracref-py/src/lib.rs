@@ -10,6 +10,7 @@ mod convert;
 mod errors;
 mod field;
 mod lowres;
+mod mesh;
 mod refine;
 
 #[pymodule]
@@ -17,5 +18,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     lowres::register(m)?;
     field::register(m)?;
+    mesh::register(m)?;
     Ok(())
 }

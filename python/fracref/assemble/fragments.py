@@ -28,10 +28,12 @@ class Fragment:
     """(m,) int64 the E face (exterior) or refined-crack face (fracture) each face came from."""
     vertex_crack_face: np.ndarray
     """(n,) int64 a refined-crack face the vertex lies on, or -1 for a vertex off the crack."""
-    uv: np.ndarray | None = None
-    """(n, 2) float64 E's texture coordinates at exterior vertices (NaN off E), when E has them."""
-    normals: np.ndarray | None = None
-    """(n, 3) float64 E's normals at exterior vertices (NaN off E), when E has them."""
+    corner_uv: np.ndarray | None = None
+    """(m, 3, 2) float64 E's texture coordinates at the corners of exterior faces (NaN on
+    fracture faces), when E has them. Per corner, so UV seams survive."""
+    corner_normals: np.ndarray | None = None
+    """(m, 3, 3) float64 E's normals at the corners of exterior faces (NaN on fracture faces),
+    when E has them."""
 
     def volume(self) -> float:
         """Signed volume (positive for an outward-oriented closed mesh)."""

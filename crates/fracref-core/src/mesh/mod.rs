@@ -4,6 +4,7 @@
 //! the tets and the rest-vertex identification, and then serves every frame of an animation.
 
 pub mod tet;
+pub mod tri;
 pub mod vec3;
 
 pub use vec3::Vec3;

@@ -1,0 +1,46 @@
+//! Bindings of `fracref_core::mesh`: surface checks.
+
+use fracref_core::mesh::tri::{signed_volume, surface_problems as core_problems};
+use numpy::PyReadonlyArray2;
+use pyo3::prelude::*;
+
+use crate::convert::{index_rows, points};
+
+/// Every problem of a closed surface (V #V×3, F #F×3) as messages; empty when valid.
+#[pyfunction]
+fn surface_problems(
+    py: Python<'_>,
+    vertices: PyReadonlyArray2<'_, f64>,
+    faces: PyReadonlyArray2<'_, i64>,
+) -> PyResult<Vec<String>> {
+    let v = points("vertices", &vertices)?;
+    let f = index_rows::<3>("faces", &faces)?;
+    Ok(py
+        .detach(|| core_problems(&v, &f))
+        .iter()
+        .map(|p| p.to_string())
+        .collect())
+}
+
+/// Signed enclosed volume of a closed surface.
+#[pyfunction]
+fn surface_volume(
+    py: Python<'_>,
+    vertices: PyReadonlyArray2<'_, f64>,
+    faces: PyReadonlyArray2<'_, i64>,
+) -> PyResult<f64> {
+    let v = points("vertices", &vertices)?;
+    let f = index_rows::<3>("faces", &faces)?;
+    if f.iter().flatten().any(|&i| i as usize >= v.len()) {
+        return Err(pyo3::exceptions::PyValueError::new_err(
+            "faces refer to missing vertices",
+        ));
+    }
+    Ok(py.detach(|| signed_volume(&v, &f)))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(surface_problems, m)?)?;
+    m.add_function(wrap_pyfunction!(surface_volume, m)?)?;
+    Ok(())
+}

@@ -4,6 +4,9 @@
 //! core crate. The Python package (`python/fracref`) validates arguments before calling in and
 //! wraps these functions in its public API; `_core.pyi` is their typed signature.
 
+// Bindings return tuples of NumPy arrays; spelling their types out is clearer than aliases.
+#![allow(clippy::type_complexity)]
+
 use pyo3::prelude::*;
 
 mod convert;

@@ -185,11 +185,8 @@ fn pinched_vertices(nv: usize, faces: &[[u32; 3]]) -> Vec<usize> {
         let (start, _) = ring[0];
         let mut w = start;
         let mut steps = 0;
-        loop {
-            match next.get(&w) {
-                Some(&n) => w = n,
-                None => break,
-            }
+        while let Some(&n) = next.get(&w) {
+            w = n;
             steps += 1;
             if w == start || steps > ring.len() {
                 break;

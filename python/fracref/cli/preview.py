@@ -1,0 +1,55 @@
+"""``fracref preview FILE.usd -o preview.mp4|preview.png``: offscreen previews."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import InputError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "preview",
+        help="render a fracref USD file to an MP4 or a PNG contact sheet (offscreen)",
+        description=(
+            "Render every mesh of a USD file offscreen (pyvista/VTK with EGL; no display or GPU "
+            "needed): fracture faces in a different colour from the exterior, on a ground plane, "
+            'framed to fit the whole animation. Needs the preview extra: pip install "fracref[preview]".'
+        ),
+    )
+    p.add_argument("file", help="a .usd, .usda or .usdc file written by fracref")
+    p.add_argument("-o", "--output", required=True, help="preview.mp4 (every frame) or preview.png (contact sheet)")
+    p.add_argument("--frames", help="comma-separated frame indices, or START:STOP[:STEP] (default: all for MP4, 8 for PNG)")
+    p.add_argument("--before-after", metavar="LOWRES", help="show this low-res animation (.lowres.npz / .pvd) beside the refined one")
+    p.add_argument("--size", default="640x480", help="size of one view in pixels, WxH (default 640x480)")
+    p.set_defaults(run=run)
+
+
+def parse_frames(text: str | None) -> list[int] | None:
+    """``"0,5,9"`` or ``"0:40:10"`` → frame indices; None stays None."""
+    if text is None:
+        return None
+    try:
+        if ":" in text:
+            parts = [int(x) for x in text.split(":")]
+            return list(range(*parts))
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"--frames {text!r}: give indices like 0,5,9 or a range like 0:40:10") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..preview import render_preview
+
+    try:
+        w, h = (int(x) for x in args.size.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size {args.size!r}: give WxH, e.g. 640x480") from None
+    lowres = None
+    if args.before_after:
+        from ..lowres import load_animation
+
+        lowres = load_animation(args.before_after)
+    out = render_preview(args.file, args.output, frames=parse_frames(args.frames), lowres=lowres, size=(w, h))
+    print(f"wrote {out}")
+    return 0

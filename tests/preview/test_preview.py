@@ -1,0 +1,100 @@
+"""Offscreen previews of USD files: contact sheets and MP4s."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fracref import InputError
+from fracref.cli import main
+from fracref.preview import EXTERIOR_RGB, FRACTURE_RGB, read_usd_animation, render_preview
+
+pytest.importorskip("pyvista")
+pytest.importorskip("imageio_ffmpeg")
+
+
+def cube(offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    V = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], dtype=float) + offset
+    F = np.array(
+        [[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+         [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]]
+    )
+    return V, F
+
+
+@pytest.fixture
+def two_cubes_usd(tmp_path):
+    """Two unit cubes drifting apart over 5 frames; each cube's +x/-x side is a fracture face."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+    path = tmp_path / "cubes.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    stage.SetTimeCodesPerSecond(10)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(4)
+    root = UsdGeom.Xform.Define(stage, "/fracref")
+    stage.SetDefaultPrim(root.GetPrim())
+    for i, (offset, side) in enumerate(((np.array([-1.0, 0, 0]), [10, 11]), (np.zeros(3), [8, 9]))):
+        V, F = cube(offset)
+        mesh = UsdGeom.Mesh.Define(stage, f"/fracref/object/fragment_{i:03d}")
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(F)))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray(F.ravel().tolist()))
+        pts = mesh.CreatePointsAttr()
+        for k in range(5):
+            moved = V + (2 * i - 1) * np.array([0.1 * k, 0, 0])
+            pts.Set(Vt.Vec3fArray([Gf.Vec3f(*p) for p in moved]), Usd.TimeCode(k))
+        subset = UsdGeom.Subset.Define(stage, mesh.GetPath().AppendChild("fracture"))
+        subset.CreateElementTypeAttr("face")
+        subset.CreateIndicesAttr(Vt.IntArray(side))
+        subset.CreateFamilyNameAttr("materialBind")
+    stage.GetRootLayer().Save()
+    del Sdf
+    return path
+
+
+def test_reads_meshes_subsets_and_time_samples(two_cubes_usd):
+    anim = read_usd_animation(two_cubes_usd)
+    assert len(anim.meshes) == 2 and len(anim.times) == 5
+    assert anim.up_axis == "Z" and anim.fps == 10
+    assert [int(m.fracture.sum()) for m in anim.meshes] == [2, 2]
+    assert np.allclose(anim.meshes[1].points[4] - anim.meshes[1].points[0], [0.4, 0, 0])
+
+
+def colour_fraction(img: np.ndarray, rgb: tuple) -> float:
+    target = np.array(rgb) * 255
+    # Shading darkens colours: compare chromaticity (normalised RGB) instead of raw values.
+    pix = img[..., :3].astype(float) + 1e-6
+    return float((np.abs(pix / pix.sum(-1, keepdims=True) - target / target.sum()).max(-1) < 0.02).mean())
+
+
+def test_contact_sheet_shows_both_exterior_and_fracture(two_cubes_usd, tmp_path):
+    from PIL import Image
+
+    out = render_preview(two_cubes_usd, tmp_path / "sheet.png", frames=[0, 4], size=(200, 150))
+    img = np.asarray(Image.open(out))
+    assert img.shape[:2] == (150, 400)
+    right = img[:, 200:]  # frame 4: the cubes have moved apart and show their fracture faces
+    assert colour_fraction(right, EXTERIOR_RGB) > 0.01
+    assert colour_fraction(right, FRACTURE_RGB) > 0.001
+
+
+def test_mp4_has_every_frame(two_cubes_usd, tmp_path):
+    import imageio_ffmpeg
+
+    out = render_preview(two_cubes_usd, tmp_path / "p.mp4", size=(160, 128))
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(out))
+    assert frames == 5 and seconds == pytest.approx(0.5)
+
+
+def test_cli_preview_and_bad_input(two_cubes_usd, tmp_path, capsys):
+    assert main(["preview", str(two_cubes_usd), "-o", str(tmp_path / "a.png"), "--frames", "0:5:2", "--size", "120x90"]) == 0
+    assert (tmp_path / "a.png").is_file()
+    assert main(["preview", str(two_cubes_usd), "-o", str(tmp_path / "a.gif")]) == 2
+    assert main(["preview", str(two_cubes_usd), "-o", str(tmp_path / "b.png"), "--frames", "7"]) == 2
+    assert main(["preview", str(tmp_path / "none.usd"), "-o", str(tmp_path / "c.png")]) == 2
+    err = capsys.readouterr().err
+    assert "out of range" in err and "no such file" in err and "Traceback" not in err
+    assert not (tmp_path / "b.png").exists() and not (tmp_path / "c.png").exists()
+    with pytest.raises(InputError):
+        render_preview(two_cubes_usd, tmp_path / "x.mp4", frames=[9])

@@ -10,37 +10,8 @@ __version__: str
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
 
-def validate_lowres(
-    rest_positions: F64,
-    tets: I64,
-    times: F64,
-    frames: F64,
-    crack_tets: I64 | None = None,
-    crack_times: F64 | None = None,
-    node_origin: I64 | None = None,
-) -> list[tuple[str, str]]: ...
-def extract_crack(
-    rest_positions: F64,
-    tets: I64,
-    times: F64,
-    frames: F64,
-    crack_tets: I64 | None = None,
-    crack_times: F64 | None = None,
-    node_origin: I64 | None = None,
-    *,
-    separation_tolerance: float = 1e-3,
-) -> dict[str, Any]: ...
 def duplicate_nodes(tets: I64, rest_vertex: I64, separated_pairs: I64) -> tuple[I64, I64]: ...
 def rest_vertices(rest_positions: F64, node_origin: I64 | None = None) -> I64: ...
-def unrefined_crack(
-    rest_positions: F64,
-    tets: I64,
-    times: F64,
-    frames: F64,
-    crack_tets: I64 | None = None,
-    crack_times: F64 | None = None,
-    node_origin: I64 | None = None,
-) -> dict[str, Any]: ...
 def surface_problems(vertices: F64, faces: I64) -> list[str]: ...
 def surface_volume(vertices: F64, faces: I64) -> float: ...
 
@@ -51,3 +22,20 @@ class Field:
     def uniform(strength: float) -> Field: ...
     def sample(self, points_in: F64) -> tuple[F64, F64]: ...
     def strength(self, points_in: F64) -> F64: ...
+
+class Animation:
+    """A low-res animation converted once into the native core (crates/fracref-py/src/lowres.rs)."""
+
+    def __init__(
+        self,
+        rest_positions: F64,
+        tets: I64,
+        times: F64,
+        frame_positions: F64,
+        crack_tets: I64 | None = None,
+        crack_times: F64 | None = None,
+        node_origin: I64 | None = None,
+    ) -> None: ...
+    def validate(self) -> list[tuple[str, str]]: ...
+    def extract_crack(self, *, separation_tolerance: float = 1e-3) -> dict[str, Any]: ...
+    def unrefined_crack(self) -> dict[str, Any]: ...

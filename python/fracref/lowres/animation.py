@@ -18,6 +18,7 @@ key                 shape / dtype      meaning
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import zipfile
@@ -172,9 +173,10 @@ class LowresAnimation:
         return LowresAnimation.from_arrays(*required, **fields)
 
     # ----------------------------------------------------------------- validation
-    def core_args(self) -> tuple[Any, ...]:
-        """The positional arguments of the ``fracref._core`` low-res functions."""
-        return (
+    @functools.cached_property
+    def core(self) -> _core.Animation:
+        """The animation converted once into the native core (what ``fracref._core`` takes)."""
+        return _core.Animation(
             self.rest_positions,
             self.tets,
             self.times,
@@ -186,7 +188,7 @@ class LowresAnimation:
 
     def problems(self) -> list[tuple[str, str]]:
         """Every geometric and topological problem as ``(key, message)``; empty when valid."""
-        return [(k, m) for k, m in _core.validate_lowres(*self.core_args())]
+        return [(k, m) for k, m in self.core.validate()]
 
     def validate(self) -> LowresAnimation:
         """Raise :class:`LowresError` listing every problem; return ``self`` when valid."""

@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import _core
 from .animation import LowresAnimation
 
 __all__ = ["Crack", "EDGE_KINDS", "extract_crack"]
@@ -83,7 +82,7 @@ def extract_crack(anim: LowresAnimation, *, separation_tolerance: float = 1e-3) 
     twin node pairs is farther apart than ``separation_tolerance`` × the mean rest edge length
     (the last frame when they never move apart). Raises :class:`~fracref.LowresError`.
     """
-    d = _core.extract_crack(*anim.core_args(), separation_tolerance=float(separation_tolerance))
+    d = anim.core.extract_crack(separation_tolerance=float(separation_tolerance))
     arrays = {k: v for k, v in d.items()}
     for v in arrays.values():
         if isinstance(v, np.ndarray):

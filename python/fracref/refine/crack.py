@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import _core
 from ..lowres.animation import LowresAnimation
 
 __all__ = ["RefinedCrack", "VERTEX_KINDS"]
@@ -54,7 +53,7 @@ class RefinedCrack:
     @classmethod
     def unrefined(cls, anim: LowresAnimation) -> RefinedCrack:
         """The low-res crack of ``anim`` as a refined crack, unchanged (no refinement)."""
-        return cls.from_dict(_core.unrefined_crack(*anim.core_args()))
+        return cls.from_dict(anim.core.unrefined_crack())
 
     def face_areas(self) -> np.ndarray:
         """(F,) area of each face."""

@@ -41,6 +41,18 @@ def unrefined_crack(
     crack_times: F64 | None = None,
     node_origin: I64 | None = None,
 ) -> dict[str, Any]: ...
+def bind(
+    rest_positions: F64,
+    tets: I64,
+    tet_piece: I64,
+    crack_vertices: F64,
+    crack_faces: I64,
+    crack_face_pieces: I64,
+    crack_face_times: F64,
+    point_positions: F64,
+    point_piece: I64,
+    point_crack_face: I64,
+) -> dict[str, Any]: ...
 def surface_problems(vertices: F64, faces: I64) -> list[str]: ...
 def surface_volume(vertices: F64, faces: I64) -> float: ...
 
@@ -51,3 +63,20 @@ class Field:
     def uniform(strength: float) -> Field: ...
     def sample(self, points_in: F64) -> tuple[F64, F64]: ...
     def strength(self, points_in: F64) -> F64: ...
+
+class Rig:
+    """A bound rig evaluated in Rust (see crates/fracref-py/src/rig.rs)."""
+
+    def __init__(
+        self,
+        node_count: int,
+        before_tet: I64,
+        before_nodes: I64,
+        before_weights: F64,
+        after_tet: I64,
+        after_nodes: I64,
+        after_weights: F64,
+        switch_time: F64,
+    ) -> None: ...
+    def evaluate(self, frame: F64, time: float) -> F64: ...
+    def __len__(self) -> int: ...

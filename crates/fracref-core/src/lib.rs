@@ -12,6 +12,7 @@
 //!   extraction: pieces, separated faces, separation times).
 //! - [`field`]: stage ②, the separation field ψ sampled by refinement.
 //! - [`refine`]: stage ③, the refined crack network.
+//! - [`rig`]: stages ⑤ and ⑥, binding output vertices to the low-res tets and evaluating frames.
 //!
 //! Naming follows the libigl convention: `V` #V × 3 positions, `F` #F × 3 triangles
 //! (counter-clockwise seen from outside), `T` #T × 4 tets (positively oriented).
@@ -23,3 +24,4 @@ pub mod field;
 pub mod lowres;
 pub mod mesh;
 pub mod refine;
+pub mod rig;

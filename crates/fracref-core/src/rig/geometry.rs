@@ -1,0 +1,116 @@
+//! Point–tet and point–triangle queries for binding: barycentric coordinates (extrapolated
+//! outside the tet) and exact Euclidean distances.
+
+use crate::mesh::vec3::{add, cross, dot, scale, sub, Vec3};
+
+/// Barycentric coordinates at or above `-INSIDE_TOLERANCE` count as inside: a point on a face
+/// shared by two tets is inside both, and the tie is broken by tet index.
+pub const INSIDE_TOLERANCE: f64 = 1e-10;
+
+/// Barycentric coordinates `λ` of `p` in the tet `t = [a, b, c, d]` (`p = Σ λ_i t_i`,
+/// `Σ λ_i = 1`), extrapolated when `p` is outside. `None` for a degenerate tet.
+///
+/// Each `λ_i` is the signed volume of the tet with corner `i` replaced by `p`, over the tet's
+/// volume (Cramer's rule); it depends only on `p` and `t`, so equal points get equal weights.
+pub fn barycentric(t: [Vec3; 4], p: Vec3) -> Option<[f64; 4]> {
+    let vol = |a: Vec3, b: Vec3, c: Vec3, d: Vec3| dot(sub(b, a), cross(sub(c, a), sub(d, a)));
+    let v = vol(t[0], t[1], t[2], t[3]);
+    if !(v.abs() > 0.0) || !v.is_finite() {
+        return None;
+    }
+    let l1 = vol(t[0], p, t[2], t[3]) / v;
+    let l2 = vol(t[0], t[1], p, t[3]) / v;
+    let l3 = vol(t[0], t[1], t[2], p) / v;
+    Some([1.0 - l1 - l2 - l3, l1, l2, l3])
+}
+
+/// Closest point to `p` on the triangle `(a, b, c)` (Ericson, *Real-Time Collision Detection*,
+/// §5.1.5).
+pub fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let ab = sub(b, a);
+    let ac = sub(c, a);
+    let ap = sub(p, a);
+    let d1 = dot(ab, ap);
+    let d2 = dot(ac, ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = sub(p, b);
+    let d3 = dot(ab, bp);
+    let d4 = dot(ac, bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return add(a, scale(ab, d1 / (d1 - d3)));
+    }
+    let cp = sub(p, c);
+    let d5 = dot(ab, cp);
+    let d6 = dot(ac, cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return add(a, scale(ac, d2 / (d2 - d6)));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return add(b, scale(sub(c, b), (d4 - d3) / ((d4 - d3) + (d5 - d6))));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    add(a, add(scale(ab, vb * denom), scale(ac, vc * denom)))
+}
+
+/// Distance from `p` to the triangle `(a, b, c)`.
+pub fn triangle_distance(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> f64 {
+    let q = closest_on_triangle(p, a, b, c);
+    dot(sub(p, q), sub(p, q)).sqrt()
+}
+
+/// Distance from `p` to the solid tet `t` with barycentric coordinates `lambda`: 0 when every
+/// coordinate is at least `-INSIDE_TOLERANCE`, else the distance to the nearest face.
+pub fn tet_distance(t: [Vec3; 4], lambda: [f64; 4], p: Vec3) -> f64 {
+    if lambda.iter().all(|&l| l >= -INSIDE_TOLERANCE) {
+        return 0.0;
+    }
+    crate::mesh::tet::TET_FACES
+        .iter()
+        .map(|f| triangle_distance(p, t[f[0]], t[f[1]], t[f[2]]))
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const UNIT: [Vec3; 4] = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+
+    #[test]
+    fn barycentric_reproduces_the_point_inside_and_outside() {
+        for p in [[0.1, 0.2, 0.3], [2.0, -1.0, 0.5], [0.25, 0.25, 0.25]] {
+            let l = barycentric(UNIT, p).unwrap();
+            let q = (0..4).fold([0.0; 3], |acc, i| add(acc, scale(UNIT[i], l[i])));
+            assert!(sub(p, q).iter().all(|e| e.abs() < 1e-14));
+            assert!((l.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+        }
+        assert!(barycentric([[0.0; 3]; 4], [0.0; 3]).is_none());
+    }
+
+    #[test]
+    fn tet_distance_is_zero_inside_and_euclidean_outside() {
+        let p = [0.1, 0.1, 0.1];
+        assert_eq!(tet_distance(UNIT, barycentric(UNIT, p).unwrap(), p), 0.0);
+        let q = [-2.0, 0.2, 0.2];
+        assert!((tet_distance(UNIT, barycentric(UNIT, q).unwrap(), q) - 2.0).abs() < 1e-14);
+        let r = [2.0, 2.0, 2.0]; // nearest the face x + y + z = 1
+        let want = (6.0 - 1.0) / 3f64.sqrt();
+        assert!((tet_distance(UNIT, barycentric(UNIT, r).unwrap(), r) - want).abs() < 1e-12);
+    }
+}

@@ -68,10 +68,9 @@ def _subdivide(V, F, source, kind, vcf):  # noqa: ANN001, ANN202
     V2 = np.concatenate([V, 0.5 * (V[uniq[:, 0]] + V[uniq[:, 1]])])
     vcf2 = np.concatenate([vcf, np.full(len(uniq), -1, dtype=np.int64)])
     m = len(F)
-    for k in range(3 * m - 1, -1, -1):  # first face in order wins
-        face = k % m
-        if source[face] >= 0:
-            vcf2[len(V) + inv[k]] = source[face]
+    ks = np.flatnonzero(source[np.arange(3 * m) % m] >= 0)  # edge slots of crack faces, in order
+    edge, first = np.unique(inv[ks], return_index=True)  # the first such slot of each edge wins
+    vcf2[len(V) + edge] = source[ks[first] % m]
     a, b, c = F.T
     ab, bc, ca = mid.T
     F2 = np.concatenate([np.stack(x, 1) for x in ([a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca])])

@@ -117,6 +117,24 @@ pub struct PyRig {
     inner: Rig,
 }
 
+impl PyRig {
+    /// A frame `(N, 3)` float64 as node rows, checked against the rig's node count.
+    fn frame_rows<'a>(&self, frame: &'a PyReadonlyArray2<'_, f64>) -> PyResult<&'a [[f64; 3]]> {
+        let f = frame.as_array();
+        if f.ncols() != 3 || f.nrows() != self.inner.node_count {
+            return Err(rig_error(fracref_core::rig::RigError::Length {
+                what: "frame (rows of node positions)",
+                got: f.nrows(),
+                expected: self.inner.node_count,
+            }));
+        }
+        let flat = frame
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("frame: not C-contiguous"))?;
+        Ok(as_rows(flat))
+    }
+}
+
 #[pymethods]
 impl PyRig {
     /// Rebuild from the arrays `bind` returns; checks shapes and node ids.
@@ -150,18 +168,7 @@ impl PyRig {
         frame: PyReadonlyArray2<'py, f64>,
         time: f64,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let f = frame.as_array();
-        if f.ncols() != 3 || f.nrows() != self.inner.node_count {
-            return Err(rig_error(fracref_core::rig::RigError::Length {
-                what: "frame (rows of node positions)",
-                got: f.nrows(),
-                expected: self.inner.node_count,
-            }));
-        }
-        let flat = frame
-            .as_slice()
-            .map_err(|_| PyValueError::new_err("frame: not C-contiguous"))?;
-        let nodes: &[[f64; 3]] = as_rows(flat);
+        let nodes = self.frame_rows(&frame)?;
         let out = PyArray2::<f64>::zeros(py, [self.inner.len(), 3], false);
         {
             let mut guard = out.readwrite();
@@ -173,6 +180,55 @@ impl PyRig {
         }
         debug_assert_eq!(out.shape(), [self.inner.len(), 3]);
         Ok(out)
+    }
+
+    /// Evaluate into `out` (n, 3) float32 (rounded from the float64 result) and return the
+    /// bounding box of each run `offsets[i]:offsets[i + 1]` as (P, 2, 3) float32 (min, max).
+    fn evaluate_f32<'py>(
+        &self,
+        py: Python<'py>,
+        frame: PyReadonlyArray2<'py, f64>,
+        time: f64,
+        out: &Bound<'py, PyArray2<f32>>,
+        offsets: PyReadonlyArray1<'py, i64>,
+    ) -> PyResult<Bound<'py, numpy::PyArray3<f32>>> {
+        let nodes = self.frame_rows(&frame)?;
+        let runs: Vec<usize> = offsets
+            .as_array()
+            .iter()
+            .map(|&o| o.max(0) as usize)
+            .collect();
+        if runs.first() != Some(&0)
+            || runs.last() != Some(&self.inner.len())
+            || runs.windows(2).any(|w| w[0] > w[1])
+        {
+            return Err(PyValueError::new_err(
+                "offsets must rise from 0 to the vertex count",
+            ));
+        }
+        let mut guard = out.readwrite();
+        if guard.as_array().shape() != [self.inner.len(), 3] {
+            return Err(PyValueError::new_err(format!(
+                "out: expected shape ({}, 3), got {:?}",
+                self.inner.len(),
+                guard.as_array().shape()
+            )));
+        }
+        let slice = guard
+            .as_slice_mut()
+            .map_err(|_| PyValueError::new_err("out: not C-contiguous"))?;
+        let rows = as_rows_mut_f32(slice);
+        let rig = &self.inner;
+        let bounds = py
+            .detach(|| {
+                rig.evaluate_with(nodes, time, rows, |x| x.map(|c| c as f32))?;
+                Ok(fracref_core::rig::run_bounds(rows, &runs))
+            })
+            .map_err(rig_error)?;
+        let flat: Vec<f32> = bounds.iter().flatten().flatten().copied().collect();
+        Ok(numpy::PyArray1::from_vec(py, flat)
+            .reshape([bounds.len(), 2, 3])
+            .expect("P × 2 × 3"))
     }
 
     /// Number of output vertices.
@@ -194,6 +250,13 @@ fn as_rows_mut(flat: &mut [f64]) -> &mut [[f64; 3]] {
     assert_eq!(flat.len() % 3, 0);
     // SAFETY: as in `as_rows`; the borrow is exclusive for the same lifetime.
     unsafe { std::slice::from_raw_parts_mut(flat.as_mut_ptr().cast::<[f64; 3]>(), flat.len() / 3) }
+}
+
+/// [`as_rows_mut`] for `f32`.
+fn as_rows_mut_f32(flat: &mut [f32]) -> &mut [[f32; 3]] {
+    assert_eq!(flat.len() % 3, 0);
+    // SAFETY: as in `as_rows`: `[f32; 3]` has the size of three `f32` and the alignment of one.
+    unsafe { std::slice::from_raw_parts_mut(flat.as_mut_ptr().cast::<[f32; 3]>(), flat.len() / 3) }
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

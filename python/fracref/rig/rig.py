@@ -133,6 +133,23 @@ class Rig:
             t = float(anim.times[k])
             yield k, t, self.evaluate(anim.frames[k], t)
 
+    def frames_f32(self, anim: LowresAnimation) -> Iterator[tuple[int, float, np.ndarray, np.ndarray]]:
+        """Stream ``(frame index, time, positions (n, 3) float32, extents (P, 2, 3) float32)``
+        for export: positions are rounded to float32 in Rust and written into **one buffer
+        reused for every frame** (copy it to keep it); ``extents[i]`` is the (min, max) corner
+        of fragment ``i``."""
+        if anim.node_count != self.node_count:
+            raise InputError(
+                f"the animation has {anim.node_count} nodes but the rig was bound to one with "
+                f"{self.node_count}; bind again for this animation"
+            )
+        out = np.empty((len(self), 3), dtype=np.float32)
+        for k in range(anim.frame_count):
+            t = float(anim.times[k])
+            frame = np.ascontiguousarray(anim.frames[k], dtype=np.float64)
+            bounds = self._native.evaluate_f32(frame, t, out, self.offsets)  # type: ignore[attr-defined]
+            yield k, t, out, bounds
+
     def switch_jumps(self, anim: LowresAnimation) -> np.ndarray:
         """(n,) how far each vertex jumps when it switches: ``|after − before|`` at the first
         frame at or after its switch time (0 for vertices that never switch or switch before
@@ -197,14 +214,14 @@ def bind(fragments: Fragments, refined: RefinedCrack, crack: Crack, anim: Lowres
     - **before** its switch time follows the tet containing ``x``, whatever its piece (outside
       every tet: the closest tet, extrapolated);
     - **after** it, the closest tet of piece ``p`` (extrapolated when ``x`` is outside it);
-    - **switch time**: ``+inf`` (never) when the before tet is already of piece ``p``; for a
-      crack vertex (``vertex_crack_face`` ≥ 0) the separation time of the low-res crack face its
-      refined face descends from (``refined.face_source``) — near a junction, where that face is
-      not between ``p`` and the before tet's piece ``q``, the earlier of it and the ``p``–``q``
-      time below; for any other vertex whose before
-      tet is of piece ``q ≠ p``, the separation time of the low-res crack face between ``p`` and
-      ``q`` nearest to ``x`` (failing that, the nearest between ``p`` and any piece; ``-inf``
-      when ``p`` has no crack face at all).
+    - **switch time**: ``+inf`` (never) when the before tet is already of piece ``p``; else,
+      with ``q`` the before tet's piece, the time ``p`` and ``q`` part near ``x``: that of the
+      nearest ``p``–``q`` low-res crack face, unless a face bounding ``p`` or ``q`` is nearer
+      (they touch only along an edge there, as around a junction): then the earliest time of
+      the faces bounding ``p`` or ``q`` nearest to ``x`` (``-inf`` if there is none). A crack
+      vertex (``vertex_crack_face`` ≥ 0) switches at the separation time of the low-res face
+      its refined face descends from (``refined.face_source``), or at the parting time when
+      that is earlier and the face is not between ``p`` and ``q``.
 
     "Containing" and "closest" are the tet with the smallest (distance, index), distance 0
     inside; it depends only on ``x``, so the two copies of a crack vertex coincide exactly

@@ -130,6 +130,30 @@ impl Bvh {
         self.order.is_empty()
     }
 
+    /// Call `f(i)` for every primitive whose box is within `radius` of `p`, in tree order.
+    pub fn for_each_near(&self, p: Vec3, radius: f64, mut f: impl FnMut(u32)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let r2 = radius * radius;
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            if box_distance2(p, node.lo, node.hi) > r2 {
+                continue;
+            }
+            if node.count > 0 {
+                let start = node.first as usize;
+                for &i in &self.order[start..start + node.count as usize] {
+                    f(i);
+                }
+            } else {
+                stack.push(node.right);
+                stack.push(node.first);
+            }
+        }
+    }
+
     /// The primitive with the smallest `(distance(i), i)`, where `distance(i)` is the exact
     /// distance from `p` to primitive `i` (at least the distance to its box). `None` when empty.
     pub fn closest(&self, p: Vec3, mut distance: impl FnMut(u32) -> f64) -> Option<(u32, f64)> {

@@ -9,14 +9,16 @@
 //!
 //! Its **switch time** is
 //! - `+∞` (never) when the before tet already belongs to `p` (then `after == before`);
+//! - for any other vertex whose before tet belongs to another piece `q`, the time `p` and `q`
+//!   part near `x`: the separation time of the `p`–`q` crack face nearest to `x` when no crack
+//!   face bounding `p` or `q` is nearer; otherwise (`p` and `q` touch only along an edge or a
+//!   corner there, as around a junction) the earliest separation time of the faces bounding `p`
+//!   or `q` nearest to `x` (within 1e-9 × the mesh diagonal); `−∞` (always after) when no crack
+//!   face bounds `p` or `q` (a disconnected tet mesh);
 //! - for a crack vertex (it lies on a refined-crack face), the separation time of the low-res
 //!   crack face that refined face descends from; when that face does not lie between `p` and
-//!   the before tet's piece `q` (near a junction), the earlier of it and the `p`–`q` time below,
-//!   so the vertex never follows a third piece after it parted from `p`;
-//! - for any other vertex whose before tet belongs to another piece `q`, the separation time of
-//!   the low-res crack face between `p` and `q` closest to `x` (smallest `(distance, index)`);
-//!   when no crack face separates `p` from `q`, the closest one between `p` and any other piece;
-//!   when `p` has no crack face at all (a disconnected tet mesh), `−∞` (always after).
+//!   `q` (near a junction), the earlier of it and the `p`–`q` parting time above, so the vertex
+//!   never follows a third piece after it parted from `p`.
 //!
 //! "Containing" and "closest" are one query: the tet with the smallest `(distance, index)`,
 //! where the distance is 0 for a point inside (barycentric coordinates ≥ −1e-10) and the exact
@@ -252,6 +254,18 @@ impl Rig {
         time: f64,
         out: &mut [Vec3],
     ) -> Result<(), RigError> {
+        self.evaluate_with(frame, time, out, |x| x)
+    }
+
+    /// [`Rig::evaluate_into`] storing each position through `store` (e.g. rounding to `f32`
+    /// for export) instead of as `f64`.
+    pub fn evaluate_with<T: Send>(
+        &self,
+        frame: &[Vec3],
+        time: f64,
+        out: &mut [T],
+        store: impl Fn(Vec3) -> T + Sync,
+    ) -> Result<(), RigError> {
         if frame.len() != self.node_count {
             return Err(RigError::Length {
                 what: "frame",
@@ -270,11 +284,11 @@ impl Rig {
             let start = c * CHUNK;
             for (k, x) in rows.iter_mut().enumerate() {
                 let i = start + k;
-                *x = if time < self.switch_time[i] {
+                *x = store(if time < self.switch_time[i] {
                     self.before.apply(i, frame)
                 } else {
                     self.after.apply(i, frame)
-                };
+                });
             }
         });
         Ok(())
@@ -310,6 +324,74 @@ impl Rig {
         }
         Ok(())
     }
+}
+
+/// The bounding box `[min, max]` of each run `points[offsets[i]..offsets[i + 1]]` (the
+/// `extent` of each exported fragment); `[0, 0]` for an empty run. Parallel over runs.
+pub fn run_bounds(points: &[[f32; 3]], offsets: &[usize]) -> Vec<[[f32; 3]; 2]> {
+    offsets
+        .par_windows(2)
+        .map(|w| {
+            let run = &points[w[0]..w[1]];
+            let Some(first) = run.first() else {
+                return [[0.0; 3]; 2];
+            };
+            run.iter().fold([*first, *first], |[lo, hi], p| {
+                [
+                    [lo[0].min(p[0]), lo[1].min(p[1]), lo[2].min(p[2])],
+                    [hi[0].max(p[0]), hi[1].max(p[1]), hi[2].max(p[2])],
+                ]
+            })
+        })
+        .collect()
+}
+
+/// When piece `p` parts, near `x`, from the piece `q` of the tet `x` follows before its switch
+/// (see the module documentation): the separation time of the nearest `p`–`q` crack face if no
+/// face bounding `p` or `q` is nearer (by more than `tolerance`), else — `p` and `q` only touch
+/// along an edge or a corner near `x`, as around a junction — the earliest separation time of
+/// the faces bounding `p` or `q` at that nearest distance. `−∞` when no face bounds `p` or `q`.
+#[allow(clippy::too_many_arguments)]
+fn parting_time(
+    tree: &Bvh,
+    corners: &[[Vec3; 3]],
+    crack: CrackFaces<'_>,
+    x: Vec3,
+    p: u32,
+    q: u32,
+    tolerance: f64,
+) -> f64 {
+    let dist = |k: u32, accept: &dyn Fn([u32; 2]) -> bool| {
+        if accept(crack.face_pieces[k as usize]) {
+            let c = corners[k as usize];
+            triangle_distance(x, c[0], c[1], c[2])
+        } else {
+            f64::INFINITY
+        }
+    };
+    let between = |[a, b]: [u32; 2]| (a == p && b == q) || (a == q && b == p);
+    let bounding = |[a, b]: [u32; 2]| a != b && (a == p || b == p || a == q || b == q);
+    let Some((_, near)) = tree
+        .closest(x, |k| dist(k, &bounding))
+        .filter(|&(_, d)| d.is_finite())
+    else {
+        return f64::NEG_INFINITY;
+    };
+    if let Some((k, d)) = tree
+        .closest(x, |k| dist(k, &between))
+        .filter(|&(_, d)| d.is_finite())
+    {
+        if d <= near + tolerance {
+            return crack.face_times[k as usize];
+        }
+    }
+    let mut earliest = f64::INFINITY;
+    tree.for_each_near(x, near + tolerance, |k| {
+        if dist(k, &bounding) <= near + tolerance {
+            earliest = earliest.min(crack.face_times[k as usize]);
+        }
+    });
+    earliest
 }
 
 /// The closest tet of a tree (smallest `(distance, index)`), with its barycentric coordinates.
@@ -454,19 +536,9 @@ pub fn bind(
     );
     let bary =
         |t: u32, x: Vec3| barycentric(corners[t as usize], x).expect("checked non-degenerate");
-    let closest_face = |x: Vec3, accept: &dyn Fn([u32; 2]) -> bool| -> Option<u32> {
-        face_tree
-            .closest(x, |k| {
-                if accept(crack.face_pieces[k as usize]) {
-                    let c = face_corners[k as usize];
-                    triangle_distance(x, c[0], c[1], c[2])
-                } else {
-                    f64::INFINITY
-                }
-            })
-            .filter(|&(_, d)| d.is_finite())
-            .map(|(k, _)| k)
-    };
+    // Faces this much farther than the nearest still count as nearest (a junction).
+    let tolerance = crate::mesh::vec3::bounding_box(mesh.rest_positions)
+        .map_or(0.0, |(lo, hi)| 1e-9 * crate::mesh::vec3::distance(lo, hi));
 
     let rows: Vec<_> = (0..n)
         .into_par_iter()
@@ -481,11 +553,7 @@ pub fn bind(
             let ids = &piece_tets[p as usize];
             let (ta, wa) = nearest_tet(&piece_trees[p as usize], ids, &corners, bary, x);
             let between = |[a, b]: [u32; 2]| (a == p && b == q) || (a == q && b == p);
-            let parting = || {
-                closest_face(x, &between)
-                    .or_else(|| closest_face(x, &|[a, b]| a != b && (a == p || b == p)))
-                    .map_or(f64::NEG_INFINITY, |k| crack.face_times[k as usize])
-            };
+            let parting = || parting_time(&face_tree, &face_corners, crack, x, p, q, tolerance);
             let switch = match points.crack_face[i] {
                 Some(f) if between(crack.face_pieces[f as usize]) => crack.face_times[f as usize],
                 // A crack vertex near a junction whose before tet is of a third piece: it must

@@ -1,0 +1,191 @@
+"""Stage ⑦, mesh files: per-frame OBJ / PLY sequences and rest-pose fragments (OBJ / PLY / STL).
+
+Sequences: ``frame_0000.obj`` … (one per frame, ``frames.json`` lists their times). In OBJ each
+fragment is a group ``g fragment_000`` whose faces use the materials ``exterior`` and
+``fracture`` (``fracref.mtl``), with ``vt`` texture coordinates as in the USD ``st`` primvar.
+PLY (binary) has no groups or materials, so every face carries two properties instead:
+``fragment`` (int) and ``material`` (uchar: 0 exterior, 1 fracture; named in header comments).
+
+Rest-pose fragments: ``fragment_000.obj`` … (one closed mesh each, in material space) plus
+``fragments.json``: per fragment its file, piece, volume, centroid and bounding box.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+from ..assemble import Fragments
+from ..atomic import atomic_dir
+from ..errors import InputError
+from ..lowres import LowresAnimation
+from ..rig import Rig
+from .uv import corner_st
+
+__all__ = ["REST_FORMATS", "SEQUENCE_FORMATS", "write_fragments", "write_sequence"]
+
+SEQUENCE_FORMATS = ("obj", "ply")
+REST_FORMATS = ("obj", "ply", "stl")
+MATERIALS = ("exterior", "fracture")
+
+_MTL = "".join(
+    f"newmtl {name}\nKd {c}\n\n" for name, c in (("exterior", "0.8 0.8 0.8"), ("fracture", "0.8 0.35 0.2"))
+)
+
+
+def _format(fmt: str, allowed: tuple[str, ...]) -> str:
+    f = fmt.lower().lstrip(".")
+    if f not in allowed:
+        raise InputError(f"format = {fmt!r}: use one of {', '.join(allowed)}")
+    return f
+
+
+def _write_obj(fh: IO[str], parts: list[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]], header: str) -> None:
+    """``parts``: (group name, V (n, 3), F (m, 3), face kind (m,), corner UVs (m, 3, 2))."""
+    fh.write(f"# {header}\nmtllib fracref.mtl\n")
+    v_off = t_off = 1
+    for name, V, F, kind, uv in parts:
+        np.savetxt(fh, V, fmt="v %.9g %.9g %.9g")
+        np.savetxt(fh, uv.reshape(-1, 2), fmt="vt %.9g %.9g")
+        fh.write(f"g {name}\n")
+        corner = t_off + np.arange(3 * len(F)).reshape(-1, 3)
+        for code, mat in enumerate(MATERIALS):
+            rows = np.flatnonzero(kind == code)
+            if not len(rows):
+                continue
+            fh.write(f"usemtl {mat}\n")
+            both = np.empty((len(rows), 6), dtype=np.int64)
+            both[:, 0::2] = F[rows] + v_off
+            both[:, 1::2] = corner[rows]
+            np.savetxt(fh, both, fmt="f %d/%d %d/%d %d/%d")
+        v_off += len(V)
+        t_off += 3 * len(F)
+
+
+def _write_ply(fh: IO[bytes], parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], header: str) -> None:
+    """``parts``: (fragment index, V (n, 3), F (m, 3), face kind (m,)); binary little-endian."""
+    n = sum(len(p[1]) for p in parts)
+    m = sum(len(p[2]) for p in parts)
+    head = (
+        "ply\nformat binary_little_endian 1.0\n"
+        f"comment {header}\ncomment material 0 exterior\ncomment material 1 fracture\n"
+        f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
+        f"element face {m}\nproperty list uchar int vertex_indices\nproperty int fragment\n"
+        "property uchar material\nend_header\n"
+    )
+    fh.write(head.encode("ascii"))
+    for _, V, _, _ in parts:
+        fh.write(np.ascontiguousarray(V, dtype="<f4").tobytes())
+    face_t = np.dtype([("n", "u1"), ("v", "<i4", (3,)), ("fragment", "<i4"), ("material", "u1")])
+    off = 0
+    for i, V, F, kind in parts:
+        rec = np.empty(len(F), dtype=face_t)
+        rec["n"] = 3
+        rec["v"] = F + off
+        rec["fragment"] = i
+        rec["material"] = kind
+        fh.write(rec.tobytes())
+        off += len(V)
+
+
+def _write_stl(fh: IO[bytes], V: np.ndarray, F: np.ndarray, header: str) -> None:
+    c = V[F]
+    n = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    rec = np.zeros(len(F), dtype=np.dtype([("n", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")]))
+    rec["n"] = n
+    rec["v"] = c
+    fh.write(header.encode("ascii")[:80].ljust(80, b" "))
+    fh.write(np.uint32(len(F)).tobytes())
+    fh.write(rec.tobytes())
+
+
+def _check(fragments: Fragments, rig: Rig, anim: LowresAnimation) -> None:
+    from .usd import _check as check
+
+    check(fragments, rig, anim)
+
+
+def write_sequence(
+    folder: str | os.PathLike[str],
+    fragments: Fragments,
+    rig: Rig,
+    anim: LowresAnimation,
+    *,
+    format: str = "obj",  # noqa: A002
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Write one ``format`` file per frame into ``folder`` (created, or replaced whole once the
+    new one is complete). A failure or an interruption leaves ``folder`` as it was."""
+    fmt = _format(format, SEQUENCE_FORMATS)
+    _check(fragments, rig, anim)
+    st = corner_st(fragments)
+    names = [f"fragment_{i:03d}" for i in range(len(fragments))]
+    files = []
+    with atomic_dir(folder) as tmp:
+        if fmt == "obj":
+            (tmp / "fracref.mtl").write_text(_MTL)
+        for k, t, x in rig.frames(anim):
+            name = f"frame_{k:04d}.{fmt}"
+            header = f"fracref frame {k} time {t:.9g}"
+            pos = rig.split(x)
+            if fmt == "obj":
+                with open(tmp / name, "w") as fh:
+                    _write_obj(fh, [(names[i], pos[i], f.faces, f.face_kind, st[i]) for i, f in enumerate(fragments)], header)
+            else:
+                with open(tmp / name, "wb") as fh:
+                    _write_ply(fh, [(i, pos[i], f.faces, f.face_kind) for i, f in enumerate(fragments)], header)
+            files.append({"file": name, "frame": k, "time": t})
+            if progress is not None:
+                progress(k + 1, anim.frame_count)
+        meta = {"format": fmt, "fps": anim.fps, "fragments": names, "frames": files}
+        (tmp / "frames.json").write_text(json.dumps(meta, indent=1))
+    return Path(folder)
+
+
+def fragment_properties(V: np.ndarray, F: np.ndarray) -> dict:
+    """Volume, centroid (of the solid) and bounding box of a closed, outward-oriented mesh."""
+    c = V[F]
+    vol6 = np.einsum("ij,ij->i", c[:, 0], np.cross(c[:, 1], c[:, 2]))
+    vol = float(vol6.sum() / 6.0)
+    centroid = (vol6[:, None] * c.sum(axis=1)).sum(axis=0) / (4.0 * vol6.sum()) if vol != 0 else V.mean(axis=0)
+    return {
+        "volume": vol,
+        "centroid": [float(x) for x in centroid],
+        "bbox": {"min": [float(x) for x in V.min(axis=0)], "max": [float(x) for x in V.max(axis=0)]},
+    }
+
+
+def write_fragments(folder: str | os.PathLike[str], fragments: Fragments, *, format: str = "obj") -> Path:  # noqa: A002
+    """Write the rest-pose fragments, one closed mesh each, plus ``fragments.json`` into
+    ``folder`` (created, or replaced whole once the new one is complete)."""
+    fmt = _format(format, REST_FORMATS)
+    st = corner_st(fragments)
+    entries = []
+    with atomic_dir(folder) as tmp:
+        if fmt == "obj":
+            (tmp / "fracref.mtl").write_text(_MTL)
+        for i, f in enumerate(fragments):
+            name = f"fragment_{i:03d}"
+            file = f"{name}.{fmt}"
+            V = np.asarray(f.vertices, dtype=np.float64)
+            F = np.asarray(f.faces, dtype=np.int64)
+            header = f"fracref {name} piece {f.piece}"
+            if fmt == "obj":
+                with open(tmp / file, "w") as fh:
+                    _write_obj(fh, [(name, V, F, np.asarray(f.face_kind), st[i])], header)
+            elif fmt == "ply":
+                with open(tmp / file, "wb") as fh:
+                    _write_ply(fh, [(i, V, F, np.asarray(f.face_kind))], header)
+            else:
+                with open(tmp / file, "wb") as fh:
+                    _write_stl(fh, V, F, header)
+            entries.append({"name": name, "file": file, "piece": int(f.piece), "vertices": len(V), "faces": len(F), **fragment_properties(V, F)})
+        meta = {"format": fmt, "exterior_volume": float(fragments.exterior_volume), "fragments": entries}
+        (tmp / "fragments.json").write_text(json.dumps(meta, indent=1))
+    return Path(folder)

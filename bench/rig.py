@@ -5,7 +5,7 @@ Target (issue 7): 174,000 output vertices, 240 frames: evaluation of all frames 
 a block, finely subdivided; ``tests/blockfragments.py``) from a ``split_block`` animation in
 four pieces separating at staggered times while the whole block falls, so every frame moves.
 
-    python bench/rig.py [--levels 4] [--frames 240] [--json bench/rig.json]
+    python bench/rig.py [--levels 4] [--frames 240] [--json bench/results/rig.json]
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--levels", type=int, default=4, help="1→4 subdivisions of the fragment surfaces")
     ap.add_argument("--frames", type=int, default=240)
-    ap.add_argument("--json", type=Path, default=Path(__file__).with_suffix(".json"))
+    ap.add_argument("--json", type=Path, default=Path(__file__).resolve().parent / "results" / "rig.json")
     args = ap.parse_args()
 
     fps = 24.0
@@ -108,6 +108,7 @@ def main() -> None:
         f"{len(rig):,} vertices, {frags.face_count:,} faces, {len(frags)} fragments, {anim.frame_count} frames; "
         f".usdc {size / 1e6:.1f} MB; validity problems: {len(problems)}; largest jump at a switch {jumps.max():.4g}"
     )
+    args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=1))
 
 

@@ -359,3 +359,84 @@ fn bad_input_is_a_typed_error() {
     ));
     assert!(good.validate().is_ok());
 }
+
+#[test]
+fn float32_evaluation_and_run_bounds_match_the_float64_result() {
+    let c = case(common::three_pieces(4));
+    let rig = c.bind().unwrap();
+    let x64 = rig.evaluate(c.frame(3), 1.0).unwrap();
+    let mut x32 = vec![[0f32; 3]; rig.len()];
+    rig.evaluate_with(c.frame(3), 1.0, &mut x32, |x| x.map(|v| v as f32))
+        .unwrap();
+    assert!(x64.iter().zip(&x32).all(|(a, b)| a.map(|v| v as f32) == *b));
+    let offsets = [0, 10, 10, rig.len()];
+    let bounds = fracref_core::rig::run_bounds(&x32, &offsets);
+    assert_eq!(bounds[1], [[0.0; 3]; 2]);
+    for (r, w) in offsets.windows(2).enumerate().filter(|(_, w)| w[0] < w[1]) {
+        for k in 0..3 {
+            let col = x32[w[0]..w[1]].iter().map(|p| p[k]);
+            assert_eq!(bounds[r][0][k], col.clone().fold(f32::INFINITY, f32::min));
+            assert_eq!(bounds[r][1][k], col.fold(f32::NEG_INFINITY, f32::max));
+        }
+    }
+}
+
+#[test]
+fn no_vertex_leaves_its_piece_before_its_switch_even_at_a_junction() {
+    // Three pieces meeting along x = y = 1; the one holding the lowest tets (which win the
+    // containing-tet ties on the junction) leaves first.
+    let (rest, tets) = common::kuhn_block([4, 4, 2], 0.5);
+    let (rest, tets, origin) = common::fracture(&rest, &tets, |a, b, _| {
+        common::region3(a) != common::region3(b)
+    });
+    let anim = common::animate(rest, tets, Some(origin), 21, |c, t| {
+        match common::region3(c) {
+            0 => common::apart([-0.7, -0.7, 0.0], 0.25, t),
+            1 => common::apart([0.0, 1.0, 0.0], 0.5, t),
+            _ => common::apart([1.0, 0.0, 0.0], 0.75, t),
+        }
+    });
+    let mut c = case(anim);
+    // The junction line x = y = 1, where the three pieces meet: a copy per piece and per crack
+    // face of that piece through the point (the one assembly would name is any of them).
+    let pieces: Vec<u32> = (0..c.crack.piece_count as u32).collect();
+    for z in [0.0, 0.3, 0.5, 1.0] {
+        let x = [1.0, 1.0, z];
+        for &p in &pieces {
+            for f in 0..c.crack.faces.len() as u32 {
+                let v = c.crack.faces[f as usize].map(|v| c.crack.vertices[v as usize]);
+                if c.crack.face_pieces[f as usize].contains(&p)
+                    && triangle_distance(x, v[0], v[1], v[2]) < 1e-12
+                {
+                    c.points.push(x);
+                    c.piece.push(p);
+                    c.crack_face.push(Some(f));
+                }
+            }
+        }
+    }
+    let rig = c.bind().unwrap();
+    let (before, after) = (rig.before.clone(), rig.after.clone());
+    let only = |w: &fracref_core::rig::Weights| Rig {
+        node_count: rig.node_count,
+        before: w.clone(),
+        after: w.clone(),
+        switch_time: vec![f64::INFINITY; rig.len()],
+    };
+    let (b, a) = (only(&before), only(&after));
+    for (k, &t) in c.anim.times.iter().enumerate() {
+        let xb = b.evaluate(c.frame(k), t).unwrap();
+        let xa = a.evaluate(c.frame(k), t).unwrap();
+        for i in 0..rig.len() {
+            if t < rig.switch_time[i] && rig.switch_time[i].is_finite() {
+                assert!(
+                    distance(xb[i], xa[i]) < 1e-12,
+                    "vertex {i} at {:?} (piece {}) follows a tet that left its piece at t = {t} < {}",
+                    c.points[i],
+                    c.piece[i],
+                    rig.switch_time[i]
+                );
+            }
+        }
+    }
+}

@@ -25,6 +25,7 @@ from ..atomic import atomic_dir
 from ..errors import InputError
 from ..lowres import LowresAnimation
 from ..rig import Rig
+from .usd import check_scene
 from .uv import corner_st
 
 __all__ = ["REST_FORMATS", "SEQUENCE_FORMATS", "write_fragments", "write_sequence"]
@@ -105,12 +106,6 @@ def _write_stl(fh: IO[bytes], V: np.ndarray, F: np.ndarray, header: str) -> None
     fh.write(rec.tobytes())
 
 
-def _check(fragments: Fragments, rig: Rig, anim: LowresAnimation) -> None:
-    from .usd import _check as check
-
-    check(fragments, rig, anim)
-
-
 def write_sequence(
     folder: str | os.PathLike[str],
     fragments: Fragments,
@@ -123,7 +118,7 @@ def write_sequence(
     """Write one ``format`` file per frame into ``folder`` (created, or replaced whole once the
     new one is complete). A failure or an interruption leaves ``folder`` as it was."""
     fmt = _format(format, SEQUENCE_FORMATS)
-    _check(fragments, rig, anim)
+    check_scene(fragments, rig, anim)
     st = corner_st(fragments)
     names = [f"fragment_{i:03d}" for i in range(len(fragments))]
     files = []

@@ -46,10 +46,10 @@ Progress = Callable[[int, int], None]
 
 def _pxr():  # noqa: ANN202
     try:
-        from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+        from pxr import Sdf, Usd, UsdGeom, Vt
     except ImportError as exc:  # pragma: no cover - usd-core is a dependency
         raise InputError("USD export needs usd-core: pip install usd-core") from exc
-    return Gf, Sdf, Usd, UsdGeom, Vt
+    return Sdf, Usd, UsdGeom, Vt
 
 
 def stage_settings(anim: LowresAnimation, up_axis: str | None, meters_per_unit: float | None) -> tuple[str, float, float]:
@@ -78,7 +78,8 @@ def time_code(t: float, fps: float) -> float:
     return float(r) if abs(c - r) < 1e-6 else float(c)
 
 
-def _check(fragments: Fragments, rig: Rig, anim: LowresAnimation) -> None:
+def check_scene(fragments: Fragments, rig: Rig, anim: LowresAnimation) -> None:
+    """Raise :class:`InputError` unless ``rig`` binds exactly ``fragments`` for ``anim``."""
     if rig.fragment_count != len(fragments):
         raise InputError(f"the rig has {rig.fragment_count} fragments but {len(fragments)} were given; bind these fragments")
     for i, f in enumerate(fragments):
@@ -129,14 +130,14 @@ def write_usd(
     The format follows the extension (``.usda`` text, ``.usd`` / ``.usdc`` binary crate). A
     failure or an interruption leaves nothing at ``path`` (nor a temporary file).
     """
-    Gf, Sdf, Usd, UsdGeom, Vt = _pxr()
+    Sdf, Usd, UsdGeom, Vt = _pxr()
     target = Path(path)
     ext = target.suffix.lower()
     if ext not in USD_EXTENSIONS:
         raise InputError(f"{target}: a USD file must end in {', '.join(USD_EXTENSIONS)}")
     if not Sdf.Path.IsValidIdentifier(name):
         raise InputError(f"name = {name!r}: a USD prim name is letters, digits and _, not starting with a digit")
-    _check(fragments, rig, anim)
+    check_scene(fragments, rig, anim)
     axis, mpu, fps = stage_settings(anim, up_axis, meters_per_unit)
     codes = [time_code(float(t), fps) for t in anim.times]
     st_all = corner_st(fragments)
@@ -199,13 +200,13 @@ def write_usd(
             # resolution per call; the arrays are copied into Vt arrays, so reusing the
             # evaluation buffer is safe.
             paths = [(a.GetPath(), e.GetPath(), v.GetPath() if v is not None else None) for a, e, v in zip(points_attrs, extent_attrs, vel_attrs)]
-            for k, _t, x32, ext, v32 in stream:
+            for k, _t, x32, extents, v32 in stream:
                 tc = codes[k]
                 with Sdf.ChangeBlock():
                     for i, sl in enumerate(slices):
                         p_path, e_path, v_path = paths[i]
                         layer.SetTimeSample(p_path, tc, Vt.Vec3fArray.FromNumpy(x32[sl]))
-                        layer.SetTimeSample(e_path, tc, Vt.Vec3fArray.FromNumpy(ext[i]))
+                        layer.SetTimeSample(e_path, tc, Vt.Vec3fArray.FromNumpy(extents[i]))
                         if v32 is not None:
                             layer.SetTimeSample(v_path, tc, Vt.Vec3fArray.FromNumpy(v32[sl]))
                 if progress is not None:
@@ -230,7 +231,7 @@ def usd_problems(path: str | os.PathLike[str]) -> list[str]:
     """Every problem of a fracref USD file: mesh topology (``UsdGeom.Mesh.ValidateTopology``),
     subset families (``UsdGeom.Subset.ValidateFamily``), and ``extent`` matching ``points`` at
     every time sample. Empty when valid."""
-    _, _, Usd, UsdGeom, _ = _pxr()
+    _, Usd, UsdGeom, _ = _pxr()
     stage = Usd.Stage.Open(str(path))
     if stage is None:
         return [f"{path}: not a USD file"]

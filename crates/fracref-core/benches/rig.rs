@@ -1,0 +1,163 @@
+//! Frame evaluation (stage ⑥): 174,000 output vertices bound to a fractured block, one frame and
+//! 240 streamed frames. `cargo bench -p fracref-core --bench rig`.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use fracref_core::lowres::{extract_crack, ExtractOptions, LowresAnimation};
+use fracref_core::mesh::tet::{duplicate_nodes, signed_volume, RestFaces};
+use fracref_core::mesh::Vec3;
+use fracref_core::rig::{bind, BindPoints, CrackFaces, Embedding, Rig};
+use std::hint::black_box;
+
+const VERTICES: usize = 174_000;
+const FRAMES: usize = 240;
+
+/// A 10 × 10 × 6 block of Kuhn-subdivided cubes of side 0.1, split at x = 0.5 into two pieces
+/// that drift apart from t = 1 s; 240 frames at 24 fps.
+fn animation() -> LowresAnimation {
+    let n = [10usize, 10, 6];
+    let h = 0.1;
+    let id = |i: usize, j: usize, k: usize| (i + (n[0] + 1) * (j + (n[1] + 1) * k)) as u32;
+    let mut rest = Vec::new();
+    for k in 0..=n[2] {
+        for j in 0..=n[1] {
+            for i in 0..=n[0] {
+                rest.push([i as f64 * h, j as f64 * h, k as f64 * h]);
+            }
+        }
+    }
+    let perms = [
+        [0, 1, 2],
+        [0, 2, 1],
+        [1, 0, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [2, 1, 0],
+    ];
+    let mut tets = Vec::new();
+    for k in 0..n[2] {
+        for j in 0..n[1] {
+            for i in 0..n[0] {
+                for p in perms {
+                    let mut c = [i, j, k];
+                    let mut t = [id(c[0], c[1], c[2]); 4];
+                    for (s, &axis) in p.iter().enumerate() {
+                        c[axis] += 1;
+                        t[s + 1] = id(c[0], c[1], c[2]);
+                    }
+                    let v = t.map(|x| rest[x as usize]);
+                    if signed_volume(v[0], v[1], v[2], v[3]) < 0.0 {
+                        t.swap(2, 3);
+                    }
+                    tets.push(t);
+                }
+            }
+        }
+    }
+    let rv: Vec<u32> = (0..rest.len() as u32).collect();
+    let faces = RestFaces::build(&tets, &rv);
+    let centroid = |t: [u32; 4]| t.iter().map(|&v| rest[v as usize][0]).sum::<f64>() / 4.0;
+    let flags: Vec<bool> = faces
+        .interior
+        .iter()
+        .map(|[a, b]| {
+            (centroid(tets[a.tet as usize]) < 0.5) != (centroid(tets[b.tet as usize]) < 0.5)
+        })
+        .collect();
+    let (tets, origin) = duplicate_nodes(&tets, &rv, &faces, &flags);
+    let rest: Vec<Vec3> = origin.iter().map(|&o| rest[o as usize]).collect();
+    let mut right = vec![false; rest.len()];
+    for t in &tets {
+        if t.iter().map(|&v| rest[v as usize][0]).sum::<f64>() / 4.0 > 0.5 {
+            t.iter().for_each(|&v| right[v as usize] = true);
+        }
+    }
+    let times: Vec<f64> = (0..FRAMES).map(|k| k as f64 / 24.0).collect();
+    let mut frames = Vec::with_capacity(FRAMES * rest.len());
+    for &t in &times {
+        for (i, p) in rest.iter().enumerate() {
+            let s = if right[i] {
+                0.2 * (t - 1.0).max(0.0)
+            } else {
+                0.0
+            };
+            frames.push([p[0] + s, p[1], p[2] - 0.05 * t * t]);
+        }
+    }
+    LowresAnimation {
+        rest_positions: rest,
+        tets,
+        times,
+        frames,
+        crack_tets: None,
+        crack_times: None,
+        node_origin: Some(origin),
+    }
+}
+
+/// 174,000 points on a deterministic lattice through the block, each in the piece of its side.
+fn rig(anim: &LowresAnimation) -> Rig {
+    let crack = extract_crack(anim, &ExtractOptions::default()).expect("a valid animation");
+    let left = crack.tet_piece[0];
+    let right = crack
+        .tet_piece
+        .iter()
+        .copied()
+        .find(|&p| p != left)
+        .unwrap_or(left);
+    let mut positions = Vec::with_capacity(VERTICES);
+    let mut piece = Vec::with_capacity(VERTICES);
+    for i in 0..VERTICES {
+        // A low-discrepancy (additive recurrence) sequence: deterministic, evenly spread.
+        let f = |a: f64| (0.5 + a * i as f64).fract();
+        let x = [
+            f(0.754_877_666) * 1.0,
+            f(0.569_840_291) * 1.0,
+            f(0.430_159_709) * 0.6,
+        ];
+        piece.push(if x[0] < 0.5 { left } else { right });
+        positions.push(x);
+    }
+    let none = vec![None; VERTICES];
+    bind(
+        Embedding {
+            rest_positions: &anim.rest_positions,
+            tets: &anim.tets,
+            tet_piece: &crack.tet_piece,
+        },
+        CrackFaces::of(&crack),
+        BindPoints {
+            positions: &positions,
+            piece: &piece,
+            crack_face: &none,
+        },
+    )
+    .expect("bind")
+}
+
+fn bench(c: &mut Criterion) {
+    let anim = animation();
+    let rig = rig(&anim);
+    let n = anim.rest_positions.len();
+    let mut out = vec![[0.0; 3]; rig.len()];
+    let mut g = c.benchmark_group("rig");
+    g.sample_size(10);
+    g.bench_function("evaluate one frame (174k vertices)", |b| {
+        b.iter(|| {
+            rig.evaluate_into(&anim.frames[100 * n..101 * n], anim.times[100], &mut out)
+                .unwrap();
+            black_box(&out);
+        })
+    });
+    g.bench_function("evaluate 240 frames streamed (174k vertices)", |b| {
+        b.iter(|| {
+            rig.for_each_frame(&anim, |_, _, x| {
+                black_box(x);
+            })
+            .unwrap();
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

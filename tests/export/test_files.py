@@ -1,0 +1,130 @@
+"""Stage ⑦: OBJ / PLY sequences and rest-pose fragments."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+import trimesh
+
+import fracref.export.files as files
+from fracref import InputError
+from fracref.export import write_fragments, write_sequence
+
+
+def read_obj(path):  # noqa: ANN001, ANN201
+    """Vertices, and per group: (material, face) lists with 0-based vertex ids."""
+    V, groups, group, mat = [], {}, None, None
+    for line in path.read_text().splitlines():
+        if line.startswith("v "):
+            V.append([float(x) for x in line.split()[1:]])
+        elif line.startswith("g "):
+            group = line.split()[1]
+            groups[group] = []
+        elif line.startswith("usemtl "):
+            mat = line.split()[1]
+        elif line.startswith("f "):
+            groups[group].append((mat, [int(c.split("/")[0]) - 1 for c in line.split()[1:]]))
+    return np.array(V), groups
+
+
+def read_ply(path):  # noqa: ANN001, ANN201
+    data = path.read_bytes()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode()
+    n = int(re.search(r"element vertex (\d+)", header).group(1))
+    m = int(re.search(r"element face (\d+)", header).group(1))
+    V = np.frombuffer(data, dtype="<f4", count=3 * n, offset=end).reshape(n, 3)
+    face_t = np.dtype([("n", "u1"), ("v", "<i4", (3,)), ("fragment", "<i4"), ("material", "u1")])
+    F = np.frombuffer(data, dtype=face_t, count=m, offset=end + 12 * n)
+    assert end + 12 * n + face_t.itemsize * m == len(data)
+    return header, V, F
+
+
+def test_obj_sequence_has_one_file_per_frame_with_groups_and_materials(tmp_path, scene):
+    anim, frags, rig = scene.anim, scene.fragments, scene.rig
+    out = write_sequence(tmp_path / "seq", frags, rig, anim)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(["fracref.mtl", "frames.json", *[f"frame_{k:04d}.obj" for k in range(anim.frame_count)]])
+    meta = json.loads((out / "frames.json").read_text())
+    assert [f["time"] for f in meta["frames"]] == pytest.approx(list(anim.times))
+    assert "newmtl exterior" in (out / "fracref.mtl").read_text() and "newmtl fracture" in (out / "fracref.mtl").read_text()
+    for k in (0, anim.frame_count - 1):
+        V, groups = read_obj(out / f"frame_{k:04d}.obj")
+        x = rig.evaluate(anim.frames[k], anim.times[k])
+        assert np.allclose(V, x, atol=1e-8)
+        assert list(groups) == [f"fragment_{i:03d}" for i in range(len(frags))]
+        for i, frag in enumerate(frags):
+            faces = groups[f"fragment_{i:03d}"]
+            base = rig.offsets[i]
+            got = {(m, tuple(np.array(f) - base)) for m, f in faces}
+            want = {(("exterior", "fracture")[kd], tuple(f)) for kd, f in zip(frag.face_kind, frag.faces)}
+            assert got == want
+
+
+def test_ply_sequence_carries_fragment_and_material_per_face(tmp_path, scene):
+    anim, frags, rig = scene.anim, scene.fragments, scene.rig
+    out = write_sequence(tmp_path / "seq", frags, rig, anim, format="ply")
+    header, V, F = read_ply(out / "frame_0006.ply")
+    assert "comment material 1 fracture" in header
+    assert np.array_equal(V, rig.evaluate(anim.frames[6], anim.times[6]).astype(np.float32))
+    assert np.array_equal(F["fragment"], np.concatenate([np.full(len(f.faces), i) for i, f in enumerate(frags)]))
+    assert np.array_equal(F["material"], np.concatenate([f.face_kind for f in frags]))
+    assert np.array_equal(F["v"], np.concatenate([f.faces + rig.offsets[i] for i, f in enumerate(frags)]))
+
+
+@pytest.mark.parametrize("fmt", ["obj", "ply", "stl"])
+def test_rest_pose_fragments_are_closed_meshes_with_their_properties(tmp_path, scene, fmt):
+    frags = scene.fragments
+    out = write_fragments(tmp_path / "rest", frags, format=fmt)
+    meta = json.loads((out / "fragments.json").read_text())
+    assert meta["exterior_volume"] == pytest.approx(frags.exterior_volume)
+    assert sum(e["volume"] for e in meta["fragments"]) == pytest.approx(frags.exterior_volume)
+    for frag, entry in zip(frags, meta["fragments"]):
+        assert entry["piece"] == frag.piece
+        assert entry["volume"] == pytest.approx(frag.volume())
+        mesh = trimesh.load(out / entry["file"], force="mesh", process=True)
+        mesh.merge_vertices(merge_tex=True, merge_norm=True)
+        assert mesh.is_watertight
+        assert mesh.volume == pytest.approx(entry["volume"], rel=1e-6)
+        assert entry["centroid"] == pytest.approx(list(mesh.center_mass), abs=1e-6)
+        assert entry["bbox"]["min"] == pytest.approx(list(frag.vertices.min(0)))
+        assert entry["bbox"]["max"] == pytest.approx(list(frag.vertices.max(0)))
+
+
+def test_an_interrupted_sequence_or_fragment_export_leaves_nothing(tmp_path, scene, monkeypatch):
+    def interrupt(done, total):  # noqa: ANN001, ANN202
+        if done == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_sequence(tmp_path / "seq", scene.fragments, scene.rig, scene.anim, progress=interrupt)
+    assert list(tmp_path.iterdir()) == []
+    calls = []
+
+    def failing_stl(*args):  # noqa: ANN002, ANN202
+        calls.append(1)
+        if len(calls) == 2:
+            raise OSError("disk full")
+        return original(*args)
+
+    original = files._write_stl
+    monkeypatch.setattr(files, "_write_stl", failing_stl)
+    with pytest.raises(OSError, match="disk full"):
+        write_fragments(tmp_path / "rest", scene.fragments, format="stl")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_paths_and_formats_are_clear_errors(tmp_path, scene):
+    with pytest.raises(InputError, match="does not exist"):
+        write_sequence(tmp_path / "no" / "seq", scene.fragments, scene.rig, scene.anim)
+    with pytest.raises(InputError, match="format"):
+        write_sequence(tmp_path / "seq", scene.fragments, scene.rig, scene.anim, format="stl")
+    with pytest.raises(InputError, match="format"):
+        write_fragments(tmp_path / "rest", scene.fragments, format="fbx")
+    (tmp_path / "taken").write_text("a file")
+    with pytest.raises(InputError):
+        write_fragments(tmp_path / "taken" / "rest", scene.fragments)
+    assert [p.name for p in tmp_path.iterdir()] == ["taken"]

@@ -186,3 +186,30 @@ def test_bad_input_is_a_clear_error(tmp_path):
         load_rig(tmp_path / "wrong.rig.npz")
     with pytest.raises(InputError, match="not writable|does not exist"):
         rig.save(tmp_path / "nope" / "x.rig.npz")
+
+
+def test_binding_is_bit_identical_whatever_the_thread_count(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = f"""
+import sys
+sys.path.insert(0, {str(Path(__file__).resolve().parent.parent)!r})
+from blockfragments import block_fragments
+from fracref.lowres import extract_crack, split_block
+from fracref.refine import RefinedCrack
+from fracref.rig import bind
+from regions import thirds
+anim = split_block((4, 4, 2), spacing=0.5, label=thirds, frames=5, separate_at=[0.2, 0.4, 0.6])
+crack = extract_crack(anim)
+frags = block_fragments(anim, crack, levels=2)
+bind(frags, RefinedCrack.unrefined(anim), crack, anim).save(sys.argv[1])
+"""
+    for threads in (1, 2):
+        env = {**os.environ, "RAYON_NUM_THREADS": str(threads)}
+        subprocess.run([sys.executable, "-c", script, str(tmp_path / f"{threads}.rig.npz")], check=True, env=env)
+    one, two = load_rig(tmp_path / "1.rig.npz"), load_rig(tmp_path / "2.rig.npz")
+    for key in ("before_tet", "before_weights", "after_tet", "after_weights", "switch_time"):
+        assert np.array_equal(getattr(one, key), getattr(two, key)), key

@@ -13,8 +13,7 @@ const LEAF_SIZE: usize = 4;
 struct Node {
     lo: Vec3,
     hi: Vec3,
-    /// Leaf: first primitive in `order`; inner: index of the left child (right is `left + 1`
-    /// is not guaranteed, so both are stored).
+    /// Leaf: first primitive in `order`; inner: index of the left child.
     first: u32,
     /// Leaf: number of primitives (> 0); inner: 0.
     count: u32,

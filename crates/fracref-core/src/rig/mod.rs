@@ -412,8 +412,13 @@ fn nearest_tet(
     (t, bary(t, x))
 }
 
+/// The box of a tet, grown by 1e-8 of its diagonal: a point within `INSIDE_TOLERANCE` (in
+/// barycentric terms) outside the tet counts as inside it (distance 0), so its box must
+/// contain the point too, or the tree could prune it.
 fn tet_box(c: &[Vec3; 4]) -> (Vec3, Vec3) {
-    crate::mesh::vec3::bounding_box(c).expect("four corners")
+    let (lo, hi) = crate::mesh::vec3::bounding_box(c).expect("four corners");
+    let pad = 1e-8 * crate::mesh::vec3::distance(lo, hi);
+    (lo.map(|x| x - pad), hi.map(|x| x + pad))
 }
 
 /// Stage ⑤: bind `points` to the low-res `mesh` (see the module documentation for the rules).

@@ -259,7 +259,6 @@ def bind(fragments: Fragments, refined: RefinedCrack, crack: Crack, anim: Lowres
         faces.append(source.astype(np.int64))
     counts = [len(p) for p in positions]
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    cat = (lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape))  # noqa: E731
     d = _core.bind(
         np.ascontiguousarray(anim.rest_positions),
         np.ascontiguousarray(anim.tets),
@@ -268,9 +267,14 @@ def bind(fragments: Fragments, refined: RefinedCrack, crack: Crack, anim: Lowres
         np.ascontiguousarray(crack.faces, dtype=np.int64),
         np.ascontiguousarray(crack.face_pieces, dtype=np.int64),
         np.ascontiguousarray(crack.face_times, dtype=np.float64),
-        np.ascontiguousarray(cat(positions, (0, 3)), dtype=np.float64),
-        np.ascontiguousarray(cat(pieces, (0,)), dtype=np.int64),
-        np.ascontiguousarray(cat(faces, (0,)), dtype=np.int64),
+        _concat(positions, (0, 3), np.float64),
+        _concat(pieces, (0,), np.int64),
+        _concat(faces, (0,), np.int64),
     )
     d["offsets"] = offsets
     return _rig_from_arrays(d)
+
+
+def _concat(parts: list[np.ndarray], empty: tuple[int, ...], dtype: type) -> np.ndarray:
+    """The parts end to end, contiguous in ``dtype`` (an empty array of shape ``empty`` if none)."""
+    return np.ascontiguousarray(np.concatenate(parts) if parts else np.zeros(empty), dtype=dtype)

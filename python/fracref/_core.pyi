@@ -12,6 +12,18 @@ I64 = npt.NDArray[np.int64]
 
 def duplicate_nodes(tets: I64, rest_vertex: I64, separated_pairs: I64) -> tuple[I64, I64]: ...
 def rest_vertices(rest_positions: F64, node_origin: I64 | None = None) -> I64: ...
+def bind(
+    rest_positions: F64,
+    tets: I64,
+    tet_piece: I64,
+    crack_vertices: F64,
+    crack_faces: I64,
+    crack_face_pieces: I64,
+    crack_face_times: F64,
+    point_positions: F64,
+    point_piece: I64,
+    point_crack_face: I64,
+) -> dict[str, Any]: ...
 def surface_problems(vertices: F64, faces: I64) -> list[str]: ...
 def surface_volume(vertices: F64, faces: I64) -> float: ...
 
@@ -39,3 +51,21 @@ class Animation:
     def validate(self) -> list[tuple[str, str]]: ...
     def extract_crack(self, *, separation_tolerance: float = 1e-3) -> dict[str, Any]: ...
     def unrefined_crack(self) -> dict[str, Any]: ...
+
+class Rig:
+    """A bound rig evaluated in Rust (see crates/fracref-py/src/rig.rs)."""
+
+    def __init__(
+        self,
+        node_count: int,
+        before_tet: I64,
+        before_nodes: I64,
+        before_weights: F64,
+        after_tet: I64,
+        after_nodes: I64,
+        after_weights: F64,
+        switch_time: F64,
+    ) -> None: ...
+    def evaluate(self, frame: F64, time: float) -> F64: ...
+    def evaluate_f32(self, frame: F64, time: float, out: npt.NDArray[np.float32], offsets: I64) -> npt.NDArray[np.float32]: ...
+    def __len__(self) -> int: ...

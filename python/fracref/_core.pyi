@@ -47,5 +47,49 @@ class Field:
 
     @staticmethod
     def uniform(strength: float) -> Field: ...
+    @staticmethod
+    def preset(
+        name: str,
+        *,
+        scale: float | None = None,
+        s_min: float | None = None,
+        contrast: float = 1.0,
+        seed: int = 0,
+        axis: list[float] | None = None,
+        center: list[float] | None = None,
+        strength: float | None = None,
+    ) -> Field: ...
+    @staticmethod
+    def volume(
+        values: npt.NDArray[np.float64],
+        origin: list[float],
+        spacing: list[float],
+        value_range: tuple[float, float],
+        s_min: float,
+        *,
+        invert: bool = False,
+        outside: float | None = None,
+    ) -> Field: ...
+    @staticmethod
+    def voxelized(
+        vertices: F64, faces: I64, inside: float, outside: float, width: float, *, voxel: float | None = None
+    ) -> Field: ...
+    @staticmethod
+    def combine(fields: list[Field], op: str, weights: list[float] | None = None) -> Field: ...
+    def with_stress(
+        self,
+        crack_vertices: F64,
+        crack_faces: I64,
+        *,
+        width: float | None = None,
+        narrow_band: bool = True,
+        band_radius: float | None = None,
+        voxel: float | None = None,
+        surface_vertices: F64 | None = None,
+        surface_faces: I64 | None = None,
+        surface_width: float | None = None,
+        surface_voxel: float | None = None,
+    ) -> Field: ...
+    def is_strength(self) -> bool: ...
     def sample(self, points_in: F64) -> tuple[F64, F64]: ...
     def strength(self, points_in: F64) -> F64: ...

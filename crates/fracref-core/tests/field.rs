@@ -668,6 +668,7 @@ fn narrow_band_matches_the_field_at_its_nodes_and_memory_follows_area() {
     let (v, _) = band.sample(node);
     let exact = direct.sample(node).0;
     assert!((v - exact).abs() < 2e-4, "{v} vs {exact}");
+    assert!(band.memory_bytes() >= 729 * 4 * band.block_count());
     // Half the crack area (a slit of half the plane) → about half the blocks.
     let anim = slit(3);
     let half = extract_crack(&anim, &ExtractOptions::default()).unwrap();
@@ -690,7 +691,7 @@ fn narrow_band_matches_the_field_at_its_nodes_and_memory_follows_area() {
         half_band.block_count(),
         band.block_count()
     );
-    assert!(band.memory_bytes() < 4 * 729 * 8 * band.block_count());
+    assert!(band.memory_bytes() < 2 * 729 * 4 * band.block_count());
     let far = [1.0, 0.5, 0.5 + 5.0];
     assert!(!band.covers(far));
     let d = sub(far, [1.0, 0.5, 1.0]);

@@ -22,3 +22,12 @@ pub fn lowres_error(py: Python<'_>, problems: &[LowresProblem]) -> PyErr {
     };
     build().unwrap_or_else(|e| e)
 }
+
+/// A `fracref.errors.InputError` for a field that cannot be built from its input.
+pub fn field_error(py: Python<'_>, error: &fracref_core::field::FieldError) -> PyErr {
+    let build = || -> PyResult<PyErr> {
+        let cls = py.import("fracref.errors")?.getattr("InputError")?;
+        Ok(PyErr::from_value(cls.call1((error.to_string(),))?))
+    };
+    build().unwrap_or_else(|e| e)
+}

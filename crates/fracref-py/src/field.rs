@@ -2,12 +2,17 @@
 
 use std::sync::Arc;
 
-use fracref_core::field::{SeparationField, Uniform};
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2};
+use fracref_core::field::{
+    preset as core_preset, sample_many, strength_many, BandOptions, Compose, ComposeOp, NarrowBand,
+    Outside, PresetParams, SeparationField, StrengthField, StrengthOnly, StressField,
+    StressOptions, Uniform, Volume, VolumeOptions, Voxelized,
+};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use crate::convert::{points, rows_to_py};
+use crate::convert::{index_rows, points, rows_to_py};
+use crate::errors::field_error;
 
 /// A separation field ψ (and the strength s behind it), sampled in Rust. Other bindings (refine)
 /// take it as an argument and sample it without the GIL.
@@ -18,6 +23,34 @@ pub struct PyField {
     pub inner: Arc<dyn SeparationField>,
     /// A short human-readable description (`repr`).
     pub label: String,
+}
+
+impl PyField {
+    fn from_strength(s: Arc<dyn StrengthField>) -> Self {
+        PyField {
+            label: s.describe(),
+            inner: Arc::new(StrengthOnly(s)),
+        }
+    }
+
+    fn strength_source(&self, role: &str) -> PyResult<Arc<dyn StrengthField>> {
+        self.inner.strength_field().ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "{role}: {} is a separation field with a stress proxy already; give a strength \
+                 field (a preset, a volume, a voxelized mesh or a combination)",
+                self.label
+            ))
+        })
+    }
+}
+
+fn vec3(name: &str, v: Option<Vec<f64>>) -> PyResult<Option<[f64; 3]>> {
+    v.map(|v| {
+        <[f64; 3]>::try_from(v.as_slice()).map_err(|_| {
+            PyValueError::new_err(format!("{name}: expected 3 numbers, got {}", v.len()))
+        })
+    })
+    .transpose()
 }
 
 #[pymethods]
@@ -36,7 +69,190 @@ impl PyField {
         })
     }
 
-    /// ψ and ∇ψ at `points` (n × 3): returns `(psi (n,), grad (n, 3))`.
+    /// A procedural strength preset (ψ = s); see `fracref_core::field::preset`.
+    #[staticmethod]
+    #[pyo3(signature = (name, *, scale=None, s_min=None, contrast=1.0, seed=0, axis=None, center=None, strength=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn preset(
+        py: Python<'_>,
+        name: &str,
+        scale: Option<f64>,
+        s_min: Option<f64>,
+        contrast: f64,
+        seed: u64,
+        axis: Option<Vec<f64>>,
+        center: Option<Vec<f64>>,
+        strength: Option<f64>,
+    ) -> PyResult<Self> {
+        let params = PresetParams {
+            scale,
+            s_min,
+            contrast,
+            seed,
+            axis: vec3("axis", axis)?,
+            center: vec3("center", center)?.unwrap_or([0.0; 3]),
+            strength,
+        };
+        let s = core_preset(name, &params).map_err(|e| field_error(py, &e))?;
+        Ok(Self::from_strength(s))
+    }
+
+    /// A strength volume from raw `values` (nx, ny, nz) with sample (0,0,0) at `origin`.
+    /// `outside`: `None` clamps to the nearest boundary value, a number is a constant strength.
+    #[staticmethod]
+    #[pyo3(signature = (values, origin, spacing, value_range, s_min, *, invert=false, outside=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn volume(
+        py: Python<'_>,
+        values: PyReadonlyArray3<'_, f64>,
+        origin: Vec<f64>,
+        spacing: Vec<f64>,
+        value_range: (f64, f64),
+        s_min: f64,
+        invert: bool,
+        outside: Option<f64>,
+    ) -> PyResult<Self> {
+        let a = values.as_array();
+        let dims = [a.shape()[0], a.shape()[1], a.shape()[2]];
+        let flat: Vec<f64> = a.iter().copied().collect();
+        let options = VolumeOptions {
+            origin: vec3("origin", Some(origin))?.expect("given"),
+            spacing: vec3("spacing", Some(spacing))?.expect("given"),
+            value_range: [value_range.0, value_range.1],
+            s_min,
+            invert,
+            outside: outside.map_or(Outside::Clamp, Outside::Constant),
+        };
+        let v = py
+            .detach(|| Volume::new(&flat, dims, &options))
+            .map_err(|e| field_error(py, &e))?;
+        Ok(Self::from_strength(Arc::new(v)))
+    }
+
+    /// Strength `inside` inside the closed mesh (`vertices` (n, 3), `faces` (m, 3)), `outside`
+    /// elsewhere, blended over `width` across the surface.
+    #[staticmethod]
+    #[pyo3(signature = (vertices, faces, inside, outside, width, *, voxel=None))]
+    fn voxelized(
+        py: Python<'_>,
+        vertices: PyReadonlyArray2<'_, f64>,
+        faces: PyReadonlyArray2<'_, i64>,
+        inside: f64,
+        outside: f64,
+        width: f64,
+        voxel: Option<f64>,
+    ) -> PyResult<Self> {
+        let v = points("vertices", &vertices)?;
+        let f = index_rows::<3>("faces", &faces)?;
+        let field = py
+            .detach(|| Voxelized::new(&v, &f, inside, outside, width, voxel))
+            .map_err(|e| field_error(py, &e))?;
+        Ok(Self::from_strength(Arc::new(field)))
+    }
+
+    /// Combine strength fields: `op` is "min", "max", "multiply" or "blend" (with `weights`).
+    #[staticmethod]
+    #[pyo3(signature = (fields, op, weights=None))]
+    fn combine(
+        py: Python<'_>,
+        fields: Vec<PyRef<'_, PyField>>,
+        op: &str,
+        weights: Option<Vec<f64>>,
+    ) -> PyResult<Self> {
+        let op = match (op, weights) {
+            ("min", None) => ComposeOp::Min,
+            ("max", None) => ComposeOp::Max,
+            ("multiply", None) => ComposeOp::Multiply,
+            ("blend", Some(w)) => ComposeOp::Blend(w),
+            ("blend", None) => ComposeOp::Blend(vec![1.0; fields.len()]),
+            ("min" | "max" | "multiply", Some(_)) => {
+                return Err(PyValueError::new_err(format!(
+                    "weights are only used by op=\"blend\", not {op:?}"
+                )))
+            }
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "op = {op:?}: use \"min\", \"max\", \"multiply\" or \"blend\""
+                )))
+            }
+        };
+        let inputs = fields
+            .iter()
+            .map(|f| f.strength_source("combine"))
+            .collect::<PyResult<Vec<_>>>()?;
+        let c = Compose::new(inputs, op).map_err(|e| field_error(py, &e))?;
+        Ok(Self::from_strength(Arc::new(c)))
+    }
+
+    /// ψ = s · (1 + (d/w)²) for this strength field and a crack (`crack_vertices` (n, 3),
+    /// `crack_faces` (m, 3)); precomputed on a sparse narrow band unless `narrow_band=False`.
+    /// `surface_*`: the optional closed exterior surface E (s = 1 outside it).
+    #[pyo3(signature = (crack_vertices, crack_faces, *, width=None, narrow_band=true, band_radius=None, voxel=None, surface_vertices=None, surface_faces=None, surface_width=None, surface_voxel=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn with_stress(
+        &self,
+        py: Python<'_>,
+        crack_vertices: PyReadonlyArray2<'_, f64>,
+        crack_faces: PyReadonlyArray2<'_, i64>,
+        width: Option<f64>,
+        narrow_band: bool,
+        band_radius: Option<f64>,
+        voxel: Option<f64>,
+        surface_vertices: Option<PyReadonlyArray2<'_, f64>>,
+        surface_faces: Option<PyReadonlyArray2<'_, i64>>,
+        surface_width: Option<f64>,
+        surface_voxel: Option<f64>,
+    ) -> PyResult<Self> {
+        let strength = self.strength_source("with_stress")?;
+        let v = points("crack_vertices", &crack_vertices)?;
+        let f = index_rows::<3>("crack_faces", &crack_faces)?;
+        let surface = match (surface_vertices, surface_faces) {
+            (Some(sv), Some(sf)) => Some((
+                points("surface_vertices", &sv)?,
+                index_rows::<3>("surface_faces", &sf)?,
+            )),
+            (None, None) => None,
+            _ => {
+                return Err(PyValueError::new_err(
+                    "give both surface_vertices and surface_faces, or neither",
+                ))
+            }
+        };
+        let options = StressOptions {
+            width,
+            surface,
+            surface_width,
+            surface_voxel,
+        };
+        let built = py.detach(|| -> Result<PyField, fracref_core::field::FieldError> {
+            let direct = Arc::new(StressField::new(strength, &v, &f, &options)?);
+            if !narrow_band {
+                return Ok(PyField {
+                    label: direct.describe(),
+                    inner: direct,
+                });
+            }
+            let band = NarrowBand::build(
+                direct,
+                &BandOptions {
+                    radius: band_radius,
+                    voxel,
+                },
+            )?;
+            Ok(PyField {
+                label: band.describe(),
+                inner: Arc::new(band),
+            })
+        });
+        built.map_err(|e| field_error(py, &e))
+    }
+
+    /// Whether ψ = s (a pure strength field that can be combined or given a stress proxy).
+    fn is_strength(&self) -> bool {
+        self.inner.strength_field().is_some()
+    }
+
+    /// ψ and ∇ψ at `points` (n × 3): returns `(psi (n,), grad (n, 3))`. Parallel, deterministic.
     fn sample<'py>(
         &self,
         py: Python<'py>,
@@ -44,8 +260,7 @@ impl PyField {
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, numpy::PyArray2<f64>>)> {
         let x = points("points", &points_in)?;
         let field = self.inner.clone();
-        let (psi, grad): (Vec<f64>, Vec<[f64; 3]>) =
-            py.detach(|| x.iter().map(|&p| field.sample(p)).unzip());
+        let (psi, grad) = py.detach(|| sample_many(field.as_ref(), &x));
         Ok((psi.into_pyarray(py), rows_to_py(py, &grad)))
     }
 
@@ -57,7 +272,7 @@ impl PyField {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = points("points", &points_in)?;
         let field = self.inner.clone();
-        let s: Vec<f64> = py.detach(|| x.iter().map(|&p| field.strength(p)).collect());
+        let s: Vec<f64> = py.detach(|| strength_many(field.as_ref(), &x));
         Ok(s.into_pyarray(py))
     }
 

@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import FracrefError
-from . import convert, info
+from . import convert, field, info
 
-COMMANDS = (info, convert)
+COMMANDS = (info, convert, field)
 """The verb modules, in the order ``--help`` lists them."""
 
 

@@ -34,9 +34,15 @@ pub const BAND_BUDGET: u64 = 4 << 30;
 pub struct BandOptions {
     /// Half-thickness of the band around the crack. Default w, the stress band width.
     pub radius: Option<f64>,
-    /// Cell size. Default min(w / 4, half the strength field's smallest feature).
+    /// Cell size. Default min(w / 4, half the strength field's smallest feature), coarsened
+    /// so the band's estimated size (crack area × 2 · radius, in blocks) stays within
+    /// [`DEFAULT_BAND_BYTES`].
     pub voxel: Option<f64>,
 }
+
+/// The memory the default voxel aims to stay within: 32 MiB (about 4 million nodes, a few
+/// seconds to fill on two cores). Pass a voxel explicitly for a finer band.
+pub const DEFAULT_BAND_BYTES: f64 = 33_554_432.0;
 
 /// ψ on a block-sparse grid around the crack, with direct evaluation outside it.
 pub struct NarrowBand {
@@ -50,7 +56,7 @@ pub struct NarrowBand {
     /// Per block of the bounding box: its index in `values` / BLOCK_NODES, or `u32::MAX`.
     top: Vec<u32>,
     /// ψ at the nodes of every allocated block, block after block, each in (i, j, k) C order.
-    values: Vec<f64>,
+    values: Vec<f32>,
 }
 
 impl NarrowBand {
@@ -62,7 +68,12 @@ impl NarrowBand {
         let radius = positive("band_radius", options.radius.unwrap_or(w))?;
         let voxel = match options.voxel {
             Some(v) => positive("voxel", v)?,
-            None => (0.25 * w).min(0.5 * direct.strength_source().feature_size()),
+            None => {
+                let wanted = (0.25 * w).min(0.5 * direct.strength_source().feature_size());
+                // Nodes ≈ area · 2r / h³, times (9/8)³ for the duplicated block faces.
+                let bytes_per_h3 = direct.area() * 2.0 * radius * 1.43 * 4.0;
+                wanted.max((bytes_per_h3 / DEFAULT_BAND_BYTES).cbrt())
+            }
         };
         let (lo, hi) = direct.crack().bounds();
         let origin = lo.map(|c| c - radius);
@@ -96,7 +107,7 @@ impl NarrowBand {
             })
             .collect();
         let count = near.iter().filter(|&&n| n).count();
-        let bytes = (count * BLOCK_NODES * 8) as u64;
+        let bytes = (count * BLOCK_NODES * 4) as u64;
         if bytes > BAND_BUDGET {
             return Err(FieldError::TooLarge {
                 what: "narrow band",
@@ -111,7 +122,7 @@ impl NarrowBand {
             top[flat] = corners.len() as u32;
             corners.push(block_corner(flat));
         }
-        let mut values = vec![0.0; count * BLOCK_NODES];
+        let mut values = vec![0.0f32; count * BLOCK_NODES];
         values
             .par_chunks_mut(BLOCK_NODES)
             .zip(corners.par_iter())
@@ -124,7 +135,7 @@ impl NarrowBand {
                                 origin[1] + (c[1] + j) as f64 * voxel,
                                 origin[2] + (c[2] + k) as f64 * voxel,
                             ];
-                            block[(i * NODES + j) * NODES + k] = direct.sample(x).0;
+                            block[(i * NODES + j) * NODES + k] = direct.sample(x).0 as f32;
                         }
                     }
                 }
@@ -153,7 +164,7 @@ impl NarrowBand {
 
     /// Bytes held: the block values plus the block table.
     pub fn memory_bytes(&self) -> usize {
-        self.values.len() * 8 + self.top.len() * 4
+        self.values.len() * 4 + self.top.len() * 4
     }
 
     /// The cell size.
@@ -212,7 +223,7 @@ impl SeparationField for NarrowBand {
         };
         let v = &self.values[base..base + BLOCK_NODES];
         let (psi, g) = trilinear(
-            |di, dj, dk| v[((c[0] + di) * NODES + c[1] + dj) * NODES + c[2] + dk],
+            |di, dj, dk| v[((c[0] + di) * NODES + c[1] + dj) * NODES + c[2] + dk] as f64,
             u,
         );
         (psi, g.map(|d| d * self.inv_voxel))

@@ -15,7 +15,7 @@ use super::bvh::{check_mesh, TriangleBvh};
 use super::voxelized::Exterior;
 use super::{positive, FieldError, SeparationField, StrengthField};
 use crate::lowres::Crack;
-use crate::mesh::vec3::{distance, dot, sub, Vec3};
+use crate::mesh::vec3::{distance, dot, norm, sub, triangle_normal2, Vec3};
 
 /// Options of [`StressField`].
 #[derive(Debug, Clone, Default)]
@@ -53,6 +53,7 @@ pub fn default_width(vertices: &[Vec3], faces: &[[u32; 3]]) -> f64 {
 pub struct StressField {
     strength: Arc<dyn StrengthField>,
     crack: TriangleBvh,
+    area: f64,
     width: f64,
     inv_w2: f64,
     exterior: Option<Exterior>,
@@ -93,9 +94,20 @@ impl StressField {
             )?),
             None => None,
         };
+        let area = faces
+            .iter()
+            .map(|f| {
+                0.5 * norm(triangle_normal2(
+                    vertices[f[0] as usize],
+                    vertices[f[1] as usize],
+                    vertices[f[2] as usize],
+                ))
+            })
+            .sum();
         Ok(StressField {
             strength,
             crack: TriangleBvh::build(vertices, faces),
+            area,
             width,
             inv_w2: 1.0 / (width * width),
             exterior,
@@ -114,6 +126,11 @@ impl StressField {
     /// The stress band width w in use.
     pub fn width(&self) -> f64 {
         self.width
+    }
+
+    /// The total area of the crack triangles.
+    pub fn area(&self) -> f64 {
+        self.area
     }
 
     /// The crack's BVH.

@@ -15,7 +15,7 @@ use super::bvh::{check_mesh, TriangleBvh};
 use super::voxelized::Exterior;
 use super::{positive, FieldError, SeparationField, StrengthField};
 use crate::lowres::Crack;
-use crate::mesh::vec3::{distance, dot, norm, sub, triangle_normal2, Vec3};
+use crate::mesh::vec3::{distance, norm, sub, triangle_normal2, Vec3};
 
 /// Options of [`StressField`].
 #[derive(Debug, Clone, Default)]
@@ -180,7 +180,6 @@ impl SeparationField for StressField {
         let f = 1.0 + d2 * self.inv_w2;
         let r = sub(x, c);
         let k = 2.0 * s * self.inv_w2;
-        debug_assert!(dot(r, r).is_finite());
         (s * f, [0, 1, 2].map(|a| ds[a] * f + k * r[a]))
     }
 

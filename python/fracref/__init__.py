@@ -8,6 +8,8 @@ Stages available in this release:
 
 - :mod:`fracref.lowres`: the low-res animation (``.lowres.npz``, PVD/VTU) and stage ①, crack
   extraction (:func:`fracref.lowres.extract_crack`).
+- :mod:`fracref.field`: stage ②, the separation field ψ (strength presets, volumes, voxelized
+  meshes, composition, the stress proxy on a sparse narrow band; slices as images).
 """
 
 from . import _core

@@ -59,6 +59,8 @@ def test_cli_renders_presets_volumes_meshes_and_psi(tmp_path, capsys, two_pieces
         (["field", "rock", "--slice", "z=abc"], "--slice"),
         (["field", "rock", "--slice", "z=0", "--s-min", "0"], "s_min"),
         (["field", "rock", "--slice", "z=0", "--bounds", "1,2"], "--bounds"),
+        (["field", "rock", "--slice", "z=0", "--strength", "0.5"], "strength"),
+        (["field", "nope.npy", "--slice", "z=0"], "nope.npy"),
     ],
 )
 def test_cli_errors_are_one_line_and_exit_2(tmp_path, capsys, argv, word):

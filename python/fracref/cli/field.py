@@ -85,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     suffix = Path(source).suffix.lower()
     if source in PRESETS:
         kwargs = dict(scale=args.scale, s_min=args.s_min, contrast=args.contrast, seed=args.seed,
-                      axis=_numbers("axis", args.axis, 3), center=_numbers("center", args.center, 3))
+                      axis=_numbers("axis", args.axis, 3), center=_numbers("center", args.center, 3),
+                      strength=args.strength)
         if source == "uniform":
             kwargs = {"strength": 1.0 if args.strength is None else args.strength}
         strength = preset(source, **kwargs)

@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import FracrefError
-from . import convert, info, preview
+from . import convert, field, info, preview
 
-COMMANDS = (info, convert, preview)
+COMMANDS = (info, convert, field, preview)
 """The verb modules, in the order ``--help`` lists them."""
 
 

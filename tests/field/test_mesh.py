@@ -44,7 +44,7 @@ def test_bad_meshes_and_options(tmp_path):
         voxelized((V, F), width=0.0)
     with pytest.raises(InputError, match="s_min"):
         voxelized((V, F), width=0.1, s_min=0.0)
-    with pytest.raises(InputError, match="face ids"):
+    with pytest.raises(InputError, match="refers to a vertex outside"):
         voxelized((V, F + 10), width=0.1)
     with pytest.raises(InputError, match="no such file"):
         voxelized(tmp_path / "none.obj", width=0.1)

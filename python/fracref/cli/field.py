@@ -10,7 +10,8 @@ from rich.console import Console
 
 from ..errors import InputError
 from ..field import PRESETS, load_volume, preset, render_png, separation_field, slice_image, voxelized
-from ..field.mesh import SURFACE_SUFFIXES, read_surface
+from ..field.mesh import as_surface
+from ..surface import SUFFIXES as SURFACE_SUFFIXES
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -93,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     elif suffix in (".npy", ".nrrd", ".nhdr"):
         strength = load_volume(source, **({"s_min": args.s_min} if args.s_min is not None else {}))
     elif suffix in SURFACE_SUFFIXES:
-        V, F = read_surface(source)
+        V, F = as_surface(source)
         box = (V.min(axis=0), V.max(axis=0))
         width = 0.05 * float(np.max(box[1] - box[0]))  # the transition: 5 % of the mesh's size
         strength = voxelized((V, F), width=width, s_min=args.s_min if args.s_min is not None else 0.1)

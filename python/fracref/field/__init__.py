@@ -14,7 +14,7 @@ artist's control) and near the simulated crack (the stress proxy). Every field i
 """
 
 from .image import render_png, slice_image, slice_points
-from .mesh import read_surface, voxelized
+from .mesh import voxelized
 from .presets import DEFAULTS, PARAMETERS, PRESETS, preset, uniform
 from .separation import combine, crack_arrays, default_width, mean_edge_length, separation_field
 from .volume import load_volume, save_volume, sidecar_path, volume
@@ -29,7 +29,6 @@ __all__ = [
     "load_volume",
     "mean_edge_length",
     "preset",
-    "read_surface",
     "render_png",
     "save_volume",
     "separation_field",

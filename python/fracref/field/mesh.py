@@ -3,64 +3,35 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
-
 import numpy as np
 
 from .. import _core
 from ..errors import InputError
+from ..surface import Surface, load_surface
 
-__all__ = ["read_surface", "as_surface", "voxelized", "SURFACE_SUFFIXES"]
+__all__ = ["as_surface", "voxelized"]
 
-SURFACE_SUFFIXES = (".obj", ".ply", ".stl", ".off")
-"""Triangle-mesh file formats read through meshio."""
-
-Surface = tuple[np.ndarray, np.ndarray]
-
-
-def read_surface(path: str | os.PathLike[str]) -> Surface:
-    """``(V (n, 3) float64, F (m, 3) int64)`` of a triangle mesh file (OBJ/PLY/STL/OFF)."""
-    import meshio
-
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: no such file")
-    if p.suffix.lower() not in SURFACE_SUFFIXES:
-        raise InputError(f"{p}: unknown mesh format; use one of {', '.join(SURFACE_SUFFIXES)}")
-    try:
-        m = meshio.read(p)
-    except Exception as exc:  # meshio raises many types for malformed files
-        raise InputError(f"{p}: not a readable mesh ({exc})") from None
-    tris = [c.data for c in m.cells if c.type == "triangle"]
-    others = sorted({c.type for c in m.cells if c.type not in ("triangle", "vertex", "line")})
-    if others:
-        raise InputError(f"{p}: has {', '.join(others)} cells; triangulate the mesh first")
-    if not tris:
-        raise InputError(f"{p}: has no triangles")
-    return np.asarray(m.points[:, :3], dtype=np.float64), np.concatenate(tris).astype(np.int64)
+Arrays = tuple[np.ndarray, np.ndarray]
+"""``(V (n, 3) float64, F (m, 3) int64)``."""
 
 
-def as_surface(mesh: str | os.PathLike[str] | Surface, what: str = "mesh") -> Surface:
-    """A mesh given as a file path or as ``(V, F)`` arrays, checked."""
-    if isinstance(mesh, (str, os.PathLike)):
-        return read_surface(mesh)
-    try:
-        V, F = mesh
-    except (TypeError, ValueError):
-        raise InputError(f"{what}: give a mesh file path or a (V, F) pair of arrays") from None
-    V = np.ascontiguousarray(V, dtype=np.float64)
-    F = np.asarray(F)
-    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
-        raise InputError(f"{what}: V must be (n, 3) and F (m, 3), got {V.shape} and {F.shape}")
-    if not np.issubdtype(F.dtype, np.integer):
-        raise InputError(f"{what}: F must hold integer vertex ids, got {F.dtype}")
-    if len(F) == 0:
+def as_surface(mesh: str | os.PathLike[str] | Surface | Arrays, what: str = "mesh") -> Arrays:
+    """The arrays of a closed mesh given as a file path (or ``builtin:NAME``), a
+    :class:`~fracref.surface.Surface` or a ``(V, F)`` pair; checked to be closed and outward."""
+    if isinstance(mesh, Surface):
+        surface = mesh
+    elif isinstance(mesh, (str, os.PathLike)):
+        surface = load_surface(mesh, validate=False)
+    else:
+        try:
+            V, F = mesh
+        except (TypeError, ValueError):
+            raise InputError(f"{what}: give a mesh file path, a Surface or a (V, F) pair of arrays") from None
+        surface = Surface.from_arrays(V, F, name=what)
+    if len(surface.faces) == 0:
         raise InputError(f"{what}: has no faces")
-    if F.min() < 0 or F.max() >= len(V):
-        raise InputError(f"{what}: face ids must be in 0..{len(V) - 1}, found {int(F.min())}..{int(F.max())}")
-    if not np.all(np.isfinite(V)):
-        raise InputError(f"{what}: vertex {int(np.argwhere(~np.isfinite(V))[0, 0])} is not finite")
-    return V, np.ascontiguousarray(F, dtype=np.int64)
+    surface.validate()
+    return surface.vertices, surface.faces
 
 
 def voxelized(

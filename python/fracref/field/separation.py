@@ -15,7 +15,8 @@ import numpy as np
 
 from .. import _core
 from ..errors import InputError
-from .mesh import Surface, as_surface
+from ..surface import Surface
+from .mesh import as_surface
 
 __all__ = ["separation_field", "combine", "default_width", "mean_edge_length", "crack_arrays"]
 

@@ -49,5 +49,5 @@ def test_bad_meshes_and_options(tmp_path):
     with pytest.raises(InputError, match="no such file"):
         voxelized(tmp_path / "none.obj", width=0.1)
     (tmp_path / "m.xyz").write_text("")
-    with pytest.raises(InputError, match="unknown mesh format"):
+    with pytest.raises(InputError, match="unknown surface format"):
         voxelized(tmp_path / "m.xyz", width=0.1)

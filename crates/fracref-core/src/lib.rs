@@ -12,6 +12,8 @@
 //!   extraction: pieces, separated faces, separation times).
 //! - [`field`]: stage ②, the separation field ψ sampled by refinement.
 //! - [`refine`]: stage ③, the refined crack network.
+//! - [`sim`]: the built-in low-res fracture simulator (XPBD, fracture by node duplication) and
+//!   its embedding mesh (a body-centred-cubic lattice clipped to a surface).
 //!
 //! Naming follows the libigl convention: `V` #V × 3 positions, `F` #F × 3 triangles
 //! (counter-clockwise seen from outside), `T` #T × 4 tets (positively oriented).
@@ -23,3 +25,4 @@ pub mod field;
 pub mod lowres;
 pub mod mesh;
 pub mod refine;
+pub mod sim;

@@ -1,0 +1,1084 @@
+//! The XPBD fracture solver.
+//!
+//! Each frame is split into `substeps` small steps (Macklin et al. 2019, "Small steps in
+//! physics simulation"). A substep predicts positions under gravity, projects every tet's two
+//! corotated constraints (deviatoric `C_D = ‖F − R‖` with compliance `1/(2μ)`, `R` the rotation
+//! of `F` by the robust quaternion iteration of Müller et al. 2016; volume `C_H = det F − 1`
+//! with compliance `1/λ`, which also pulls inverted tets back; both with stiffness-proportional
+//! XPBD damping), resolves contact with the ground, spheres and plates (with Coulomb friction
+//! on the positional correction), derives velocities, flows plastically, and finally separates
+//! faces whose tensile traction exceeds their strength.
+//!
+//! Why corotated rather than the stable Neo-Hookean constraints of Macklin & Müller (2021):
+//! their deviatoric constraint `√tr(FᵀF)` is not zero at rest and only balances the volume
+//! term once the iteration converges; with the one or two Gauss–Seidel iterations per substep
+//! that make XPBD fast, a stiff tet at rest is squeezed every substep, which shows as spurious
+//! stress (and fracture) at rest. Both corotated constraints vanish at rest, so an unloaded
+//! body is in equilibrium whatever the iteration count.
+//!
+//! Fracture: the Cauchy stress of both tets of an interior face is averaged; the face's normal
+//! traction `n·σ̄·n` is compared with `strength × multiplier × jitter`. At most
+//! `max_separations` faces, the most overloaded first, separate per substep, so the topology
+//! changes stay small and the solve stays stable. Separated faces duplicate nodes through
+//! [`duplicate_nodes`]; the copies start with their twin's position and velocity, so momentum
+//! and energy are unchanged by the split.
+//!
+//! Determinism: the constraint projection is a serial Gauss–Seidel sweep in tet order; only
+//! the per-tet stress is computed in parallel (an order-preserving map). The strength jitter is
+//! a hash of `(seed, face)`, not a stream, so it does not depend on evaluation order.
+
+// Index loops over 3 × 3 matrices and parallel arrays read as the math they implement.
+#![allow(clippy::needless_range_loop)]
+
+use rayon::prelude::*;
+
+use super::lattice::tet_components;
+use super::SimError;
+use crate::lowres::LowresAnimation;
+use crate::mesh::tet::{duplicate_nodes, signed_volume, RestFaces, TetFace};
+use crate::mesh::vec3::{add, cross, distance, dot, norm, scale, sub, Vec3};
+
+/// A 3 × 3 matrix, row-major: `m[row][col]`.
+type M3 = [[f64; 3]; 3];
+
+/// Material parameters, SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Material {
+    /// Density, kg/m³.
+    pub density: f64,
+    /// Young's modulus, Pa.
+    pub youngs: f64,
+    /// Poisson's ratio, in `[0, 0.5)`.
+    pub poisson: f64,
+    /// Tensile strength, Pa: the normal traction at which a face separates (`INFINITY`: never).
+    pub strength: f64,
+    /// Relative random variation of the per-face strength, in `[0, 1)`: each face's strength
+    /// is scaled by a factor uniform in `[1 − j, 1 + j]`, drawn from the seed.
+    pub strength_jitter: f64,
+    /// Stiffness-proportional damping time, seconds (Rayleigh β).
+    pub damping: f64,
+    /// Deviatoric logarithmic strain beyond which the material flows plastically
+    /// (`INFINITY`: purely elastic).
+    pub yield_strain: f64,
+    /// Fraction of the strain beyond yield turned plastic per substep, in `(0, 1]`.
+    pub plastic_rate: f64,
+    /// Coulomb friction coefficient against the ground and colliders.
+    pub friction: f64,
+}
+
+impl Material {
+    /// Brittle stone or ceramic: stiff, weak in tension, almost undamped.
+    pub fn brittle() -> Self {
+        Material {
+            density: 2000.0,
+            youngs: 5.0e7,
+            poisson: 0.25,
+            strength: 2.0e4,
+            strength_jitter: 0.3,
+            damping: 2.0e-4,
+            yield_strain: f64::INFINITY,
+            plastic_rate: 1.0,
+            friction: 0.6,
+        }
+    }
+    /// Green wood: lighter, tougher, more damped than stone.
+    pub fn wood() -> Self {
+        Material {
+            density: 700.0,
+            youngs: 1.0e7,
+            poisson: 0.3,
+            strength: 4.0e4,
+            strength_jitter: 0.3,
+            damping: 1.0e-3,
+            yield_strain: f64::INFINITY,
+            plastic_rate: 1.0,
+            friction: 0.6,
+        }
+    }
+    /// Jello: very soft, nearly incompressible, strongly damped, tears when stretched.
+    pub fn jello() -> Self {
+        Material {
+            density: 1000.0,
+            youngs: 2.0e4,
+            poisson: 0.4,
+            strength: 3.0e3,
+            strength_jitter: 0.2,
+            damping: 2.0e-2,
+            yield_strain: f64::INFINITY,
+            plastic_rate: 1.0,
+            friction: 0.8,
+        }
+    }
+    /// Modelling clay: soft, yields early and keeps its new shape, cracks when stretched.
+    pub fn clay() -> Self {
+        Material {
+            density: 1800.0,
+            youngs: 2.0e5,
+            poisson: 0.35,
+            strength: 1.0e4,
+            strength_jitter: 0.3,
+            damping: 2.0e-3,
+            yield_strain: 0.03,
+            plastic_rate: 0.5,
+            friction: 0.9,
+        }
+    }
+
+    fn lame(&self) -> (f64, f64) {
+        let (e, nu) = (self.youngs, self.poisson);
+        (
+            e / (2.0 * (1.0 + nu)),
+            e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)),
+        )
+    }
+
+    fn check(&self) -> Result<(), SimError> {
+        let bad = |name, value, why| Err(SimError::BadParameter { name, value, why });
+        if !(self.density > 0.0) || !self.density.is_finite() {
+            return bad("density", self.density, "must be positive");
+        }
+        if !(self.youngs > 0.0) || !self.youngs.is_finite() {
+            return bad("youngs", self.youngs, "must be positive");
+        }
+        if !(self.poisson >= 0.0 && self.poisson < 0.49) {
+            return bad(
+                "poisson",
+                self.poisson,
+                "must be in [0, 0.49); nearer 0.5 the volume constraint locks",
+            );
+        }
+        if !(self.strength > 0.0) {
+            return bad(
+                "strength",
+                self.strength,
+                "must be positive (inf: unbreakable)",
+            );
+        }
+        if !(self.strength_jitter >= 0.0 && self.strength_jitter < 1.0) {
+            return bad("strength_jitter", self.strength_jitter, "must be in [0, 1)");
+        }
+        if !(self.damping >= 0.0) || !self.damping.is_finite() {
+            return bad("damping", self.damping, "must be ≥ 0 seconds");
+        }
+        if !(self.yield_strain > 0.0) {
+            return bad(
+                "yield_strain",
+                self.yield_strain,
+                "must be positive (inf: elastic)",
+            );
+        }
+        if !(self.plastic_rate > 0.0 && self.plastic_rate <= 1.0) {
+            return bad("plastic_rate", self.plastic_rate, "must be in (0, 1]");
+        }
+        if !(self.friction >= 0.0) || !self.friction.is_finite() {
+            return bad("friction", self.friction, "must be ≥ 0");
+        }
+        Ok(())
+    }
+}
+
+/// A kinematic sphere moving at constant velocity (a projectile).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sphere {
+    /// Centre at time 0.
+    pub center: Vec3,
+    /// Velocity, m/s.
+    pub velocity: Vec3,
+    /// Radius.
+    pub radius: f64,
+}
+
+/// A kinematic plate (a half-space boundary) moving at constant velocity. Nodes stay on the
+/// side `normal` points to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plate {
+    /// A point of the plane at time 0.
+    pub point: Vec3,
+    /// Unit normal, pointing into the free side.
+    pub normal: Vec3,
+    /// Velocity, m/s.
+    pub velocity: Vec3,
+    /// Time after which the plate is gone (`INFINITY`: never), seconds.
+    pub release: f64,
+}
+
+/// Nodes whose motion is prescribed: they move rigidly from their start positions at constant
+/// velocity (zero: pinned). Copies made by fracture stay in the group.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prescribed {
+    /// Node ids.
+    pub nodes: Vec<u32>,
+    /// Velocity, m/s.
+    pub velocity: Vec3,
+}
+
+/// What to simulate. Shapes: `N` nodes, `M` tets, `K` interior faces.
+#[derive(Debug, Clone, Default)]
+pub struct Scene {
+    /// #N × 3 rest (material-space) positions.
+    pub rest: Vec<Vec3>,
+    /// #M × 4 tets, positively oriented at rest, no node repeated.
+    pub tets: Vec<[u32; 4]>,
+    /// #M fraction of each tet inside the surface (mass and stiffness weight; floored at
+    /// [`MIN_WEIGHT`] so the lattice overhang stays simulable).
+    pub inside_fraction: Vec<f64>,
+    /// #N × 3 world positions at time 0.
+    pub positions: Vec<Vec3>,
+    /// #N × 3 velocities at time 0.
+    pub velocities: Vec<Vec3>,
+    /// Gravity, m/s².
+    pub gravity: Vec3,
+    /// Height `y` of a ground plane with normal +y, or `None`.
+    pub ground: Option<f64>,
+    /// Kinematic spheres.
+    pub spheres: Vec<Sphere>,
+    /// Kinematic plates.
+    pub plates: Vec<Plate>,
+    /// Node groups with prescribed motion.
+    pub prescribed: Vec<Prescribed>,
+    /// #K strength multiplier per interior face, in the order of
+    /// `RestFaces::build(tets, 0..N).interior`, or `None` for uniform strength.
+    pub face_strength: Option<Vec<f64>>,
+}
+
+/// Time stepping.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Seconds simulated (default 2).
+    pub duration: f64,
+    /// Output frames per second (default 30); frame 0 is time 0.
+    pub fps: f64,
+    /// Substeps per frame (default 40).
+    pub substeps: usize,
+    /// Constraint iterations per substep (default 1).
+    pub iterations: usize,
+    /// Seed of the strength jitter (default 0).
+    pub seed: u64,
+    /// Most faces separated per substep; 0 picks `max(8, K / 400)` (default 0).
+    pub max_separations: usize,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions {
+            duration: 2.0,
+            fps: 30.0,
+            substeps: 40,
+            iterations: 1,
+            seed: 0,
+            max_separations: 0,
+        }
+    }
+}
+
+/// The result of [`simulate`].
+#[derive(Debug, Clone)]
+pub struct SimOutcome {
+    /// The animation (valid: passes [`LowresAnimation::validate`]).
+    pub animation: LowresAnimation,
+    /// Pieces at the end (connected components through unseparated faces).
+    pub pieces: usize,
+    /// Faces flagged as separated (those that opened and slits that did not yet split a node).
+    pub flagged_faces: usize,
+    /// Faces whose tets no longer share their nodes (`crack_tets` rows).
+    pub separated_faces: usize,
+    /// Substeps taken.
+    pub substeps: usize,
+}
+
+/// Smallest mass and stiffness weight of a tet, however little of it lies inside the surface.
+pub const MIN_WEIGHT: f64 = 0.05;
+
+fn mat_mul(a: &M3, b: &M3) -> M3 {
+    let mut c = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            c[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
+        }
+    }
+    c
+}
+
+fn transpose(a: &M3) -> M3 {
+    [
+        [a[0][0], a[1][0], a[2][0]],
+        [a[0][1], a[1][1], a[2][1]],
+        [a[0][2], a[1][2], a[2][2]],
+    ]
+}
+
+fn det(a: &M3) -> f64 {
+    a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+        - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+        + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+}
+
+fn inverse(a: &M3) -> Option<M3> {
+    let d = det(a);
+    if !(d.abs() > 0.0) {
+        return None;
+    }
+    let mut c = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+            let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
+            // Cofactor of (j, i), cyclic form (sign included).
+            c[i][j] = (a[j1][i1] * a[j2][i2] - a[j1][i2] * a[j2][i1]) / d;
+        }
+    }
+    Some(c)
+}
+
+/// Columns of `F` as vectors.
+fn col(a: &M3, j: usize) -> Vec3 {
+    [a[0][j], a[1][j], a[2][j]]
+}
+
+/// Cofactor matrix `∂ det F / ∂F`, columns `f1 × f2, f2 × f0, f0 × f1`.
+fn cofactor(f: &M3) -> M3 {
+    let (f0, f1, f2) = (col(f, 0), col(f, 1), col(f, 2));
+    let c = [cross(f1, f2), cross(f2, f0), cross(f0, f1)];
+    [
+        [c[0][0], c[1][0], c[2][0]],
+        [c[0][1], c[1][1], c[2][1]],
+        [c[0][2], c[1][2], c[2][2]],
+    ]
+}
+
+/// Eigen-decomposition of a symmetric 3 × 3 matrix by cyclic Jacobi sweeps: eigenvalues and
+/// the eigenvectors as the columns of the returned matrix.
+fn sym_eigen(mut a: M3) -> ([f64; 3], M3) {
+    let mut v: M3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _ in 0..12 {
+        let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+        let diag = a[0][0] * a[0][0] + a[1][1] * a[1][1] + a[2][2] * a[2][2];
+        if !(off > 1e-30 * diag) {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q] == 0.0 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            // a ← Jᵀ a J with the rotation J in the (p, q) plane.
+            for k in 0..3 {
+                let (akp, akq) = (a[k][p], a[k][q]);
+                a[k][p] = c * akp - s * akq;
+                a[k][q] = s * akp + c * akq;
+            }
+            for k in 0..3 {
+                let (apk, aqk) = (a[p][k], a[q][k]);
+                a[p][k] = c * apk - s * aqk;
+                a[q][k] = s * apk + c * aqk;
+            }
+            for row in v.iter_mut() {
+                let (vkp, vkq) = (row[p], row[q]);
+                row[p] = c * vkp - s * vkq;
+                row[q] = s * vkp + c * vkq;
+            }
+        }
+    }
+    ([a[0][0], a[1][1], a[2][2]], v)
+}
+
+/// SplitMix64: the per-face jitter is a hash of (seed, face), independent of evaluation order.
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn unit_hash(seed: u64, i: u64) -> f64 {
+    (splitmix(splitmix(seed) ^ i) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Simulation state. Node arrays grow when fracture duplicates nodes.
+struct State {
+    x: Vec<Vec3>,
+    x_prev: Vec<Vec3>,
+    v: Vec<Vec3>,
+    inv_mass: Vec<f64>,
+    /// Prescribed group of each node (`u32::MAX`: free) and its position at time 0.
+    group: Vec<u32>,
+    anchor: Vec<Vec3>,
+    /// Rest vertex (the original node) of each node.
+    rest_vertex: Vec<u32>,
+    /// The node each copy was split from (itself for original nodes).
+    parent: Vec<u32>,
+    tets: Vec<[u32; 4]>,
+    /// Per tet: `Dm⁻¹ Fp⁻¹` (rest shape inverse times inverse plastic deformation).
+    b: Vec<M3>,
+    /// Per tet: `ρ V w` (mass) and `V w` (stiffness weight).
+    tet_mass: Vec<f64>,
+    tet_weight: Vec<f64>,
+    /// Per tet: the rotation of its deformation, as a unit quaternion (warm start).
+    q: Vec<[f64; 4]>,
+}
+
+impl State {
+    fn update_masses(&mut self) {
+        let mut mass = vec![0.0; self.x.len()];
+        for (t, tet) in self.tets.iter().enumerate() {
+            for &n in tet {
+                mass[n as usize] += self.tet_mass[t] / 4.0;
+            }
+        }
+        self.inv_mass = mass
+            .iter()
+            .zip(&self.group)
+            .map(|(&m, &g)| {
+                if g != u32::MAX || !(m > 0.0) {
+                    0.0
+                } else {
+                    1.0 / m
+                }
+            })
+            .collect();
+    }
+
+    fn deformation(&self, t: usize) -> M3 {
+        let [i0, i1, i2, i3] = self.tets[t].map(|n| self.x[n as usize]);
+        let (e1, e2, e3) = (sub(i1, i0), sub(i2, i0), sub(i3, i0));
+        let ds = [
+            [e1[0], e2[0], e3[0]],
+            [e1[1], e2[1], e3[1]],
+            [e1[2], e2[2], e3[2]],
+        ];
+        mat_mul(&ds, &self.b[t])
+    }
+
+    /// One XPBD update of the constraint with value `c` and `∂C/∂F = g` on tet `t`.
+    fn project(&mut self, t: usize, c: f64, g: &M3, compliance: f64, damping: f64, dt: f64) {
+        let tet = self.tets[t];
+        // ∂C/∂x_i, i = 1..3, are the columns of g Bᵀ; ∂C/∂x_0 is minus their sum.
+        let gb = mat_mul(g, &transpose(&self.b[t]));
+        let g1 = col(&gb, 0);
+        let g2 = col(&gb, 1);
+        let g3 = col(&gb, 2);
+        let g0 = scale(add(add(g1, g2), g3), -1.0);
+        let grads = [g0, g1, g2, g3];
+        let mut wsum = 0.0;
+        let mut rate = 0.0;
+        for k in 0..4 {
+            let n = tet[k] as usize;
+            wsum += self.inv_mass[n] * dot(grads[k], grads[k]);
+            rate += dot(grads[k], sub(self.x[n], self.x_prev[n]));
+        }
+        if !(wsum > 1e-30) {
+            return;
+        }
+        let alpha = compliance / (dt * dt);
+        let gamma = damping / dt;
+        let dlambda = (-c - gamma * rate) / ((1.0 + gamma) * wsum + alpha);
+        if !dlambda.is_finite() {
+            return;
+        }
+        for k in 0..4 {
+            let n = tet[k] as usize;
+            let w = self.inv_mass[n];
+            if w > 0.0 {
+                self.x[n] = add(self.x[n], scale(grads[k], w * dlambda));
+            }
+        }
+    }
+}
+
+/// The rotation closest to `a` (the polar rotation where it is defined), by the iteration of
+/// Müller, Bender, Chentanez, Macklin (2016), warm-started from and written back to `q`
+/// (a unit quaternion `[w, x, y, z]`). Always a proper rotation, even for flat or inverted `a`.
+fn rotation(a: &M3, q: &mut [f64; 4], iterations: usize) -> M3 {
+    let mut r = quat_matrix(q);
+    for _ in 0..iterations {
+        let mut omega = [0.0; 3];
+        let mut d = 0.0;
+        for j in 0..3 {
+            let (rj, aj) = (col(&r, j), col(a, j));
+            omega = add(omega, cross(rj, aj));
+            d += dot(rj, aj);
+        }
+        let omega = scale(omega, 1.0 / (d.abs() + 1e-9));
+        let w = norm(omega);
+        if w < 1e-9 {
+            break;
+        }
+        let axis = scale(omega, 1.0 / w);
+        let (s, c) = (0.5 * w).sin_cos();
+        let p = [c, axis[0] * s, axis[1] * s, axis[2] * s];
+        let n = [
+            p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
+            p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2],
+            p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1],
+            p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0],
+        ];
+        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2] + n[3] * n[3]).sqrt();
+        *q = n.map(|x| x / l);
+        r = quat_matrix(q);
+    }
+    r
+}
+
+fn quat_matrix(q: &[f64; 4]) -> M3 {
+    let [w, x, y, z] = *q;
+    [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ]
+}
+
+/// Cauchy stress of the corotated energy `μ ‖F − R‖² + λ/2 (J − 1)²`.
+fn cauchy(f: &M3, r: &M3, mu: f64, lambda: f64) -> M3 {
+    let j = det(f);
+    let cof = cofactor(f);
+    let mut p = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for c in 0..3 {
+            p[i][c] = 2.0 * mu * (f[i][c] - r[i][c]) + lambda * (j - 1.0) * cof[i][c];
+        }
+    }
+    let s = mat_mul(&p, &transpose(f));
+    let jc = j.max(0.1);
+    s.map(|row| row.map(|x| x / jc))
+}
+
+fn check_scene(scene: &Scene, options: &SimOptions) -> Result<(), SimError> {
+    let n = scene.rest.len();
+    let m = scene.tets.len();
+    let len = |name, actual, expected| {
+        if actual != expected {
+            Err(SimError::Length {
+                name,
+                actual,
+                expected,
+            })
+        } else {
+            Ok(())
+        }
+    };
+    len("positions", scene.positions.len(), n)?;
+    len("velocities", scene.velocities.len(), n)?;
+    len("inside_fraction", scene.inside_fraction.len(), m)?;
+    if m == 0 {
+        return Err(SimError::TooFewTets { requested: 0 });
+    }
+    for (t, tet) in scene.tets.iter().enumerate() {
+        if tet.iter().any(|&v| v as usize >= n) {
+            return Err(SimError::BadTet {
+                tet: t,
+                why: "refers to a node that does not exist",
+            });
+        }
+        let p = tet.map(|v| scene.rest[v as usize]);
+        let vol = signed_volume(p[0], p[1], p[2], p[3]);
+        let l = crate::mesh::tet::longest_edge(p);
+        if !(vol > crate::mesh::tet::DEGENERATE * l * l * l / 6.0) {
+            return Err(SimError::BadTet {
+                tet: t,
+                why: "is inverted or degenerate at rest; orient tets positively and drop flat ones",
+            });
+        }
+    }
+    for g in &scene.prescribed {
+        if let Some(&bad) = g.nodes.iter().find(|&&v| v as usize >= n) {
+            return Err(SimError::BadParameter {
+                name: "prescribed node",
+                value: bad as f64,
+                why: "does not exist",
+            });
+        }
+    }
+    let positive = |name, value: f64| {
+        if value > 0.0 && value.is_finite() {
+            Ok(())
+        } else {
+            Err(SimError::BadParameter {
+                name,
+                value,
+                why: "must be positive and finite",
+            })
+        }
+    };
+    positive("duration", options.duration)?;
+    positive("fps", options.fps)?;
+    positive("substeps", options.substeps as f64)?;
+    positive("iterations", options.iterations as f64)?;
+    if options.duration * options.fps > 100_000.0 {
+        return Err(SimError::BadParameter {
+            name: "duration × fps",
+            value: options.duration * options.fps,
+            why: "is more than 100000 frames",
+        });
+    }
+    for s in &scene.spheres {
+        positive("sphere radius", s.radius)?;
+    }
+    for p in &scene.plates {
+        if !((norm(p.normal) - 1.0).abs() < 1e-6) {
+            return Err(SimError::BadParameter {
+                name: "plate normal length",
+                value: norm(p.normal),
+                why: "must be 1",
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Simulate `scene` with `material`. `progress(frames_done, frames_total)` is called after each
+/// frame; returning `false` stops with [`SimError::Interrupted`].
+///
+/// The returned animation has the fully duplicated node set: a copy made by fracture sits on
+/// its twin in every frame before its split. `node_origin` maps each node to its rest node,
+/// `crack_tets` lists the faces whose tets no longer share their nodes and `crack_times` the
+/// substep time each was flagged.
+pub fn simulate(
+    scene: &Scene,
+    material: &Material,
+    options: &SimOptions,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+) -> Result<SimOutcome, SimError> {
+    material.check()?;
+    check_scene(scene, options)?;
+    let (mu, lambda) = material.lame();
+    let n0 = scene.rest.len();
+    let identity: Vec<u32> = (0..n0 as u32).collect();
+    let faces = RestFaces::build(&scene.tets, &identity);
+    if !faces.overfull.is_empty() {
+        return Err(SimError::BadTet {
+            tet: faces.overfull[0][0].tet as usize,
+            why:
+                "shares a face with two or more other tets; the tet mesh must be a manifold volume",
+        });
+    }
+    let k = faces.interior.len();
+    if let Some(fs) = &scene.face_strength {
+        if fs.len() != k {
+            return Err(SimError::Length {
+                name: "face_strength",
+                actual: fs.len(),
+                expected: k,
+            });
+        }
+        if let Some(&bad) = fs.iter().find(|&&s| !(s > 0.0)) {
+            return Err(SimError::BadParameter {
+                name: "face_strength",
+                value: bad,
+                why: "must be positive everywhere",
+            });
+        }
+    }
+    let frames_total = (options.duration * options.fps).round() as usize;
+    let dt = 1.0 / (options.fps * options.substeps as f64);
+    // Stability: nothing may cross half the smallest edge in one substep.
+    let min_edge = scene
+        .tets
+        .iter()
+        .flat_map(|t| {
+            let p = t.map(|v| scene.rest[v as usize]);
+            [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)].map(|(a, b)| distance(p[a], p[b]))
+        })
+        .fold(f64::INFINITY, f64::min);
+    let g = norm(scene.gravity);
+    let mut fastest: Vec<(&'static str, f64)> = Vec::new();
+    for s in &scene.spheres {
+        fastest.push(("the projectile", norm(s.velocity)));
+    }
+    for p in &scene.plates {
+        fastest.push(("a plate", norm(p.velocity)));
+    }
+    for grp in &scene.prescribed {
+        fastest.push(("a prescribed node group", norm(grp.velocity)));
+    }
+    let fall = scene
+        .positions
+        .iter()
+        .zip(&scene.velocities)
+        .map(|(p, v)| {
+            let drop = scene.ground.map_or(0.0, |y| (p[1] - y).max(0.0));
+            (dot(*v, *v) + 2.0 * g * drop).sqrt()
+        })
+        .fold(0.0, f64::max);
+    fastest.push(("the falling object", fall));
+    for (what, speed) in fastest {
+        if speed * dt > 0.5 * min_edge {
+            return Err(SimError::Unstable {
+                what,
+                per_step: speed * dt,
+                edge: min_edge,
+            });
+        }
+    }
+
+    let m = scene.tets.len();
+    let mut b = Vec::with_capacity(m);
+    let mut tet_mass = Vec::with_capacity(m);
+    let mut tet_weight = Vec::with_capacity(m);
+    for (t, tet) in scene.tets.iter().enumerate() {
+        let p = tet.map(|v| scene.rest[v as usize]);
+        let (e1, e2, e3) = (sub(p[1], p[0]), sub(p[2], p[0]), sub(p[3], p[0]));
+        let dm = [
+            [e1[0], e2[0], e3[0]],
+            [e1[1], e2[1], e3[1]],
+            [e1[2], e2[2], e3[2]],
+        ];
+        b.push(inverse(&dm).expect("checked non-degenerate"));
+        let w =
+            signed_volume(p[0], p[1], p[2], p[3]) * scene.inside_fraction[t].clamp(MIN_WEIGHT, 1.0);
+        tet_weight.push(w);
+        tet_mass.push(material.density * w);
+    }
+    let mut group = vec![u32::MAX; n0];
+    for (gi, grp) in scene.prescribed.iter().enumerate() {
+        for &v in &grp.nodes {
+            group[v as usize] = gi as u32;
+        }
+    }
+    let mut st = State {
+        x: scene.positions.clone(),
+        x_prev: scene.positions.clone(),
+        v: scene.velocities.clone(),
+        inv_mass: vec![],
+        group,
+        anchor: scene.positions.clone(),
+        rest_vertex: identity.clone(),
+        parent: identity,
+        tets: scene.tets.clone(),
+        b,
+        tet_mass,
+        tet_weight,
+        q: vec![[1.0, 0.0, 0.0, 0.0]; m],
+    };
+    st.update_masses();
+
+    let base_strength: Vec<f64> = (0..k)
+        .map(|f| {
+            let mult = scene.face_strength.as_ref().map_or(1.0, |s| s[f]);
+            let u = unit_hash(options.seed, f as u64);
+            material.strength * mult * (1.0 + material.strength_jitter * (2.0 * u - 1.0))
+        })
+        .collect();
+    let max_sep = if options.max_separations == 0 {
+        (k / 400).max(8)
+    } else {
+        options.max_separations
+    };
+    let mut flagged = vec![false; k];
+    let mut flag_time = vec![0.0; k];
+    let mut flagged_count = 0;
+    let mut frames: Vec<Vec<Vec3>> = Vec::with_capacity(frames_total + 1);
+    frames.push(st.x.clone());
+    let mut step = 0usize;
+    let friction = material.friction;
+    let plastic = material.yield_strain.is_finite();
+    let mut candidates: Vec<(f64, usize)> = Vec::new();
+    for frame in 1..=frames_total {
+        for _ in 0..options.substeps {
+            step += 1;
+            let t_new = step as f64 * dt;
+            // Predict.
+            for i in 0..st.x.len() {
+                st.x_prev[i] = st.x[i];
+                if st.group[i] != u32::MAX {
+                    let vel = scene.prescribed[st.group[i] as usize].velocity;
+                    st.x[i] = add(st.anchor[i], scale(vel, t_new));
+                } else if st.inv_mass[i] > 0.0 {
+                    st.v[i] = add(st.v[i], scale(scene.gravity, dt));
+                    st.x[i] = add(st.x[i], scale(st.v[i], dt));
+                }
+            }
+            // Constraints, Gauss–Seidel in tet order.
+            for _ in 0..options.iterations {
+                for t in 0..m {
+                    let f = st.deformation(t);
+                    let r = rotation(&f, &mut st.q[t], 2);
+                    let mut diff = [[0.0; 3]; 3];
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            diff[i][j] = f[i][j] - r[i][j];
+                        }
+                    }
+                    let cd = diff.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
+                    if cd > 1e-12 {
+                        let gd = diff.map(|row| row.map(|x| x / cd));
+                        st.project(
+                            t,
+                            cd,
+                            &gd,
+                            1.0 / (2.0 * mu * st.tet_weight[t]),
+                            material.damping,
+                            dt,
+                        );
+                    }
+                    let f = st.deformation(t);
+                    let ch = det(&f) - 1.0;
+                    let gh = cofactor(&f);
+                    st.project(
+                        t,
+                        ch,
+                        &gh,
+                        1.0 / (lambda * st.tet_weight[t]),
+                        material.damping,
+                        dt,
+                    );
+                }
+                collide(&mut st, scene, friction, t_new, dt);
+            }
+            // Velocities.
+            let inv_dt = 1.0 / dt;
+            for i in 0..st.x.len() {
+                st.v[i] = scale(sub(st.x[i], st.x_prev[i]), inv_dt);
+            }
+            if plastic {
+                for t in 0..m {
+                    flow(&mut st, t, material);
+                }
+            }
+            // Fracture.
+            let stress: Vec<M3> = (0..m)
+                .into_par_iter()
+                .map(|t| {
+                    let f = st.deformation(t);
+                    let mut q = st.q[t];
+                    let r = rotation(&f, &mut q, 4);
+                    cauchy(&f, &r, mu, lambda)
+                })
+                .collect();
+            candidates.clear();
+            for (fi, pair) in faces.interior.iter().enumerate() {
+                if flagged[fi] {
+                    continue;
+                }
+                let [a, bb] = *pair;
+                let nodes = TetFace::nodes(a, &st.tets).map(|v| st.x[v as usize]);
+                let nrm = cross(sub(nodes[1], nodes[0]), sub(nodes[2], nodes[0]));
+                let l = norm(nrm);
+                if !(l > 0.0) {
+                    continue;
+                }
+                let nv = scale(nrm, 1.0 / l);
+                let (sa, sb) = (&stress[a.tet as usize], &stress[bb.tet as usize]);
+                let mut tn = 0.0;
+                for r in 0..3 {
+                    for c in 0..3 {
+                        tn += nv[r] * 0.5 * (sa[r][c] + sb[r][c]) * nv[c];
+                    }
+                }
+                let ratio = tn / base_strength[fi];
+                if ratio > 1.0 {
+                    candidates.push((ratio, fi));
+                }
+            }
+            if !candidates.is_empty() {
+                candidates.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+                for &(_, fi) in candidates.iter().take(max_sep) {
+                    flagged[fi] = true;
+                    flag_time[fi] = t_new;
+                    flagged_count += 1;
+                }
+                split(&mut st, &faces, &flagged);
+            }
+        }
+        frames.push(st.x.clone());
+        if !progress(frame, frames_total) {
+            return Err(SimError::Interrupted);
+        }
+    }
+
+    // Assemble the animation on the final node set.
+    let n = st.x.len();
+    let mut all = Vec::with_capacity(n * frames.len());
+    for fr in &frames {
+        let have = fr.len();
+        for i in 0..n {
+            let mut j = i;
+            while j >= have {
+                j = st.parent[j] as usize;
+            }
+            all.push(fr[j]);
+        }
+    }
+    let rest_positions: Vec<Vec3> = st
+        .rest_vertex
+        .iter()
+        .map(|&r| scene.rest[r as usize])
+        .collect();
+    let mut crack_tets = Vec::new();
+    let mut crack_times = Vec::new();
+    for (fi, pair) in faces.interior.iter().enumerate() {
+        if !flagged[fi] {
+            continue;
+        }
+        let mut a = pair[0].nodes(&st.tets);
+        let mut bnodes = pair[1].nodes(&st.tets);
+        a.sort_unstable();
+        bnodes.sort_unstable();
+        if a != bnodes {
+            crack_tets.push([pair[0].tet, pair[1].tet]);
+            crack_times.push(flag_time[fi]);
+        }
+    }
+    let times: Vec<f64> = (0..frames.len()).map(|f| f as f64 / options.fps).collect();
+    let (_, pieces) = tet_components(&st.tets, n);
+    let separated = crack_tets.len();
+    let animation = LowresAnimation {
+        rest_positions,
+        tets: st.tets,
+        times,
+        frames: all,
+        crack_tets: Some(crack_tets),
+        crack_times: Some(crack_times),
+        node_origin: Some(st.rest_vertex),
+    };
+    Ok(SimOutcome {
+        animation,
+        pieces,
+        flagged_faces: flagged_count,
+        separated_faces: separated,
+        substeps: step,
+    })
+}
+
+/// Positional contact with friction: push `x` out along `normal` by `depth`, then cancel the
+/// tangential slip relative to the collider (`surface_move` this substep) up to `μ · depth`.
+fn contact(x: &mut Vec3, x_prev: Vec3, normal: Vec3, depth: f64, surface_move: Vec3, mu: f64) {
+    *x = add(*x, scale(normal, depth));
+    let rel = sub(sub(*x, x_prev), surface_move);
+    let tangential = sub(rel, scale(normal, dot(rel, normal)));
+    let slip = norm(tangential);
+    if slip > 0.0 {
+        let cancel = if slip <= mu * depth {
+            1.0
+        } else {
+            mu * depth / slip
+        };
+        *x = sub(*x, scale(tangential, cancel));
+    }
+}
+
+fn collide(st: &mut State, scene: &Scene, mu: f64, t: f64, dt: f64) {
+    for i in 0..st.x.len() {
+        if st.inv_mass[i] == 0.0 {
+            continue;
+        }
+        if let Some(y) = scene.ground {
+            if st.x[i][1] < y {
+                let depth = y - st.x[i][1];
+                contact(
+                    &mut st.x[i],
+                    st.x_prev[i],
+                    [0.0, 1.0, 0.0],
+                    depth,
+                    [0.0; 3],
+                    mu,
+                );
+            }
+        }
+        for s in &scene.spheres {
+            let c = add(s.center, scale(s.velocity, t));
+            let d = sub(st.x[i], c);
+            let r = norm(d);
+            if r < s.radius && r > 0.0 {
+                let nrm = scale(d, 1.0 / r);
+                contact(
+                    &mut st.x[i],
+                    st.x_prev[i],
+                    nrm,
+                    s.radius - r,
+                    scale(s.velocity, dt),
+                    mu,
+                );
+            }
+        }
+        for p in scene.plates.iter().filter(|p| t <= p.release) {
+            let o = add(p.point, scale(p.velocity, t));
+            let s = dot(sub(st.x[i], o), p.normal);
+            if s < 0.0 {
+                contact(
+                    &mut st.x[i],
+                    st.x_prev[i],
+                    p.normal,
+                    -s,
+                    scale(p.velocity, dt),
+                    mu,
+                );
+            }
+        }
+    }
+}
+
+/// Multiplicative plastic flow (volume preserving): the deviatoric part of the elastic log
+/// strain beyond `yield_strain` moves, at `plastic_rate`, into the plastic deformation, which
+/// is folded into the tet's rest-shape inverse `B = Dm⁻¹ Fp⁻¹`.
+fn flow(st: &mut State, t: usize, material: &Material) {
+    let fe = st.deformation(t);
+    let c = mat_mul(&transpose(&fe), &fe);
+    let (eig, v) = sym_eigen(c);
+    if eig.iter().any(|&e| !(e > 1e-8)) {
+        return; // inverted or crushed: leave it to the elastic constraints
+    }
+    let eps = eig.map(|e| 0.5 * e.ln());
+    let mean = (eps[0] + eps[1] + eps[2]) / 3.0;
+    let dev = eps.map(|e| e - mean);
+    let size = (dev[0] * dev[0] + dev[1] * dev[1] + dev[2] * dev[2]).sqrt();
+    if !(size > material.yield_strain) {
+        return;
+    }
+    let amount = material.plastic_rate * (size - material.yield_strain) / size;
+    // B ← B V diag(exp(−Δ)) Vᵀ with Δ = amount · dev.
+    let d = dev.map(|x| (-amount * x).exp());
+    let mut r = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            r[i][j] = (0..3).map(|k| v[i][k] * d[k] * v[j][k]).sum();
+        }
+    }
+    st.b[t] = mat_mul(&st.b[t], &r);
+}
+
+/// Apply the separated-face flags: duplicate nodes and extend every per-node array. A copy
+/// takes its parent's position, velocity, prescribed group and anchor.
+fn split(st: &mut State, faces: &RestFaces, flagged: &[bool]) {
+    let (tets, rest_vertex) = duplicate_nodes(&st.tets, &st.rest_vertex, faces, flagged);
+    let old = st.x.len();
+    if rest_vertex.len() == old {
+        return;
+    }
+    let mut parent_of_new = vec![u32::MAX; rest_vertex.len() - old];
+    for (t, tet) in tets.iter().enumerate() {
+        for (c, &nn) in tet.iter().enumerate() {
+            if nn as usize >= old && parent_of_new[nn as usize - old] == u32::MAX {
+                parent_of_new[nn as usize - old] = st.tets[t][c];
+            }
+        }
+    }
+    for &p in &parent_of_new {
+        let p = p as usize;
+        st.x.push(st.x[p]);
+        st.x_prev.push(st.x_prev[p]);
+        st.v.push(st.v[p]);
+        st.group.push(st.group[p]);
+        st.anchor.push(st.anchor[p]);
+        st.parent.push(p as u32);
+    }
+    st.tets = tets;
+    st.rest_vertex = rest_vertex;
+    st.update_masses();
+}

@@ -1,0 +1,488 @@
+//! The simulator and its lattice: mesh invariants, physics invariants, determinism.
+
+use fracref_core::mesh::tet::{signed_volume, tet_shape, TetShape};
+use fracref_core::mesh::tri::surface_problems;
+use fracref_core::mesh::vec3::{add, norm, scale, sub, Vec3};
+use fracref_core::sim::{
+    lattice, simulate, tet_components, Lattice, LatticeSize, Material, Scene, SimError, SimOptions,
+};
+
+/// An icosphere of radius `r` at `c`, subdivided `level` times (20·4^level triangles).
+fn icosphere(level: usize, r: f64, c: Vec3) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut v: Vec<Vec3> = vec![
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ];
+    let mut f: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..level {
+        let mut mid = std::collections::HashMap::new();
+        let mut nf = Vec::with_capacity(f.len() * 4);
+        let mut m = |a: u32, b: u32, v: &mut Vec<Vec3>| -> u32 {
+            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                v.push(scale(add(v[a as usize], v[b as usize]), 0.5));
+                (v.len() - 1) as u32
+            })
+        };
+        for &[a, b, cc] in &f {
+            let ab = m(a, b, &mut v);
+            let bc = m(b, cc, &mut v);
+            let ca = m(cc, a, &mut v);
+            nf.extend([[a, ab, ca], [b, bc, ab], [cc, ca, bc], [ab, bc, ca]]);
+        }
+        f = nf;
+    }
+    let v = v.iter().map(|p| add(scale(*p, r / norm(*p)), c)).collect();
+    (v, f)
+}
+
+fn ball(tets: usize) -> (Vec<Vec3>, Vec<[u32; 3]>, Lattice) {
+    let (v, f) = icosphere(3, 0.1, [0.0, 0.0, 0.0]);
+    assert!(surface_problems(&v, &f).is_empty());
+    let l = lattice(&v, &f, LatticeSize::Tets(tets)).unwrap();
+    (v, f, l)
+}
+
+fn scene_of(l: &Lattice, lift: f64) -> Scene {
+    let positions: Vec<Vec3> = l
+        .vertices
+        .iter()
+        .map(|p| add(*p, [0.0, lift, 0.0]))
+        .collect();
+    Scene {
+        rest: l.vertices.clone(),
+        tets: l.tets.clone(),
+        inside_fraction: l.inside_fraction.clone(),
+        velocities: vec![[0.0; 3]; positions.len()],
+        positions,
+        gravity: [0.0, -9.81, 0.0],
+        ..Default::default()
+    }
+}
+
+fn barycentric_inside(p: [Vec3; 4], x: Vec3) -> bool {
+    let v = signed_volume(p[0], p[1], p[2], p[3]);
+    let tol = -1e-9 * v.abs();
+    signed_volume(x, p[1], p[2], p[3]) >= tol
+        && signed_volume(p[0], x, p[2], p[3]) >= tol
+        && signed_volume(p[0], p[1], x, p[3]) >= tol
+        && signed_volume(p[0], p[1], p[2], x) >= tol
+}
+
+#[test]
+fn lattice_tets_are_valid_connected_and_enclose_the_surface() {
+    let (v, _f, l) = ball(400);
+    assert!(
+        l.tets.len() > 200 && l.tets.len() < 800,
+        "{} tets",
+        l.tets.len()
+    );
+    for t in &l.tets {
+        let p = t.map(|i| l.vertices[i as usize]);
+        assert_eq!(tet_shape(p, *t), TetShape::Valid);
+    }
+    let (_, components) = tet_components(&l.tets, l.vertices.len());
+    assert_eq!(components, 1);
+    for x in &v {
+        assert!(
+            l.tets
+                .iter()
+                .any(|t| barycentric_inside(t.map(|i| l.vertices[i as usize]), *x)),
+            "surface vertex {x:?} is outside every tet"
+        );
+    }
+    // Every node is used, and the inside-weighted volume is the sphere's volume.
+    let mut used = vec![false; l.vertices.len()];
+    l.tets
+        .iter()
+        .flatten()
+        .for_each(|&i| used[i as usize] = true);
+    assert!(used.iter().all(|&u| u));
+    let weighted: f64 = l
+        .tets
+        .iter()
+        .zip(&l.inside_fraction)
+        .map(|(t, fr)| {
+            assert!((0.0..=1.0).contains(fr));
+            let p = t.map(|i| l.vertices[i as usize]);
+            signed_volume(p[0], p[1], p[2], p[3]) * fr
+        })
+        .sum();
+    let exact = fracref_core::mesh::tri::signed_volume(&v, &_f);
+    assert!(
+        (weighted / exact - 1.0).abs() < 0.05,
+        "{weighted} vs {exact}"
+    );
+}
+
+#[test]
+fn lattice_rejects_bad_sizes() {
+    let (v, f) = icosphere(1, 1.0, [0.0; 3]);
+    assert!(matches!(
+        lattice(&v, &f, LatticeSize::Tets(3)),
+        Err(SimError::TooFewTets { .. })
+    ));
+    assert!(matches!(
+        lattice(&v, &f, LatticeSize::Cell(1e-4)),
+        Err(SimError::TooManyTets { .. })
+    ));
+    assert!(matches!(
+        lattice(&v, &f, LatticeSize::Cell(-1.0)),
+        Err(SimError::BadParameter { .. })
+    ));
+}
+
+fn quick(duration: f64) -> SimOptions {
+    SimOptions {
+        duration,
+        fps: 30.0,
+        substeps: 20,
+        ..Default::default()
+    }
+}
+
+fn unbreakable() -> Material {
+    Material {
+        strength: f64::INFINITY,
+        ..Material::brittle()
+    }
+}
+
+#[test]
+fn free_fall_matches_half_g_t_squared() {
+    let (_, _, l) = ball(200);
+    let scene = scene_of(&l, 0.0);
+    let opts = quick(0.3);
+    let out = simulate(&scene, &unbreakable(), &opts, &mut |_, _| true).unwrap();
+    assert!(out.animation.validate().is_empty());
+    let n = out.animation.node_count();
+    let dt = 1.0 / (opts.fps * opts.substeps as f64);
+    for (k, &t) in out.animation.times.iter().enumerate() {
+        let fr = out.animation.frame(k);
+        let mean_drop: f64 = (0..n)
+            .map(|i| scene.positions[i][1] - fr[i][1])
+            .sum::<f64>()
+            / n as f64;
+        let expected = 0.5 * 9.81 * t * t;
+        assert!(
+            (mean_drop - expected).abs() <= 9.81 * t * dt + 1e-9,
+            "t = {t}: fell {mean_drop}, expected {expected}"
+        );
+    }
+    assert_eq!(out.separated_faces, 0);
+}
+
+fn node_masses(anim: &fracref_core::lowres::LowresAnimation, frac: &[f64]) -> Vec<f64> {
+    let mut m = vec![0.0; anim.node_count()];
+    for (t, tet) in anim.tets.iter().enumerate() {
+        let p = tet.map(|i| anim.rest_positions[i as usize]);
+        let w = signed_volume(p[0], p[1], p[2], p[3]) * frac[t].clamp(0.05, 1.0);
+        for &i in tet {
+            m[i as usize] += w / 4.0;
+        }
+    }
+    m
+}
+
+#[test]
+fn momentum_is_conserved_without_gravity_and_contact_even_while_breaking() {
+    let (_, _, l) = ball(300);
+    let mut scene = scene_of(&l, 0.0);
+    scene.gravity = [0.0; 3];
+    // Spin about y fast enough to tear the ball apart, and drift along x.
+    scene.velocities = scene
+        .positions
+        .iter()
+        .map(|p| add([0.5, 0.0, 0.0], scale([p[2], 0.0, -p[0]], 100.0)))
+        .collect();
+    let out = simulate(&scene, &Material::brittle(), &quick(0.2), &mut |_, _| true).unwrap();
+    let anim = &out.animation;
+    assert!(anim.validate().is_empty());
+    assert!(out.pieces > 1, "the spin should break the ball");
+    let m = node_masses(anim, &l.inside_fraction);
+    let total: f64 = m.iter().sum();
+    // The initial momentum, from the unsplit lattice's masses.
+    let m0 = node_masses(
+        &fracref_core::lowres::LowresAnimation {
+            rest_positions: l.vertices.clone(),
+            tets: l.tets.clone(),
+            ..Default::default()
+        },
+        &l.inside_fraction,
+    );
+    let mut p0 = [0.0; 3];
+    for (mi, vi) in m0.iter().zip(&scene.velocities) {
+        p0 = add(p0, scale(*vi, *mi / total));
+    }
+    let com = |k: usize| -> Vec3 {
+        let fr = anim.frame(k);
+        let mut c = [0.0; 3];
+        for i in 0..m.len() {
+            c = add(c, scale(fr[i], m[i] / total));
+        }
+        c
+    };
+    let c0 = com(0);
+    for k in 1..anim.frame_count() {
+        let expected = add(c0, scale(p0, anim.times[k]));
+        let err = norm(sub(com(k), expected));
+        assert!(err < 1e-9, "frame {k}: centre of mass off by {err}");
+    }
+}
+
+fn drop_scene(l: &Lattice) -> Scene {
+    let mut scene = scene_of(l, 1.0);
+    scene.ground = Some(-0.1 - 1e-3);
+    scene
+}
+
+#[test]
+fn infinite_strength_never_separates_and_low_strength_shatters() {
+    let (_, _, l) = ball(300);
+    let scene = drop_scene(&l);
+    let whole = simulate(&scene, &unbreakable(), &quick(0.6), &mut |_, _| true).unwrap();
+    assert!(whole.animation.validate().is_empty());
+    assert_eq!(whole.separated_faces, 0);
+    assert_eq!(whole.pieces, 1);
+    assert_eq!(whole.animation.node_count(), l.vertices.len());
+    let weak = Material {
+        strength: 2.0e3,
+        ..Material::brittle()
+    };
+    let broken = simulate(&scene, &weak, &quick(0.6), &mut |_, _| true).unwrap();
+    assert!(broken.animation.validate().is_empty());
+    assert!(broken.pieces >= 3, "only {} pieces", broken.pieces);
+    let times = broken.animation.crack_times.as_ref().unwrap();
+    // Nothing breaks before the ball reaches the ground (about 0.45 s after release).
+    assert!(
+        times.iter().all(|&t| t > 0.4),
+        "{:?}",
+        times.iter().cloned().fold(f64::INFINITY, f64::min)
+    );
+    // Pieces do not explode: nothing ends far from where a fall and a bounce could take it.
+    let last = broken.animation.frame(broken.animation.frame_count() - 1);
+    let extent = last
+        .iter()
+        .map(|p| norm(sub(*p, [0.0, -0.1, 0.0])))
+        .fold(0.0, f64::max);
+    assert!(extent < 2.0, "a node flew {extent} m away");
+    for p in last {
+        assert!(p[1] > -0.1 - 0.02, "a node sank into the ground: {p:?}");
+    }
+}
+
+#[test]
+fn same_seed_same_output_bit_for_bit_whatever_the_thread_count() {
+    let (_, _, l) = ball(200);
+    let scene = drop_scene(&l);
+    let weak = Material {
+        strength: 3.0e3,
+        ..Material::brittle()
+    };
+    let run = |threads: usize, seed: u64| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let opts = SimOptions { seed, ..quick(0.6) };
+            simulate(&scene, &weak, &opts, &mut |_, _| true)
+                .unwrap()
+                .animation
+        })
+    };
+    let a = run(1, 7);
+    let b = run(2, 7);
+    assert!(!a.crack_tets.as_ref().unwrap().is_empty());
+    assert_eq!(a.tets, b.tets);
+    assert_eq!(a.crack_tets, b.crack_tets);
+    let bits = |x: &[Vec3]| x.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&a.frames), bits(&b.frames));
+    assert_eq!(
+        a.crack_times
+            .as_ref()
+            .unwrap()
+            .iter()
+            .map(|t| t.to_bits())
+            .collect::<Vec<_>>(),
+        b.crack_times
+            .as_ref()
+            .unwrap()
+            .iter()
+            .map(|t| t.to_bits())
+            .collect::<Vec<_>>()
+    );
+    let c = run(2, 8);
+    assert_ne!(
+        bits(&a.frames),
+        bits(&c.frames),
+        "the seed should change the cracks"
+    );
+}
+
+#[test]
+fn plastic_clay_keeps_its_squashed_shape_and_elastic_rebounds() {
+    use fracref_core::lowres::LowresAnimation;
+    use fracref_core::sim::Plate;
+    let (_, _, l) = ball(300);
+    let mut scene = scene_of(&l, 0.0);
+    let (bottom, top) = scene
+        .positions
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p[1]), b.max(p[1]))
+        });
+    scene.ground = Some(bottom);
+    // Press for 0.3 s (by a fifth of the height), then take the plate away.
+    scene.plates = vec![Plate {
+        point: [0.0, top, 0.0],
+        normal: [0.0, -1.0, 0.0],
+        velocity: [0.0, -0.2, 0.0],
+        release: 0.3,
+    }];
+    let height = |anim: &LowresAnimation, k: usize| {
+        let fr = anim.frame(k);
+        let (lo, hi) = fr
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p[1]), b.max(p[1]))
+            });
+        hi - lo
+    };
+    let volume = |anim: &LowresAnimation, k: usize| -> f64 {
+        let fr = anim.frame(k);
+        anim.tets
+            .iter()
+            .map(|t| {
+                let p = t.map(|i| fr[i as usize]);
+                signed_volume(p[0], p[1], p[2], p[3])
+            })
+            .sum()
+    };
+    let clay = Material {
+        strength: f64::INFINITY,
+        friction: 0.0,
+        ..Material::clay()
+    };
+    let elastic = Material {
+        yield_strain: f64::INFINITY,
+        ..clay
+    };
+    let opts = quick(1.0);
+    let plastic = simulate(&scene, &clay, &opts, &mut |_, _| true)
+        .unwrap()
+        .animation;
+    let springy = simulate(&scene, &elastic, &opts, &mut |_, _| true)
+        .unwrap()
+        .animation;
+    for anim in [&plastic, &springy] {
+        assert!(anim.validate().is_empty());
+        let last = anim.frame_count() - 1;
+        // Volume is kept (stable Neo-Hookean, volume-preserving plastic flow).
+        let (v0, v1) = (volume(anim, 0), volume(anim, last));
+        assert!((v1 / v0 - 1.0).abs() < 0.1, "volume {v0} → {v1}");
+    }
+    let last = plastic.frame_count() - 1;
+    let h0 = height(&plastic, 0);
+    let hp = height(&plastic, last);
+    let strain = |anim: &LowresAnimation| -> f64 {
+        // Mean relative change of the tet edge lengths: zero for any rigid motion.
+        let (fr, rest) = (anim.frame(anim.frame_count() - 1), &anim.rest_positions);
+        let mut sum = 0.0;
+        for t in &anim.tets {
+            for (a, b) in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)] {
+                let (i, j) = (t[a] as usize, t[b] as usize);
+                sum += (norm(sub(fr[i], fr[j])) / norm(sub(rest[i], rest[j])) - 1.0).abs();
+            }
+        }
+        sum / (6 * anim.tets.len()) as f64
+    };
+    let (sp, se) = (strain(&plastic), strain(&springy));
+    assert!(
+        hp < 0.9 * h0,
+        "the plate should squash the ball: {hp} vs {h0}"
+    );
+    assert!(
+        sp > 0.04,
+        "clay should keep its squashed shape: mean edge strain {sp}"
+    );
+    assert!(
+        se < 0.5 * sp,
+        "elastic material should spring back: mean edge strain {se} vs {sp}"
+    );
+}
+
+#[test]
+fn bad_parameters_are_reported() {
+    let (_, _, l) = ball(100);
+    let mut scene = scene_of(&l, 0.0);
+    let bad = Material {
+        poisson: 0.5,
+        ..Material::brittle()
+    };
+    assert!(matches!(
+        simulate(&scene, &bad, &quick(0.1), &mut |_, _| true),
+        Err(SimError::BadParameter {
+            name: "poisson",
+            ..
+        })
+    ));
+    scene.spheres = vec![fracref_core::sim::Sphere {
+        center: [1.0, 0.0, 0.0],
+        velocity: [-1e4, 0.0, 0.0],
+        radius: 0.05,
+    }];
+    assert!(matches!(
+        simulate(&scene, &Material::brittle(), &quick(0.1), &mut |_, _| true),
+        Err(SimError::Unstable { .. })
+    ));
+    scene.spheres.clear();
+    scene.face_strength = Some(vec![1.0; 3]);
+    assert!(matches!(
+        simulate(&scene, &Material::brittle(), &quick(0.1), &mut |_, _| true),
+        Err(SimError::Length {
+            name: "face_strength",
+            ..
+        })
+    ));
+    assert!(matches!(
+        simulate(
+            &scene_of(&l, 0.0),
+            &Material::brittle(),
+            &quick(0.1),
+            &mut |_, _| false
+        ),
+        Err(SimError::Interrupted)
+    ));
+}

@@ -1,5 +1,6 @@
 # Typed signatures of the native module `fracref._core` (crates/fracref-py).
 # tests/test_core_stub.py keeps this file and the module in step.
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,41 @@ def unrefined_crack(
 ) -> dict[str, Any]: ...
 def surface_problems(vertices: F64, faces: I64) -> list[str]: ...
 def surface_volume(vertices: F64, faces: I64) -> float: ...
+def lattice_tetmesh(
+    vertices: F64, faces: I64, *, tets: int | None = None, cell: float | None = None
+) -> tuple[F64, I64, F64, float]: ...
+def interior_faces(tets: I64, node_count: int) -> tuple[I64, I64]: ...
+def simulate(
+    rest: F64,
+    tets: I64,
+    inside_fraction: F64,
+    positions: F64,
+    velocities: F64,
+    *,
+    gravity: F64,
+    ground: float | None,
+    spheres: F64,
+    plates: F64,
+    prescribed_nodes: I64,
+    prescribed_velocities: F64,
+    face_strength: F64 | None,
+    density: float,
+    youngs: float,
+    poisson: float,
+    strength: float,
+    strength_jitter: float,
+    damping: float,
+    yield_strain: float,
+    plastic_rate: float,
+    friction: float,
+    duration: float,
+    fps: float,
+    substeps: int,
+    iterations: int,
+    seed: int,
+    max_separations: int,
+    progress: Callable[[int, int], object] | None = None,
+) -> dict[str, Any]: ...
 
 class Field:
     """A separation field ψ sampled in Rust (see crates/fracref-py/src/field.rs)."""

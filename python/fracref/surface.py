@@ -97,6 +97,8 @@ def load_surface(path: str | os.PathLike[str], *, validate: bool = True) -> Surf
     if text.startswith("builtin:"):
         name = text.split(":", 1)[1]
         if name not in BUILTINS:
+            from . import shapes  # noqa: F401  (registers the procedural shapes)
+        if name not in BUILTINS:
             known = ", ".join(f"builtin:{k}" for k in sorted(BUILTINS)) or "none registered"
             raise InputError(f"{text}: unknown built-in shape; choose one of {known}")
         surface = BUILTINS[name]()

@@ -22,3 +22,12 @@ pub fn lowres_error(py: Python<'_>, problems: &[LowresProblem]) -> PyErr {
     };
     build().unwrap_or_else(|e| e)
 }
+
+/// A `fracref.errors.InputError` carrying a simulator error's message.
+pub fn sim_error(py: Python<'_>, error: &fracref_core::sim::SimError) -> PyErr {
+    let build = || -> PyResult<PyErr> {
+        let cls = py.import("fracref.errors")?.getattr("InputError")?;
+        Ok(PyErr::from_value(cls.call1((error.to_string(),))?))
+    };
+    build().unwrap_or_else(|e| e)
+}

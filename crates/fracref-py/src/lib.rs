@@ -12,6 +12,7 @@ mod field;
 mod lowres;
 mod mesh;
 mod refine;
+mod sim;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -19,5 +20,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     lowres::register(m)?;
     field::register(m)?;
     mesh::register(m)?;
+    sim::register(m)?;
     Ok(())
 }

@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import FracrefError
-from . import convert, info
+from . import convert, info, simulate, tetmesh
 
-COMMANDS = (info, convert)
+COMMANDS = (info, convert, simulate, tetmesh)
 """The verb modules, in the order ``--help`` lists them."""
 
 

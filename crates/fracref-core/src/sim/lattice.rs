@@ -13,6 +13,8 @@
 // Index loops over 3 × 3 matrices and parallel arrays read as the math they implement.
 #![allow(clippy::needless_range_loop)]
 
+use rayon::prelude::*;
+
 use super::SimError;
 use crate::mesh::tet::{signed_volume, RestFaces, TET_FACES};
 use crate::mesh::vec3::{bounding_box, cross, dot, sub, Vec3};
@@ -97,7 +99,7 @@ pub fn lattice(
                     requested: estimate as usize,
                 });
             }
-            build(vertices, faces, lo, hi, h)
+            build(vertices, faces, lo, hi, h, Mode::Full)
         }
         LatticeSize::Tets(n) => {
             if n < MIN_TETS {
@@ -106,25 +108,35 @@ pub fn lattice(
             if n > MAX_TETS {
                 return Err(SimError::TooManyTets { requested: n });
             }
-            // The count is near 12 V / h³ plus the overhang: search h from that estimate.
+            // The count is near 12 V / h³ plus the overhang: search h on the cheap upper bound,
+            // then correct it once with the exact count.
             let mut h = (12.0 * volume / n as f64).cbrt();
-            let mut best: Option<Lattice> = None;
-            for _ in 0..6 {
-                let l = build(vertices, faces, lo, hi, h)?;
-                let count = l.tets.len().max(1) as f64;
-                let ratio = count / n as f64;
-                let better = best.as_ref().map_or(true, |b| {
-                    (ratio.ln()).abs() < (b.tets.len() as f64 / n as f64).ln().abs()
-                });
-                if better {
-                    best = Some(l);
+            let target = |mode| -> Result<f64, SimError> {
+                let mut h = h;
+                let mut best = (f64::INFINITY, h);
+                for _ in 0..8 {
+                    let count = build(vertices, faces, lo, hi, h, mode)?.tets.len().max(1) as f64;
+                    let ratio = count / n as f64;
+                    if ratio.ln().abs() < best.0 {
+                        best = (ratio.ln().abs(), h);
+                    }
+                    if (ratio - 1.0).abs() < 0.05 {
+                        break;
+                    }
+                    h *= ratio.cbrt();
                 }
-                if (ratio - 1.0).abs() < 0.08 {
-                    break;
-                }
+                Ok(best.1)
+            };
+            h = target(Mode::Estimate)?;
+            let exact = build(vertices, faces, lo, hi, h, Mode::Count)?
+                .tets
+                .len()
+                .max(1) as f64;
+            let ratio = exact / n as f64;
+            if (ratio - 1.0).abs() > 0.05 {
                 h *= ratio.cbrt();
             }
-            let l = best.expect("at least one lattice was built");
+            let l = build(vertices, faces, lo, hi, h, Mode::Full)?;
             if l.tets.len() < MIN_TETS {
                 return Err(SimError::TooFewTets {
                     requested: l.tets.len(),
@@ -145,9 +157,33 @@ struct Bins {
     items: Vec<u32>,
     col_start: Vec<u32>,
     col_items: Vec<u32>,
+    /// Columns are [`COLUMN_SPLIT`] times finer than the cubes, so inside tests scan few
+    /// triangles.
+    col_n: [usize; 2],
 }
 
+/// Inclusive index ranges of cubes along x, y, z, and of columns along x, y.
+type CellRange = [[usize; 2]; 3];
+type ColumnRange = [[usize; 2]; 2];
+/// A kept tet before node numbering: lattice node ids, corner positions, inside fraction.
+type RawTet = ([usize; 4], [Vec3; 4], f64);
+
+/// Columns of the inside test per cube edge.
+const COLUMN_SPLIT: usize = 4;
+
 impl Bins {
+    fn col_range(&self, a: Vec3, b: Vec3) -> [[usize; 2]; 2] {
+        let ch = self.h / COLUMN_SPLIT as f64;
+        let eps = 1e-9 * self.h;
+        let mut r = [[0; 2]; 2];
+        for k in 0..2 {
+            let i0 = ((a[k] - eps - self.lo[k]) / ch).floor().max(0.0) as usize;
+            let i1 = ((b[k] + eps - self.lo[k]) / ch).floor().max(0.0) as usize;
+            r[k] = [i0.min(self.col_n[k] - 1), i1.min(self.col_n[k] - 1)];
+        }
+        r
+    }
+
     fn cell_range(&self, a: Vec3, b: Vec3) -> [[usize; 2]; 3] {
         let mut r = [[0; 2]; 3];
         let eps = 1e-9 * self.h;
@@ -168,21 +204,23 @@ impl Bins {
             items: vec![],
             col_start: vec![],
             col_items: vec![],
+            col_n: [n[0] * COLUMN_SPLIT, n[1] * COLUMN_SPLIT],
         };
         let cells = n[0] * n[1] * n[2];
-        let cols = n[0] * n[1];
+        let cn = bins.col_n;
+        let cols = cn[0] * cn[1];
         let mut count = vec![0u32; cells + 1];
         let mut col_count = vec![0u32; cols + 1];
-        let ranges: Vec<[[usize; 2]; 3]> = faces
+        let (ranges, col_ranges): (Vec<CellRange>, Vec<ColumnRange>) = faces
             .iter()
             .map(|f| {
                 let p = f.map(|v| vertices[v as usize]);
                 let (a, b) = bounding_box(&p).expect("three points");
-                bins.cell_range(a, b)
+                (bins.cell_range(a, b), bins.col_range(a, b))
             })
-            .collect();
+            .unzip();
         let cell_id = |i: usize, j: usize, k: usize| i + n[0] * (j + n[1] * k);
-        for r in &ranges {
+        for (r, cr) in ranges.iter().zip(&col_ranges) {
             for k in r[2][0]..=r[2][1] {
                 for j in r[1][0]..=r[1][1] {
                     for i in r[0][0]..=r[0][1] {
@@ -190,9 +228,9 @@ impl Bins {
                     }
                 }
             }
-            for j in r[1][0]..=r[1][1] {
-                for i in r[0][0]..=r[0][1] {
-                    col_count[i + n[0] * j + 1] += 1;
+            for j in cr[1][0]..=cr[1][1] {
+                for i in cr[0][0]..=cr[0][1] {
+                    col_count[i + cn[0] * j + 1] += 1;
                 }
             }
         }
@@ -206,7 +244,7 @@ impl Bins {
         let mut col_items = vec![0u32; col_count[cols] as usize];
         let mut fill = count.clone();
         let mut col_fill = col_count.clone();
-        for (t, r) in ranges.iter().enumerate() {
+        for (t, (r, cr)) in ranges.iter().zip(&col_ranges).enumerate() {
             for k in r[2][0]..=r[2][1] {
                 for j in r[1][0]..=r[1][1] {
                     for i in r[0][0]..=r[0][1] {
@@ -216,9 +254,9 @@ impl Bins {
                     }
                 }
             }
-            for j in r[1][0]..=r[1][1] {
-                for i in r[0][0]..=r[0][1] {
-                    let c = i + n[0] * j;
+            for j in cr[1][0]..=cr[1][1] {
+                for i in cr[0][0]..=cr[0][1] {
+                    let c = i + cn[0] * j;
                     col_items[col_fill[c] as usize] = t as u32;
                     col_fill[c] += 1;
                 }
@@ -236,9 +274,10 @@ impl Bins {
     }
 
     fn column(&self, p: Vec3) -> &[u32] {
-        let i = (((p[0] - self.lo[0]) / self.h).floor().max(0.0) as usize).min(self.n[0] - 1);
-        let j = (((p[1] - self.lo[1]) / self.h).floor().max(0.0) as usize).min(self.n[1] - 1);
-        let c = i + self.n[0] * j;
+        let ch = self.h / COLUMN_SPLIT as f64;
+        let i = (((p[0] - self.lo[0]) / ch).floor().max(0.0) as usize).min(self.col_n[0] - 1);
+        let j = (((p[1] - self.lo[1]) / ch).floor().max(0.0) as usize).min(self.col_n[1] - 1);
+        let c = i + self.col_n[0] * j;
         &self.col_items[self.col_start[c] as usize..self.col_start[c + 1] as usize]
     }
 }
@@ -264,28 +303,30 @@ fn edge_side(a: Vec3, b: Vec3, p: Vec3) -> bool {
     positive != flip
 }
 
+/// Height at which the vertical line through `p` crosses triangle `t`, if it does.
+fn crossing(vertices: &[Vec3], faces: &[[u32; 3]], t: u32, p: Vec3) -> Option<f64> {
+    let [a, b, c] = faces[t as usize].map(|v| vertices[v as usize]);
+    let s0 = edge_side(a, b, p);
+    let s1 = edge_side(b, c, p);
+    let s2 = edge_side(c, a, p);
+    if s0 != s1 || s1 != s2 {
+        return None;
+    }
+    let n = cross(sub(b, a), sub(c, a));
+    if n[2] == 0.0 {
+        return None;
+    }
+    Some(a[2] - (n[0] * (p[0] - a[0]) + n[1] * (p[1] - a[1])) / n[2])
+}
+
 /// Whether `p` is inside the closed surface: parity of the crossings of the ray from `p`
 /// towards +z.
 fn inside(vertices: &[Vec3], faces: &[[u32; 3]], bins: &Bins, p: Vec3) -> bool {
-    let mut crossings = 0u32;
-    for &t in bins.column(p) {
-        let [a, b, c] = faces[t as usize].map(|v| vertices[v as usize]);
-        let s0 = edge_side(a, b, p);
-        let s1 = edge_side(b, c, p);
-        let s2 = edge_side(c, a, p);
-        if s0 != s1 || s1 != s2 {
-            continue;
-        }
-        // Height of the triangle's plane above p.
-        let n = cross(sub(b, a), sub(c, a));
-        if n[2] == 0.0 {
-            continue;
-        }
-        let z = a[2] - (n[0] * (p[0] - a[0]) + n[1] * (p[1] - a[1])) / n[2];
-        if z > p[2] {
-            crossings += 1;
-        }
-    }
+    let crossings = bins
+        .column(p)
+        .iter()
+        .filter(|&&t| crossing(vertices, faces, t, p).is_some_and(|z| z > p[2]))
+        .count();
     crossings % 2 == 1
 }
 
@@ -317,7 +358,7 @@ fn tet_meets_triangle(t: [Vec3; 4], f: [Vec3; 3]) -> bool {
             b0 = b0.min(d);
             b1 = b1.max(d);
         }
-        let slack = 1e-12 * (a1 - a0).abs().max(b1 - b0).max(len2.sqrt());
+        let slack = 1e-12 * (a1 - a0).abs().max(b1 - b0).max(len2.sqrt()) * len2.sqrt();
         a1 + slack < b0 || b1 + slack < a0
     };
     for k in TET_FACES {
@@ -338,12 +379,26 @@ fn tet_meets_triangle(t: [Vec3; 4], f: [Vec3; 3]) -> bool {
     true
 }
 
+/// How much of the lattice to build.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// Every tet of a cube pair the surface's bounding boxes touch, or inside: an upper bound
+    /// of the count, cheap enough for the cell-size search.
+    Estimate,
+    /// The exact kept tets, fractions left at 1.
+    Count,
+    /// The exact kept tets with their sampled inside fractions.
+    Full,
+}
+
+/// Build the lattice with cell `h` (see [`Mode`]).
 fn build(
     vertices: &[Vec3],
     faces: &[[u32; 3]],
     lo: Vec3,
     hi: Vec3,
     h: f64,
+    mode: Mode,
 ) -> Result<Lattice, SimError> {
     // One cell of padding on every side, so the cubes the surface touches all have neighbours.
     let origin = [lo[0] - h, lo[1] - h, lo[2] - h];
@@ -375,15 +430,33 @@ fn build(
             origin[2] + (c[2] as f64 + 0.5) * h,
         ]
     };
-    // Inside flags of the cube centres, computed once (each centre is a corner of 24 tets).
-    let mut kept_nodes: Vec<u32> = Vec::new();
-    let mut node_of: Vec<u32> = vec![u32::MAX; corners + n[0] * n[1] * n[2]];
-    let mut tets: Vec<[u32; 4]> = Vec::new();
-    let mut fraction: Vec<f64> = Vec::new();
-    let mut positions: Vec<Vec3> = Vec::new();
+    // Inside flags of the cube centres, one vertical ray per column of centres. A tet that no
+    // triangle meets lies on one side of the surface, the side of its centre corners.
+    let mut centre_inside = vec![false; n[0] * n[1] * n[2]];
+    let mut zs: Vec<f64> = Vec::new();
+    for j in 0..n[1] {
+        for i in 0..n[0] {
+            let p = centre_pos([i, j, 0]);
+            zs.clear();
+            zs.extend(
+                bins.column(p)
+                    .iter()
+                    .filter_map(|&t| crossing(vertices, faces, t, p)),
+            );
+            zs.sort_unstable_by(f64::total_cmp);
+            for k in 0..n[2] {
+                let z = centre_pos([i, j, k])[2];
+                let above = zs.len() - zs.partition_point(|&x| x <= z);
+                centre_inside[cell_id(i, j, k)] = above % 2 == 1;
+            }
+        }
+    }
     let weights = sample_weights();
-    let mut candidates: Vec<u32> = Vec::new();
-    for k in 0..n[2] {
+    // One z-layer of cubes (and their +x, +y, +z neighbours) at a time, in parallel; the layers
+    // are merged in order, so the result does not depend on the thread count.
+    let layer = |k: usize| -> Vec<RawTet> {
+        let mut out = Vec::new();
+        let mut candidates: Vec<u32> = Vec::new();
         for j in 0..n[1] {
             for i in 0..n[0] {
                 let c = [i, j, k];
@@ -409,6 +482,9 @@ fn build(
                     candidates.extend_from_slice(bins.cell(cb));
                     candidates.sort_unstable();
                     candidates.dedup();
+                    if candidates.is_empty() && !centre_inside[ca] {
+                        continue;
+                    }
                     for e in 0..4 {
                         let (p, q) = (sq[e], sq[(e + 1) % 4]);
                         let mut ids = [
@@ -427,21 +503,22 @@ fn build(
                             ids.swap(2, 3);
                             pos.swap(2, 3);
                         }
-                        let centroid = [0, 1, 2]
-                            .map(|x| (pos[0][x] + pos[1][x] + pos[2][x] + pos[3][x]) / 4.0);
-                        let keep = if candidates.is_empty() {
-                            inside(vertices, faces, &bins, centroid)
-                        } else {
-                            inside(vertices, faces, &bins, centroid)
-                                || candidates.iter().any(|&t| {
-                                    let f = faces[t as usize].map(|x| vertices[x as usize]);
-                                    tet_meets_triangle(pos, f)
-                                })
-                        };
-                        if !keep {
+                        if mode == Mode::Estimate {
+                            // The count only: every tet of a cube pair the surface may touch.
+                            out.push((ids, pos, 1.0));
                             continue;
                         }
-                        let frac = if candidates.is_empty() {
+                        let (tlo, thi) = bounding_box(&pos).expect("four points");
+                        let crossed = candidates.iter().any(|&t| {
+                            let f = faces[t as usize].map(|x| vertices[x as usize]);
+                            let (flo, fhi) = bounding_box(&f).expect("three points");
+                            (0..3).all(|x| flo[x] <= thi[x] && tlo[x] <= fhi[x])
+                                && tet_meets_triangle(pos, f)
+                        });
+                        if !crossed && !centre_inside[ca] {
+                            continue;
+                        }
+                        let frac = if !crossed || mode == Mode::Count {
                             1.0
                         } else {
                             let inside_count = weights
@@ -458,21 +535,29 @@ fn build(
                                 .count();
                             inside_count as f64 / weights.len() as f64
                         };
-                        let mut tet = [0u32; 4];
-                        for (s, &id) in ids.iter().enumerate() {
-                            if node_of[id] == u32::MAX {
-                                node_of[id] = kept_nodes.len() as u32;
-                                kept_nodes.push(id as u32);
-                                positions.push(pos[s]);
-                            }
-                            tet[s] = node_of[id];
-                        }
-                        tets.push(tet);
-                        fraction.push(frac);
+                        out.push((ids, pos, frac));
                     }
                 }
             }
         }
+        out
+    };
+    let layers: Vec<Vec<RawTet>> = (0..n[2]).into_par_iter().map(layer).collect();
+    let mut node_of: Vec<u32> = vec![u32::MAX; corners + n[0] * n[1] * n[2]];
+    let mut tets: Vec<[u32; 4]> = Vec::new();
+    let mut fraction: Vec<f64> = Vec::new();
+    let mut positions: Vec<Vec3> = Vec::new();
+    for (ids, pos, frac) in layers.into_iter().flatten() {
+        let mut tet = [0u32; 4];
+        for (s, &id) in ids.iter().enumerate() {
+            if node_of[id] == u32::MAX {
+                node_of[id] = positions.len() as u32;
+                positions.push(pos[s]);
+            }
+            tet[s] = node_of[id];
+        }
+        tets.push(tet);
+        fraction.push(frac);
     }
     if tets.len() > MAX_TETS {
         return Err(SimError::TooManyTets {

@@ -73,9 +73,9 @@ impl Material {
             density: 2000.0,
             youngs: 5.0e7,
             poisson: 0.25,
-            strength: 2.0e4,
+            strength: 3.0e5,
             strength_jitter: 0.3,
-            damping: 2.0e-4,
+            damping: 2.0e-3,
             yield_strain: f64::INFINITY,
             plastic_rate: 1.0,
             friction: 0.6,
@@ -712,11 +712,17 @@ pub fn simulate(
         .iter()
         .zip(&scene.velocities)
         .map(|(p, v)| {
-            let drop = scene.ground.map_or(0.0, |y| (p[1] - y).max(0.0));
-            (dot(*v, *v) + 2.0 * g * drop).sqrt()
+            // With a ground, the fastest a node falls is onto it; without, for the whole run.
+            match scene.ground {
+                Some(y) => (dot(*v, *v) + 2.0 * g * (p[1] - y).max(0.0)).sqrt(),
+                None => norm(*v) + g * options.duration,
+            }
         })
         .fold(0.0, f64::max);
     fastest.push(("the falling object", fall));
+    // No node may outrun the fastest thing in the scene by much: a tet crushed flat can pop
+    // back in one substep, and without this cap the energy of that pop throws small pieces away.
+    let speed_cap = 1.5 * fastest.iter().map(|f| f.1).fold(0.0, f64::max) + 1.0;
     for (what, speed) in fastest {
         if speed * dt > 0.5 * min_edge {
             return Err(SimError::Unstable {
@@ -766,6 +772,11 @@ pub fn simulate(
         tet_weight,
         q: vec![[1.0, 0.0, 0.0, 0.0]; m],
     };
+    // Start every tet's rotation converged on its initial pose, so a rotated start is no strain.
+    for t in 0..m {
+        let f = st.deformation(t);
+        rotation(&f, &mut st.q[t], 30);
+    }
     st.update_masses();
 
     let base_strength: Vec<f64> = (0..k)
@@ -844,7 +855,13 @@ pub fn simulate(
             // Velocities.
             let inv_dt = 1.0 / dt;
             for i in 0..st.x.len() {
-                st.v[i] = scale(sub(st.x[i], st.x_prev[i]), inv_dt);
+                let v = scale(sub(st.x[i], st.x_prev[i]), inv_dt);
+                let speed = norm(v);
+                st.v[i] = if speed > speed_cap {
+                    scale(v, speed_cap / speed)
+                } else {
+                    v
+                };
             }
             if plastic {
                 for t in 0..m {
@@ -857,7 +874,7 @@ pub fn simulate(
                 .map(|t| {
                     let f = st.deformation(t);
                     let mut q = st.q[t];
-                    let r = rotation(&f, &mut q, 4);
+                    let r = rotation(&f, &mut q, 1);
                     cauchy(&f, &r, mu, lambda)
                 })
                 .collect();

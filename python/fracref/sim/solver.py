@@ -1,0 +1,341 @@
+"""The built-in fracture simulator: materials, scenarios, and :func:`simulate`.
+
+The solver itself is Rust (``fracref_core::sim::solver``, XPBD with corotated constraints,
+fracture along tet faces by node duplication); this module builds the scene of each scenario
+(placement, ground, colliders, gripped nodes) and turns the result into a
+:class:`~fracref.lowres.LowresAnimation`. Units are SI (metres, seconds, kilograms); y is up and
+the ground is the plane ``y = 0`` under the object's cage.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import _core
+from ..errors import InputError
+from ..lowres import LowresAnimation
+from ..surface import Surface, load_surface
+from .mesh import TET_SUFFIXES, load_tetmesh, tetmesh
+
+__all__ = ["Material", "MATERIALS", "SCENARIOS", "DEFAULT_MATERIAL", "SCENARIO_PARAMS", "simulate", "interior_faces"]
+
+
+@dataclass(frozen=True)
+class Material:
+    """Material parameters (SI). See ``fracref_core::sim::Material`` for each field."""
+
+    density: float
+    """kg/m³."""
+    youngs: float
+    """Young's modulus, Pa."""
+    poisson: float
+    """Poisson's ratio, in [0, 0.49)."""
+    strength: float
+    """Tensile strength, Pa (``inf``: unbreakable)."""
+    strength_jitter: float
+    """Relative random variation of the per-face strength, in [0, 1)."""
+    damping: float
+    """Stiffness-proportional damping time, s."""
+    yield_strain: float
+    """Deviatoric log strain where plastic flow starts (``inf``: elastic)."""
+    plastic_rate: float
+    """Fraction of the excess strain that flows per substep, in (0, 1]."""
+    friction: float
+    """Coulomb friction against the ground and colliders."""
+
+    def replace(self, **changes: float) -> Material:
+        """A copy with some parameters changed."""
+        return dataclasses.replace(self, **changes)
+
+
+MATERIALS: dict[str, Material] = {
+    "brittle": Material(2000.0, 5.0e7, 0.25, 3.0e5, 0.3, 2.0e-3, np.inf, 1.0, 0.6),
+    "wood": Material(700.0, 1.0e7, 0.3, 4.0e4, 0.3, 1.0e-3, np.inf, 1.0, 0.6),
+    "jello": Material(1000.0, 2.0e4, 0.4, 3.0e3, 0.2, 2.0e-2, np.inf, 1.0, 0.8),
+    "clay": Material(1800.0, 2.0e5, 0.35, 1.0e4, 0.3, 2.0e-3, 0.03, 0.5, 0.9),
+}
+"""The presets (the same values as the Rust ``Material::brittle()`` etc.)."""
+
+SCENARIOS = ("drop", "smash", "tear", "bend", "squash")
+"""drop: fall onto the ground. smash: a sphere hits the object resting on the ground. tear:
+both ends are gripped and pulled apart. bend: one end is held, the other pushed down. squash: a
+plate presses the object onto the ground, then lifts."""
+
+DEFAULT_MATERIAL = {"drop": "brittle", "smash": "brittle", "tear": "jello", "bend": "wood", "squash": "clay"}
+"""The material each scenario uses unless told otherwise (the paper's four examples)."""
+
+SCENARIO_PARAMS: dict[str, dict[str, float | None]] = {
+    "drop": {"height": 1.0, "tilt": 20.0},
+    "smash": {"speed": 12.0, "radius": None, "impact_time": 0.1},
+    "tear": {"pull_speed": 0.5, "grip": 0.2},
+    "bend": {"push_speed": 1.0, "grip": 0.15},
+    "squash": {"squash_speed": None, "squash": 0.6, "release": None},
+}
+"""Scenario parameters and their defaults (``None``: derived from the object's size or the
+duration). drop: ``height`` of the lowest point (m), ``tilt`` about z (degrees). smash:
+projectile ``speed`` (m/s) along −x, ``radius`` (default 0.3 × the object's size),
+``impact_time`` (s). tear: ``pull_speed`` of each gripped end (m/s), ``grip`` (fraction of the
+length held at each end). bend: ``push_speed`` of the free end (m/s, downward), ``grip``.
+squash: plate ``squash_speed`` (m/s; default: press by ``squash`` × the height by ``release``),
+``release`` time (s; default 0.7 × the duration)."""
+
+
+def interior_faces(tets: np.ndarray, node_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The interior faces of a tet mesh in the simulator's order: ``(tet_pairs (K, 2), nodes
+    (K, 3))``. A per-face ``strength`` array follows this order."""
+    return _core.interior_faces(np.ascontiguousarray(tets, dtype=np.int64), int(node_count))
+
+
+def _face_strength(strength: Any, V: np.ndarray, T: np.ndarray) -> np.ndarray | None:
+    """Per-face strength multipliers from a per-face array, a per-node array, a field with a
+    ``strength(points)`` method (such as :class:`fracref._core.Field`), or a callable."""
+    if strength is None:
+        return None
+    _, nodes = interior_faces(T, len(V))
+    centroids = np.ascontiguousarray(V[nodes].mean(axis=1))
+    if hasattr(strength, "strength"):
+        values = np.asarray(strength.strength(centroids), dtype=np.float64)
+    elif callable(strength):
+        values = np.asarray(strength(centroids), dtype=np.float64)
+    else:
+        arr = np.asarray(strength, dtype=np.float64)
+        if arr.ndim == 1 and len(arr) == len(nodes):
+            values = arr
+        elif arr.ndim == 1 and len(arr) == len(V):
+            values = arr[nodes].mean(axis=1)
+        else:
+            raise InputError(
+                f"strength has shape {arr.shape}; give one value per interior face ({len(nodes)}) "
+                f"or per node ({len(V)}), a field, or a callable of points"
+            )
+    values = values.reshape(-1)
+    if len(values) != len(nodes):
+        raise InputError(f"strength gave {len(values)} values for {len(nodes)} faces")
+    if not (np.all(np.isfinite(values) | (values == np.inf)) and np.all(values > 0)):
+        bad = int(np.argmax(~(values > 0)))
+        raise InputError(f"strength at face {bad} is {values[bad]}; strengths must be positive")
+    return np.ascontiguousarray(values)
+
+
+def _rotation_z(degrees: float) -> np.ndarray:
+    a = np.radians(degrees)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _scene(scenario: str, V: np.ndarray, params: dict[str, Any], duration: float) -> dict[str, Any]:
+    """World positions, velocities and the kinematic objects of one scenario."""
+    n = len(V)
+    center = 0.5 * (V.min(0) + V.max(0))
+    size = float(np.linalg.norm(V.max(0) - V.min(0)))
+    scene: dict[str, Any] = {
+        "positions": V - [center[0], V[:, 1].min(), center[2]],
+        "velocities": np.zeros((n, 3)),
+        "gravity": np.array([0.0, -9.81, 0.0]),
+        "ground": 0.0,
+        "spheres": np.zeros((0, 7)),
+        "plates": np.zeros((0, 10)),
+        "prescribed_nodes": np.zeros(0, dtype=np.int64),
+        "prescribed_velocities": np.zeros((0, 3)),
+    }
+    x = scene["positions"]
+    if scenario == "drop":
+        x = (x - x.mean(0)) @ _rotation_z(float(params["tilt"])).T
+        x[:, 1] += float(params["height"]) - x[:, 1].min()
+        x[:, [0, 2]] -= x[:, [0, 2]].mean(0)
+        scene["positions"] = x
+    elif scenario == "smash":
+        radius = params["radius"] if params["radius"] is not None else 0.3 * size
+        speed, t_hit = float(params["speed"]), float(params["impact_time"])
+        target_y = 0.5 * (x[:, 1].min() + x[:, 1].max())
+        start_x = x[:, 0].max() + float(radius) + speed * t_hit
+        scene["spheres"] = np.array([[start_x, target_y, 0.0, -speed, 0.0, 0.0, float(radius)]])
+    elif scenario in ("tear", "bend"):
+        extent = x.max(0) - x.min(0)
+        axis = 0 if extent[0] >= extent[2] else 2
+        lo, hi = x[:, axis].min(), x[:, axis].max()
+        grip = float(params["grip"])
+        if not 0 < grip < 0.5:
+            raise InputError(f"grip = {grip} must be between 0 and 0.5 (a fraction of the length)")
+        first = np.nonzero(x[:, axis] <= lo + grip * (hi - lo))[0]
+        last = np.nonzero(x[:, axis] >= hi - grip * (hi - lo))[0]
+        scene["ground"] = None  # held in the air
+        x[:, 1] += 0.5 * size
+        if scenario == "tear":
+            speed = float(params["pull_speed"])
+            v_first, v_last = np.zeros(3), np.zeros(3)
+            v_first[axis], v_last[axis] = -speed, speed
+        else:
+            v_first, v_last = np.zeros(3), np.array([0.0, -float(params["push_speed"]), 0.0])
+        scene["prescribed_nodes"] = np.concatenate([first, last]).astype(np.int64)
+        scene["prescribed_velocities"] = np.concatenate(
+            [np.tile(v_first, (len(first), 1)), np.tile(v_last, (len(last), 1))]
+        )
+    elif scenario == "squash":
+        height = float(x[:, 1].max() - x[:, 1].min())
+        release = params["release"] if params["release"] is not None else 0.7 * duration
+        speed = params["squash_speed"]
+        if speed is None:
+            speed = float(params["squash"]) * height / float(release)
+        top = float(x[:, 1].max())
+        scene["plates"] = np.array([[0.0, top, 0.0, 0.0, -1.0, 0.0, 0.0, -float(speed), 0.0, float(release)]])
+    else:
+        raise InputError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
+    return scene
+
+
+def _source(source: Any, tets: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """(V, T, inside_fraction, name) from a surface, a path, ``builtin:NAME`` or (V, T)."""
+    if isinstance(source, Surface):
+        V, T, frac = tetmesh(source, tets=tets)
+        return V, T, frac, source.name
+    if isinstance(source, tuple) and len(source) in (2, 3):
+        V = np.ascontiguousarray(source[0], dtype=np.float64)
+        T = np.ascontiguousarray(source[1], dtype=np.int64)
+        frac = np.ascontiguousarray(source[2] if len(source) == 3 else np.ones(len(T)), dtype=np.float64)
+        return V, T, frac, "tet mesh"
+    if isinstance(source, (str, os.PathLike)):
+        text = os.fspath(source)
+        if Path(text).suffix.lower() in TET_SUFFIXES:
+            V, T, frac = load_tetmesh(text)
+            return V, T, frac, text
+        surface = load_surface(text)
+        V, T, frac = tetmesh(surface, tets=tets)
+        return V, T, frac, text
+    raise InputError(f"cannot simulate a {type(source).__name__}; give a Surface, a path or builtin:NAME, or (V, T)")
+
+
+def simulate(
+    source: Any,
+    *,
+    scenario: str = "drop",
+    material: str | Material | None = None,
+    tets: int | None = 3000,
+    duration: float = 2.0,
+    fps: float = 30.0,
+    seed: int = 0,
+    substeps: int | None = None,
+    iterations: int = 1,
+    size: float | None = None,
+    strength: Any = None,
+    progress: Callable[[int, int], object] | None = None,
+    **params: Any,
+) -> LowresAnimation:
+    """Simulate ``source`` breaking and return the validated low-res animation.
+
+    ``source``: a :class:`~fracref.surface.Surface`, a surface path or ``builtin:NAME`` (meshed
+    by the lattice with about ``tets`` tets), a tet mesh file (``.msh``, ``.mesh``, ``.vtu``), or
+    ``(V, T[, inside_fraction])`` arrays. ``material``: a preset name of :data:`MATERIALS`, a
+    :class:`Material`, or None for the scenario's default (:data:`DEFAULT_MATERIAL`).
+    ``substeps`` per frame default to about 1200 per second. ``strength``: an optional
+    per-face or per-node strength multiplier array, a field with ``strength(points)``, or a
+    callable of rest points (uniform when None). ``params``: the scenario's parameters
+    (:data:`SCENARIO_PARAMS`). ``progress(done, total)`` is called after every frame.
+
+    ``size``: simulate as if the object's bounding-box diagonal were this many metres. By
+    default the mesh's units are metres when that makes it 5 cm to 3 m across, else the object
+    is simulated at 0.4 m (a 150-unit bunny in millimetres behaves like a 0.4 m one). Rest
+    positions and frames stay in the mesh's units either way, so the animation matches the
+    exterior surface E.
+
+    Raises :class:`~fracref.errors.InputError` for bad input or unstable parameters.
+    """
+    if scenario not in SCENARIOS:
+        raise InputError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
+    known = SCENARIO_PARAMS[scenario]
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise InputError(f"scenario {scenario} has no parameter {unknown[0]!r}; it takes {', '.join(known)}")
+    merged = {**known, **{k: v for k, v in params.items() if v is not None}}
+    if material is None:
+        material = DEFAULT_MATERIAL[scenario]
+    if isinstance(material, str):
+        if material not in MATERIALS:
+            raise InputError(f"unknown material {material!r}; choose one of {', '.join(MATERIALS)}")
+        mat = MATERIALS[material]
+        material_name = material
+    else:
+        mat, material_name = material, "custom"
+    for name, value in (("duration", duration), ("fps", fps)):
+        if not (np.isfinite(value) and value > 0):
+            raise InputError(f"{name} = {value} must be positive")
+    if substeps is None:
+        substeps = max(1, int(np.ceil(1200.0 / fps)))
+    if substeps < 1 or iterations < 1:
+        raise InputError("substeps and iterations must be at least 1")
+    if not (0 <= int(seed) < 2**64):
+        raise InputError(f"seed = {seed} must be a non-negative integer below 2**64")
+    V, T, frac, name = _source(source, tets)
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    if size is not None:
+        if not (np.isfinite(size) and size > 0):
+            raise InputError(f"size = {size} must be a positive length in metres")
+        scale = float(size) / diag
+    else:
+        scale = 1.0 if 0.05 <= diag <= 3.0 else 0.4 / diag
+    Vm = V * scale
+    scene = _scene(scenario, Vm, merged, float(duration))
+    face_strength = _face_strength(strength, V, T)
+    out = _core.simulate(
+        Vm,
+        T,
+        frac,
+        np.ascontiguousarray(scene["positions"], dtype=np.float64),
+        np.ascontiguousarray(scene["velocities"], dtype=np.float64),
+        gravity=scene["gravity"],
+        ground=scene["ground"],
+        spheres=np.ascontiguousarray(scene["spheres"], dtype=np.float64),
+        plates=np.ascontiguousarray(scene["plates"], dtype=np.float64),
+        prescribed_nodes=scene["prescribed_nodes"],
+        prescribed_velocities=np.ascontiguousarray(scene["prescribed_velocities"], dtype=np.float64),
+        face_strength=face_strength,
+        density=mat.density,
+        youngs=mat.youngs,
+        poisson=mat.poisson,
+        strength=mat.strength,
+        strength_jitter=mat.strength_jitter,
+        damping=mat.damping,
+        yield_strain=mat.yield_strain,
+        plastic_rate=mat.plastic_rate,
+        friction=mat.friction,
+        duration=float(duration),
+        fps=float(fps),
+        substeps=int(substeps),
+        iterations=int(iterations),
+        seed=int(seed),
+        max_separations=0,
+        progress=progress,
+    )
+    meta = {
+        "fps": float(fps),
+        "units": "m",
+        "up": "y",
+        "source": f"fracref simulate ({name})",
+        "scenario": scenario,
+        "material": material_name,
+        "material_parameters": {k: float(v) for k, v in dataclasses.asdict(mat).items()},
+        "scenario_parameters": {k: (None if v is None else float(v)) for k, v in merged.items()},
+        "seed": int(seed),
+        "metres_per_unit": scale,
+        "substeps_per_frame": int(substeps),
+        "pieces": int(out["pieces"]),
+        "separated_faces": int(out["separated_faces"]),
+    }
+    anim = LowresAnimation.from_arrays(
+        V[out["node_origin"]],
+        out["tets"],
+        out["times"],
+        out["frames"] / scale if scale != 1.0 else out["frames"],
+        crack_tets=out["crack_tets"],
+        crack_times=out["crack_times"],
+        node_origin=out["node_origin"],
+        meta=meta,
+    )
+    return anim.validate()

@@ -51,7 +51,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--radius", type=float, default=None, help="smash: projectile radius, m (default 0.3 × the object's size)")
     g.add_argument("--impact-time", type=float, default=None, help="smash: when the projectile arrives, s (default 0.1)")
     g.add_argument("--pull-speed", type=float, default=None, help="tear: speed of each gripped end, m/s (default 0.5)")
-    g.add_argument("--push-speed", type=float, default=None, help="bend: downward speed of the free end, m/s (default 1.0)")
+    g.add_argument("--push-speed", type=float, default=None, help="bend: downward speed of the free end, m/s (default 0.3)")
     g.add_argument("--grip", type=float, default=None, help="tear, bend: fraction of the length gripped at each end (default 0.2 tear, 0.15 bend)")
     g.add_argument("--squash", type=float, default=None, help="squash: fraction of the height pressed by the release time (default 0.6)")
     g.add_argument("--squash-speed", type=float, default=None, help="squash: plate speed, m/s (default: from --squash)")

@@ -57,7 +57,7 @@ class Material:
 
 MATERIALS: dict[str, Material] = {
     "brittle": Material(2000.0, 5.0e7, 0.25, 3.0e5, 0.3, 2.0e-3, np.inf, 1.0, 0.6),
-    "wood": Material(700.0, 1.0e7, 0.3, 4.0e4, 0.3, 1.0e-3, np.inf, 1.0, 0.6),
+    "wood": Material(700.0, 1.0e7, 0.3, 4.0e5, 0.3, 1.0e-3, np.inf, 1.0, 0.6),
     "jello": Material(1000.0, 2.0e4, 0.4, 3.0e3, 0.2, 2.0e-2, np.inf, 1.0, 0.8),
     "clay": Material(1800.0, 2.0e5, 0.35, 1.0e4, 0.3, 2.0e-3, 0.03, 0.5, 0.9),
 }
@@ -75,7 +75,7 @@ SCENARIO_PARAMS: dict[str, dict[str, float | None]] = {
     "drop": {"height": 1.0, "tilt": 20.0},
     "smash": {"speed": 12.0, "radius": None, "impact_time": 0.1},
     "tear": {"pull_speed": 0.5, "grip": 0.2},
-    "bend": {"push_speed": 1.0, "grip": 0.15},
+    "bend": {"push_speed": 0.3, "grip": 0.15},
     "squash": {"squash_speed": None, "squash": 0.6, "release": None},
 }
 """Scenario parameters and their defaults (``None``: derived from the object's size or the
@@ -166,8 +166,7 @@ def _scene(scenario: str, V: np.ndarray, params: dict[str, Any], duration: float
             raise InputError(f"grip = {grip} must be between 0 and 0.5 (a fraction of the length)")
         first = np.nonzero(x[:, axis] <= lo + grip * (hi - lo))[0]
         last = np.nonzero(x[:, axis] >= hi - grip * (hi - lo))[0]
-        scene["ground"] = None  # held in the air
-        x[:, 1] += 0.5 * size
+        x[:, 1] += 0.5 * size  # held in the air, above the ground its pieces fall to
         if scenario == "tear":
             speed = float(params["pull_speed"])
             v_first, v_last = np.zeros(3), np.zeros(3)

@@ -87,7 +87,7 @@ impl Material {
             density: 700.0,
             youngs: 1.0e7,
             poisson: 0.3,
-            strength: 4.0e4,
+            strength: 4.0e5,
             strength_jitter: 0.3,
             damping: 1.0e-3,
             yield_strain: f64::INFINITY,
@@ -285,6 +285,9 @@ pub struct SimOutcome {
     /// Substeps taken.
     pub substeps: usize,
 }
+
+/// Substeps between plastic flow updates.
+const PLASTIC_EVERY: usize = 4;
 
 /// Smallest mass and stiffness weight of a tet, however little of it lies inside the surface.
 pub const MIN_WEIGHT: f64 = 0.05;
@@ -799,6 +802,13 @@ pub fn simulate(
     let mut step = 0usize;
     let friction = material.friction;
     let plastic = material.yield_strain.is_finite();
+    // Plastic flow runs every few substeps (it needs an eigen-decomposition per tet), at the
+    // rate that compounds to the material's per-substep rate.
+    let plastic_rate = Material {
+        plastic_rate: 1.0 - (1.0 - material.plastic_rate).powi(PLASTIC_EVERY as i32),
+        ..*material
+    };
+    let plastic_rate = &plastic_rate;
     let mut candidates: Vec<(f64, usize)> = Vec::new();
     for frame in 1..=frames_total {
         for _ in 0..options.substeps {
@@ -863,9 +873,9 @@ pub fn simulate(
                     v
                 };
             }
-            if plastic {
+            if plastic && step % PLASTIC_EVERY == 0 {
                 for t in 0..m {
-                    flow(&mut st, t, material);
+                    flow(&mut st, t, plastic_rate);
                 }
             }
             // Fracture.
@@ -1047,6 +1057,19 @@ fn collide(st: &mut State, scene: &Scene, mu: f64, t: f64, dt: f64) {
 fn flow(st: &mut State, t: usize, material: &Material) {
     let fe = st.deformation(t);
     let c = mat_mul(&transpose(&fe), &fe);
+    // Cheap test first: for small strains the deviatoric log strain is about half the
+    // deviatoric part of C = FᵀF, so most tets below yield skip the eigen-decomposition.
+    let mean_c = (c[0][0] + c[1][1] + c[2][2]) / 3.0;
+    let mut dev_c = 0.0;
+    for i in 0..3 {
+        for j in 0..3 {
+            let d = c[i][j] - if i == j { mean_c } else { 0.0 };
+            dev_c += d * d;
+        }
+    }
+    if 0.5 * dev_c.sqrt() < 0.8 * material.yield_strain {
+        return;
+    }
     let (eig, v) = sym_eigen(c);
     if eig.iter().any(|&e| !(e > 1e-8)) {
         return; // inverted or crushed: leave it to the elastic constraints

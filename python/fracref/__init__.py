@@ -8,6 +8,8 @@ Stages available in this release:
 
 - :mod:`fracref.lowres`: the low-res animation (``.lowres.npz``, PVD/VTU) and stage ①, crack
   extraction (:func:`fracref.lowres.extract_crack`).
+- :mod:`fracref.sim`: the built-in low-res fracture simulator (``fracref simulate``) and its
+  lattice tet mesher; :mod:`fracref.shapes`: the built-in shapes (``builtin:NAME``).
 """
 
 from . import _core

@@ -97,3 +97,12 @@ def test_tet_mesh_files_are_read_and_reoriented(tmp_path):
     meshio.write(tri, meshio.Mesh(np.asarray(V), [("triangle", np.asarray(T)[:, :3])]))
     with pytest.raises(InputError, match="no tetrahedra"):
         load_tetmesh(tri)
+
+
+@pytest.mark.parametrize("name", ["branch", "pot"])
+def test_thin_builtins_mesh_into_one_component_near_the_requested_count(name):
+    from fracref.surface import load_surface
+
+    V, T, _ = tetmesh(load_surface(f"builtin:{name}"), tets=300)
+    assert components(np.asarray(T), len(V)) == 1
+    assert 200 <= len(T) <= 420

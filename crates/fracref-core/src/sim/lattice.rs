@@ -109,7 +109,7 @@ pub fn lattice(
                 return Err(SimError::TooManyTets { requested: n });
             }
             // The count is near 12 V / h³ plus the overhang: search h on the cheap upper bound,
-            // then correct it once with the exact count.
+            // then correct it with the exact count until within 10 % (or the best of four).
             let mut h = (12.0 * volume / n as f64).cbrt();
             let target = |mode| -> Result<f64, SimError> {
                 let mut h = h;
@@ -128,14 +128,22 @@ pub fn lattice(
                 Ok(best.1)
             };
             h = target(Mode::Estimate)?;
-            let exact = build(vertices, faces, lo, hi, h, Mode::Count)?
-                .tets
-                .len()
-                .max(1) as f64;
-            let ratio = exact / n as f64;
-            if (ratio - 1.0).abs() > 0.05 {
+            let mut best = (f64::INFINITY, h);
+            for _ in 0..4 {
+                let exact = build(vertices, faces, lo, hi, h, Mode::Count)?
+                    .tets
+                    .len()
+                    .max(1);
+                let ratio = exact as f64 / n as f64;
+                if ratio.ln().abs() < best.0 {
+                    best = (ratio.ln().abs(), h);
+                }
+                if (ratio - 1.0).abs() < 0.1 {
+                    break;
+                }
                 h *= ratio.cbrt();
             }
+            h = best.1;
             let l = build(vertices, faces, lo, hi, h, Mode::Full)?;
             if l.tets.len() < MIN_TETS {
                 return Err(SimError::TooFewTets {

@@ -136,3 +136,39 @@ def test_a_mesh_in_millimetres_is_simulated_at_a_tabletop_size(ball_mesh):
     # Falling 1 m in simulated metres is 1 / metres_per_unit mesh units.
     fell = anim.frames[0, :, 1].min() - anim.frames[-1, :, 1].min()
     assert fell * anim.meta["metres_per_unit"] == pytest.approx(0.5 * 9.81 * 0.2**2, rel=0.05)
+
+
+def test_breaking_never_adds_energy(ball_mesh):
+    """Pieces do not explode: kinetic + potential energy never exceeds the energy at release."""
+    V, T, frac = ball_mesh
+    anim = quick(ball_mesh, duration=1.0, material=MATERIALS["brittle"].replace(strength=2e3))
+    assert extract_crack(anim).piece_count >= 3
+    R, Tt = anim.rest_positions, anim.tets
+    e = R[Tt[:, 1:]] - R[Tt[:, :1]]
+    vol = np.einsum("ij,ij->i", e[:, 0], np.cross(e[:, 1], e[:, 2])) / 6.0
+    mass = np.zeros(anim.node_count)
+    np.add.at(mass, Tt.ravel(), np.repeat(vol * np.clip(frac, 0.05, 1.0) * 2000.0 / 4.0, 4))
+    v = np.diff(anim.frames, axis=0) * anim.fps
+    kinetic = 0.5 * (mass * (v**2).sum(-1)).sum(-1)
+    potential = (mass * 9.81 * anim.frames[1:, :, 1]).sum(-1)
+    start = (mass * 9.81 * anim.frames[0, :, 1]).sum()
+    assert np.all(kinetic + potential <= 1.01 * start)
+
+
+def test_output_does_not_depend_on_the_thread_count():
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import hashlib, numpy as np; from fracref.shapes import icosphere; "
+        "from fracref.surface import Surface; from fracref.sim import simulate, tetmesh, MATERIALS; "
+        "V, F = icosphere(3); m = tetmesh(Surface.from_arrays(V * 0.1, F), tets=250); "
+        "a = simulate(m, duration=0.6, substeps=20, material=MATERIALS['brittle'].replace(strength=5e4)); "
+        "print(len(a.crack_tets), hashlib.sha256(a.frames.tobytes() + a.tets.tobytes()).hexdigest())"
+    )
+    outs = []
+    for threads in ("1", "2"):
+        env = dict(os.environ, RAYON_NUM_THREADS=threads)
+        outs.append(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout)
+    assert outs[0] == outs[1] and int(outs[0].split()[0]) > 0

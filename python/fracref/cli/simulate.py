@@ -120,11 +120,11 @@ def run(args: argparse.Namespace) -> int:
     meta = dict(anim.meta, material=material_name)
     anim = anim.replace(meta=meta)
     wall = time.perf_counter() - start
-    written = save_lowres(anim, out)
     pvd = None
-    if vtu_dir is not None:
+    if vtu_dir is not None:  # first, so a failure leaves no .npz behind either
         vtu_dir.mkdir(exist_ok=True)
         pvd = save_pvd(anim, vtu_dir / (out.name.removesuffix(".npz").removesuffix(".lowres") + ".pvd"))
+    written = save_lowres(anim, out)
     table = Table(show_header=False, box=None, title=str(written), title_justify="left", title_style="bold")
     table.add_column(style="bold cyan")
     table.add_column()

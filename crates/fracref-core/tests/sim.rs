@@ -324,6 +324,18 @@ fn same_seed_same_output_bit_for_bit_whatever_the_thread_count() {
     };
     let a = run(1, 7);
     let b = run(2, 7);
+    let (v, f) = icosphere(3, 0.1, [0.0, 0.0, 0.0]);
+    let mesh = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| lattice(&v, &f, LatticeSize::Tets(300)).unwrap())
+    };
+    let (l1, l2) = (mesh(1), mesh(2));
+    assert_eq!(l1.tets, l2.tets);
+    assert_eq!(l1.vertices, l2.vertices);
+    assert_eq!(l1.inside_fraction, l2.inside_fraction);
     assert!(!a.crack_tets.as_ref().unwrap().is_empty());
     assert_eq!(a.tets, b.tets);
     assert_eq!(a.crack_tets, b.crack_tets);

@@ -68,9 +68,9 @@ fn sample_weights() -> Vec<[f64; 4]> {
 /// Build the clipped lattice of a closed, outward surface (`vertices` #V × 3, `faces` #F × 3,
 /// checked by the caller with [`crate::mesh::tri::surface_problems`]).
 ///
-/// Node ids follow the lattice order (corners, then centres, each x-fastest) restricted to the
-/// nodes the kept tets use; tets follow the order of the cube pairs, so the result is
-/// deterministic.
+/// Tets follow the order of the cube pairs (z-layer, then y, x, axis, edge) and nodes the order
+/// in which those tets first use them, so the result is deterministic whatever the thread
+/// count (layers are built in parallel and merged in order).
 pub fn lattice(
     vertices: &[Vec3],
     faces: &[[u32; 3]],

@@ -474,6 +474,7 @@ fn bad_parameters_are_reported() {
         center: [1.0, 0.0, 0.0],
         velocity: [-1e4, 0.0, 0.0],
         radius: 0.05,
+        release: f64::INFINITY,
     }];
     assert!(matches!(
         simulate(&scene, &Material::brittle(), &quick(0.1), &mut |_, _| true),

@@ -112,7 +112,7 @@ fn rows<const K: usize>(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<V
         .collect())
 }
 
-/// Run the fracture solver. `spheres` rows: centre, velocity, radius; `plates` rows: point,
+/// Run the fracture solver. `spheres` rows: centre, velocity, radius, release time; `plates` rows: point,
 /// normal, velocity, release time; `prescribed_nodes` move at `prescribed_velocities`.
 /// `progress(done, total)` is called after every frame. Returns the animation's arrays and
 /// statistics as a dict. Raises `InputError` for bad parameters, `KeyboardInterrupt` on Ctrl-C.
@@ -170,12 +170,13 @@ fn simulate<'py>(
         velocities: points("velocities", &velocities)?,
         gravity: vec3("gravity", &gravity)?,
         ground,
-        spheres: rows::<7>("spheres", &spheres)?
+        spheres: rows::<8>("spheres", &spheres)?
             .into_iter()
             .map(|r| Sphere {
                 center: [r[0], r[1], r[2]],
                 velocity: [r[3], r[4], r[5]],
                 radius: r[6],
+                release: r[7],
             })
             .collect(),
         plates: rows::<10>("plates", &plates)?

@@ -47,7 +47,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("scenario parameters (SI units; each applies to its scenario only)")
     g.add_argument("--height", type=float, default=None, help="drop: height of the lowest point, m (default 1.0)")
     g.add_argument("--tilt", type=float, default=None, help="drop: rotation about z before the fall, degrees (default 20)")
-    g.add_argument("--speed", type=float, default=None, help="smash: projectile speed, m/s (default 12)")
+    g.add_argument("--speed", type=float, default=None, help="smash: projectile speed, m/s (default 8)")
     g.add_argument("--radius", type=float, default=None, help="smash: projectile radius, m (default 0.3 × the object's size)")
     g.add_argument("--impact-time", type=float, default=None, help="smash: when the projectile arrives, s (default 0.1)")
     g.add_argument("--pull-speed", type=float, default=None, help="tear: speed of each gripped end, m/s (default 0.5)")

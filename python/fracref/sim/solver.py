@@ -73,7 +73,7 @@ DEFAULT_MATERIAL = {"drop": "brittle", "smash": "brittle", "tear": "jello", "ben
 
 SCENARIO_PARAMS: dict[str, dict[str, float | None]] = {
     "drop": {"height": 1.0, "tilt": 20.0},
-    "smash": {"speed": 12.0, "radius": None, "impact_time": 0.1},
+    "smash": {"speed": 8.0, "radius": None, "impact_time": 0.1},
     "tear": {"pull_speed": 0.5, "grip": 0.2},
     "bend": {"push_speed": 0.3, "grip": 0.15},
     "squash": {"squash_speed": None, "squash": 0.6, "release": None},
@@ -81,7 +81,7 @@ SCENARIO_PARAMS: dict[str, dict[str, float | None]] = {
 """Scenario parameters and their defaults (``None``: derived from the object's size or the
 duration). drop: ``height`` of the lowest point (m), ``tilt`` about z (degrees). smash:
 projectile ``speed`` (m/s) along −x, ``radius`` (default 0.3 × the object's size),
-``impact_time`` (s). tear: ``pull_speed`` of each gripped end (m/s), ``grip`` (fraction of the
+``impact_time`` (s); the frictionless projectile vanishes once it has passed through. tear: ``pull_speed`` of each gripped end (m/s), ``grip`` (fraction of the
 length held at each end). bend: ``push_speed`` of the free end (m/s, downward), ``grip``.
 squash: plate ``squash_speed`` (m/s; default: press by ``squash`` × the height by ``release``),
 ``release`` time (s; default 0.7 × the duration)."""
@@ -140,7 +140,7 @@ def _scene(scenario: str, V: np.ndarray, params: dict[str, Any], duration: float
         "velocities": np.zeros((n, 3)),
         "gravity": np.array([0.0, -9.81, 0.0]),
         "ground": 0.0,
-        "spheres": np.zeros((0, 7)),
+        "spheres": np.zeros((0, 8)),
         "plates": np.zeros((0, 10)),
         "prescribed_nodes": np.zeros(0, dtype=np.int64),
         "prescribed_velocities": np.zeros((0, 3)),
@@ -156,7 +156,10 @@ def _scene(scenario: str, V: np.ndarray, params: dict[str, Any], duration: float
         speed, t_hit = float(params["speed"]), float(params["impact_time"])
         target_y = 0.5 * (x[:, 1].min() + x[:, 1].max())
         start_x = x[:, 0].max() + float(radius) + speed * t_hit
-        scene["spheres"] = np.array([[start_x, target_y, 0.0, -speed, 0.0, 0.0, float(radius)]])
+        # The sphere vanishes once it has passed through the object, so the pieces fly on.
+        through = (x[:, 0].max() - x[:, 0].min() + 2.0 * float(radius)) / speed
+        release = t_hit + through
+        scene["spheres"] = np.array([[start_x, target_y, 0.0, -speed, 0.0, 0.0, float(radius), release]])
     elif scenario in ("tear", "bend"):
         extent = x.max(0) - x.min(0)
         axis = 0 if extent[0] >= extent[2] else 2

@@ -177,7 +177,7 @@ impl Material {
     }
 }
 
-/// A kinematic sphere moving at constant velocity (a projectile).
+/// A kinematic, frictionless sphere moving at constant velocity (a projectile).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sphere {
     /// Centre at time 0.
@@ -186,6 +186,9 @@ pub struct Sphere {
     pub velocity: Vec3,
     /// Radius.
     pub radius: f64,
+    /// Time after which the sphere is gone (`INFINITY`: never), seconds. A projectile that
+    /// vanishes once it has passed through lets the pieces it hit fly on their own.
+    pub release: f64,
 }
 
 /// A kinematic plate (a half-space boundary) moving at constant velocity. Nodes stay on the
@@ -1018,19 +1021,20 @@ fn collide(st: &mut State, scene: &Scene, mu: f64, t: f64, dt: f64) {
                 );
             }
         }
-        for s in &scene.spheres {
+        for s in scene.spheres.iter().filter(|s| t <= s.release) {
             let c = add(s.center, scale(s.velocity, t));
             let d = sub(st.x[i], c);
             let r = norm(d);
             if r < s.radius && r > 0.0 {
                 let nrm = scale(d, 1.0 / r);
+                // Frictionless: a projectile shoves what it hits, it does not carry it along.
                 contact(
                     &mut st.x[i],
                     st.x_prev[i],
                     nrm,
                     s.radius - r,
                     scale(s.velocity, dt),
-                    mu,
+                    0.0,
                 );
             }
         }

@@ -55,6 +55,7 @@ fn lattice_tetmesh<'py>(
 /// The interior faces of a tet mesh in the order `simulate`'s `face_strength` uses:
 /// `(tet_pairs (K, 2), nodes (K, 3))`.
 #[pyfunction]
+#[allow(clippy::type_complexity)]
 fn interior_faces<'py>(
     py: Python<'py>,
     tets: PyReadonlyArray2<'py, i64>,

@@ -19,7 +19,8 @@
 //! Fracture: the Cauchy stress of both tets of an interior face is averaged; the face's normal
 //! traction `n·σ̄·n` is compared with `strength × multiplier × jitter`. At most
 //! `max_separations` faces, the most overloaded first, separate per substep, so the topology
-//! changes stay small and the solve stays stable. Separated faces duplicate nodes through
+//! changes stay small and the solve stays stable; a face is kept when it is the last bond of
+//! one of its tets, so no tet breaks off alone (no single-tet dust). Separated faces duplicate nodes through
 //! [`duplicate_nodes`]; the copies start with their twin's position and velocity, so momentum
 //! and energy are unchanged by the split.
 //!
@@ -798,6 +799,12 @@ pub fn simulate(
         options.max_separations
     };
     let mut flagged = vec![false; k];
+    // Unseparated interior faces per tet.
+    let mut bonds = vec![0u8; m];
+    for [a, b] in &faces.interior {
+        bonds[a.tet as usize] += 1;
+        bonds[b.tet as usize] += 1;
+    }
     let mut flag_time = vec![0.0; k];
     let mut flagged_count = 0;
     let mut frames: Vec<Vec<Vec3>> = Vec::with_capacity(frames_total + 1);
@@ -918,12 +925,28 @@ pub fn simulate(
             }
             if !candidates.is_empty() {
                 candidates.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-                for &(_, fi) in candidates.iter().take(max_sep) {
+                let mut taken = 0;
+                for &(_, fi) in &candidates {
+                    if taken == max_sep {
+                        break;
+                    }
+                    // Never cut a tet's last bond: single tets breaking off are dust that
+                    // no refinement can make look like a fragment.
+                    let [a, bb] = faces.interior[fi];
+                    let (ta, tb) = (a.tet as usize, bb.tet as usize);
+                    if bonds[ta] <= 1 || bonds[tb] <= 1 {
+                        continue;
+                    }
+                    bonds[ta] -= 1;
+                    bonds[tb] -= 1;
                     flagged[fi] = true;
                     flag_time[fi] = t_new;
                     flagged_count += 1;
+                    taken += 1;
                 }
-                split(&mut st, &faces, &flagged);
+                if taken > 0 {
+                    split(&mut st, &faces, &flagged);
+                }
             }
         }
         frames.push(st.x.clone());

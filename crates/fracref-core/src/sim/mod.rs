@@ -3,13 +3,14 @@
 //! - [`lattice`]: a body-centred-cubic lattice clipped to a closed surface, with the fraction of
 //!   each tet inside it (for mass weighting).
 //! - [`solver`]: an XPBD solver (Macklin, Müller, Chentanez 2016; small steps, Macklin et al.
-//!   2019) with the stable Neo-Hookean constraints of Macklin & Müller (2021), multiplicative
-//!   plasticity, kinematic colliders, and fracture along tet faces by node duplication. It
-//!   writes a [`crate::lowres::LowresAnimation`].
+//!   2019) with corotated constraints (deviatoric `‖F − R‖` and volume `det F − 1`, both zero
+//!   at rest; see the module doc for why not stable Neo-Hookean), multiplicative plasticity,
+//!   kinematic colliders, and fracture along tet faces by node duplication. It writes a
+//!   [`crate::lowres::LowresAnimation`].
 //!
 //! Why XPBD rather than implicit Euler: it is stable for any stiffness at a fixed step (the
-//! compliance form never overshoots, and the stable Neo-Hookean constraints recover inverted
-//! tets), it needs no linear solve, so topology changes from fracture cost nothing beyond the
+//! compliance form never overshoots, and the volume constraint recovers inverted tets), it
+//! needs no linear solve, so topology changes from fracture cost nothing beyond the
 //! node duplication, and the many small substeps it uses resolve impacts and contact well. Its
 //! price, a stiffness that depends on the step for very stiff materials, does not matter for a
 //! coarse simulation whose job is where and when things break.

@@ -20,9 +20,11 @@
 //! traction `n·σ̄·n` is compared with `strength × multiplier × jitter`. At most
 //! `max_separations` faces, the most overloaded first, separate per substep, so the topology
 //! changes stay small and the solve stays stable; a face is kept when it is the last bond of
-//! one of its tets, so no tet breaks off alone (no single-tet dust). Separated faces duplicate nodes through
-//! [`duplicate_nodes`]; the copies start with their twin's position and velocity, so momentum
-//! and energy are unchanged by the split.
+//! one of its tets, so no tet breaks off alone (no single-tet dust). Separated faces duplicate
+//! nodes through [`duplicate_nodes`]; the copies start with their twin's position and
+//! velocity, so momentum and energy are unchanged by the split. No node may move faster than
+//! 1.5 × the fastest thing in the scene + 1 m/s (a tet crushed flat can pop back in one
+//! substep; the cap keeps that energy from throwing pieces away).
 //!
 //! Determinism: the constraint projection is a serial Gauss–Seidel sweep in tet order; only
 //! the per-tet stress is computed in parallel (an order-preserving map). The strength jitter is

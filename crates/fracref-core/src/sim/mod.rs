@@ -1,6 +1,6 @@
 //! The built-in low-resolution fracture simulator and its embedding mesh.
 //!
-//! - [`lattice`]: a body-centred-cubic lattice clipped to a closed surface, with the fraction of
+//! - [`lattice`](mod@lattice): a body-centred-cubic lattice clipped to a closed surface, with the fraction of
 //!   each tet inside it (for mass weighting).
 //! - [`solver`]: an XPBD solver (Macklin, Müller, Chentanez 2016; small steps, Macklin et al.
 //!   2019) with corotated constraints (deviatoric `‖F − R‖` and volume `det F − 1`, both zero

@@ -10,6 +10,8 @@ Stages available in this release:
   extraction (:func:`fracref.lowres.extract_crack`).
 - :mod:`fracref.field`: stage ②, the separation field ψ (strength presets, volumes, voxelized
   meshes, composition, the stress proxy on a sparse narrow band; slices as images).
+- :mod:`fracref.sim`: the built-in low-res fracture simulator (``fracref simulate``) and its
+  lattice tet mesher; :mod:`fracref.shapes`: the built-in shapes (``builtin:NAME``).
 """
 
 from . import _core

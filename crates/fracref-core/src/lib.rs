@@ -13,6 +13,8 @@
 //! - [`field`]: stage ②, the separation field ψ sampled by refinement.
 //! - [`refine`]: stage ③, the refined crack network.
 //! - [`rig`]: stages ⑤ and ⑥, binding output vertices to the low-res tets and evaluating frames.
+//! - [`sim`]: the built-in low-res fracture simulator (XPBD, fracture by node duplication) and
+//!   its embedding mesh (a body-centred-cubic lattice clipped to a surface).
 //!
 //! Naming follows the libigl convention: `V` #V × 3 positions, `F` #F × 3 triangles
 //! (counter-clockwise seen from outside), `T` #T × 4 tets (positively oriented).
@@ -25,3 +27,4 @@ pub mod lowres;
 pub mod mesh;
 pub mod refine;
 pub mod rig;
+pub mod sim;

@@ -23,8 +23,9 @@ pub fn lowres_error(py: Python<'_>, problems: &[LowresProblem]) -> PyErr {
     build().unwrap_or_else(|e| e)
 }
 
-/// A `fracref.errors.InputError` for a field that cannot be built from its input.
-pub fn field_error(py: Python<'_>, error: &fracref_core::field::FieldError) -> PyErr {
+/// A `fracref.errors.InputError` carrying a core error's message (the input is at fault: the
+/// typed errors of `field`, `sim`, ... say what to fix).
+pub fn input_error(py: Python<'_>, error: &dyn std::fmt::Display) -> PyErr {
     let build = || -> PyResult<PyErr> {
         let cls = py.import("fracref.errors")?.getattr("InputError")?;
         Ok(PyErr::from_value(cls.call1((error.to_string(),))?))

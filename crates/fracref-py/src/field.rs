@@ -12,7 +12,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use crate::convert::{index_rows, points, rows_to_py};
-use crate::errors::field_error;
+use crate::errors::input_error;
 
 /// A separation field ψ (and the strength s behind it), sampled in Rust. Other bindings (refine)
 /// take it as an argument and sample it without the GIL.
@@ -93,7 +93,7 @@ impl PyField {
             center: vec3("center", center)?.unwrap_or([0.0; 3]),
             strength,
         };
-        let s = core_preset(name, &params).map_err(|e| field_error(py, &e))?;
+        let s = core_preset(name, &params).map_err(|e| input_error(py, &e))?;
         Ok(Self::from_strength(s))
     }
 
@@ -125,7 +125,7 @@ impl PyField {
         };
         let v = py
             .detach(|| Volume::new(&flat, dims, &options))
-            .map_err(|e| field_error(py, &e))?;
+            .map_err(|e| input_error(py, &e))?;
         Ok(Self::from_strength(Arc::new(v)))
     }
 
@@ -146,7 +146,7 @@ impl PyField {
         let f = index_rows::<3>("faces", &faces)?;
         let field = py
             .detach(|| Voxelized::new(&v, &f, inside, outside, width, voxel))
-            .map_err(|e| field_error(py, &e))?;
+            .map_err(|e| input_error(py, &e))?;
         Ok(Self::from_strength(Arc::new(field)))
     }
 
@@ -180,7 +180,7 @@ impl PyField {
             .iter()
             .map(|f| f.strength_source("combine"))
             .collect::<PyResult<Vec<_>>>()?;
-        let c = Compose::new(inputs, op).map_err(|e| field_error(py, &e))?;
+        let c = Compose::new(inputs, op).map_err(|e| input_error(py, &e))?;
         Ok(Self::from_strength(Arc::new(c)))
     }
 
@@ -244,7 +244,7 @@ impl PyField {
                 inner: Arc::new(band),
             })
         });
-        built.map_err(|e| field_error(py, &e))
+        built.map_err(|e| input_error(py, &e))
     }
 
     /// Whether ψ = s (a pure strength field that can be combined or given a stress proxy).

@@ -16,6 +16,7 @@ mod lowres;
 mod mesh;
 mod refine;
 mod rig;
+mod sim;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -24,5 +25,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     field::register(m)?;
     mesh::register(m)?;
     rig::register(m)?;
+    sim::register(m)?;
     Ok(())
 }

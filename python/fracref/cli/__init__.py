@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import FracrefError
-from . import convert, field, info, preview
+from . import convert, field, info, preview, simulate, tetmesh
 
-COMMANDS = (info, convert, field, preview)
+COMMANDS = (info, convert, simulate, tetmesh, field, preview)
 """The verb modules, in the order ``--help`` lists them."""
 
 

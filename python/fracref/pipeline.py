@@ -1,0 +1,267 @@
+"""The whole pipeline in one call: stages ①–⑦ of DESIGN.md, timed, validated, reported.
+
+:func:`refine` is what ``fracref refine`` runs. Each stage stays callable on its own
+(``fracref.lowres.extract_crack``, ``fracref.field``, ``fracref.refine.refine_crack``,
+``fracref.assemble.assemble``, ``fracref.rig.bind``, ``fracref.export``).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .assemble import Fragments
+from .config import Settings
+from .errors import InputError
+from .lowres import Crack, LowresAnimation, extract_crack, load_animation
+from .refine import RefinedCrack
+from .surface import Surface, load_surface
+
+__all__ = ["STAGES", "Result", "refine", "cage_surface"]
+
+STAGES = ("extract", "field", "refine", "assemble", "bind", "animate", "export")
+"""The stages, in order, as they appear in the report."""
+
+Progress = Callable[[str, str], None]
+"""``progress(stage, message)``: called when a stage starts (message "") and ends (its summary)."""
+
+
+@dataclass
+class Result:
+    """Everything :func:`refine` made."""
+
+    anim: LowresAnimation
+    surface: Surface
+    crack: Crack
+    refined: RefinedCrack
+    fragments: Fragments
+    rig: Any
+    report: dict[str, Any]
+    outputs: dict[str, Path] = field(default_factory=dict)
+
+
+class _Stages:
+    """Times each stage and tells ``progress``."""
+
+    def __init__(self, progress: Progress | None):
+        self.seconds: dict[str, float] = {}
+        self.progress = progress
+
+    @contextmanager
+    def __call__(self, name: str) -> Iterator[dict[str, str]]:
+        note = {"summary": ""}
+        if self.progress:
+            self.progress(name, "")
+        start = time.perf_counter()
+        yield note
+        self.seconds[name] = time.perf_counter() - start
+        if self.progress:
+            self.progress(name, note["summary"])
+
+
+def cage_surface(anim: LowresAnimation) -> Surface:
+    """The boundary of the intact low-res tet mesh at rest, as a closed surface (the default E)."""
+    from . import _core
+
+    rv = _core.rest_vertices(anim.rest_positions, anim.node_origin)
+    tets = rv[anim.tets]  # intact topology: twins merged
+    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+    faces = tets[:, local].reshape(-1, 3)
+    _, inverse, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
+    boundary = faces[counts[inverse.reshape(-1)] == 1]
+    used, compact = np.unique(boundary, return_inverse=True)
+    return Surface.from_arrays(anim.rest_positions[used], compact.reshape(-1, 3), name="the low-res tet boundary")
+
+
+def _fit_check(anim: LowresAnimation, surface: Surface) -> None:
+    """E must lie in the low-res rest pose: say how far off it is when it does not."""
+    lo, hi = anim.rest_positions.min(axis=0), anim.rest_positions.max(axis=0)
+    size = float(np.linalg.norm(hi - lo))
+    slo, shi = surface.bounds()
+    outside = np.maximum(np.maximum(lo - slo, shi - hi), 0.0)
+    off = float(outside.max())
+    if off > 0.05 * size:
+        raise InputError(
+            f"{surface.name}: does not fit the animation's rest pose: its bounding box sticks out of the "
+            f"low-res rest pose by {off:.4g} ({100 * off / size:.1f}% of the object's size); "
+            "give the surface in the same material space (units, origin) as the simulation"
+        )
+
+
+def _strength_field(settings: Settings, surface: Surface):  # noqa: ANN202
+    from . import field as fieldmod
+
+    s = settings.strength
+    lo, hi = surface.bounds()
+    scale = s.scale or float(np.linalg.norm(hi - lo)) / 8.0
+    if Path(s.preset).suffix.lower() in (".npy", ".nrrd", ".nhdr"):
+        return fieldmod.load_volume(s.preset, s_min=s.s_min)
+    if s.preset == "uniform":
+        return fieldmod.preset("uniform")
+    return fieldmod.preset(s.preset, scale=scale, s_min=s.s_min, contrast=s.contrast, seed=s.seed)
+
+
+def _crack_inside(surface: Surface, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) whether each crack face's centroid lies inside E."""
+    from . import _core
+
+    centroids = vertices[faces].mean(axis=1)
+    return np.asarray(_core.winding_numbers(surface.vertices, surface.faces, centroids)) > 0.5
+
+
+def mean_strength(strength, surface: Surface, vertices: np.ndarray, faces: np.ndarray) -> float | None:  # noqa: ANN001
+    """Area-weighted mean strength s over the crack faces inside E (None when none is)."""
+    if len(faces) == 0:
+        return None
+    p = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    inside = _crack_inside(surface, vertices, faces)
+    w = area * inside
+    if w.sum() <= 0:
+        return None
+    s = np.asarray(strength.strength(np.ascontiguousarray(p.mean(axis=1))))
+    return float((s * w).sum() / w.sum())
+
+
+def _copies(fragments: Fragments) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (i, j) of output vertices (global rows) at the same material position in different
+    fragments: the two copies of a crack vertex."""
+    rows, keys = [], []
+    offset = 0
+    for frag in fragments:
+        on_crack = np.flatnonzero(np.asarray(frag.vertex_crack_face) >= 0)
+        rows.append(on_crack + offset)
+        keys.append(frag.vertices[on_crack])
+        offset += len(frag.vertices)
+    if not rows or sum(len(r) for r in rows) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    rows_all = np.concatenate(rows)
+    keys_all = np.concatenate(keys)
+    _, group = np.unique(keys_all, axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    order = np.argsort(group, kind="stable")
+    g, r = group[order], rows_all[order]
+    first = np.r_[True, g[1:] != g[:-1]]
+    leader = r[np.maximum.accumulate(np.where(first, np.arange(len(g)), 0))]
+    keep = ~first
+    return leader[keep], r[keep]
+
+
+def refine(
+    lowres: str | os.PathLike[str] | LowresAnimation,
+    *,
+    surface: str | os.PathLike[str] | Surface | None = None,
+    settings: Settings | None = None,
+    progress: Progress | None = None,
+) -> Result:
+    """Run stages ①–⑦ on a low-res animation and return everything, with a report.
+
+    ``surface`` is the exterior (render) mesh E in the animation's material space (default: the
+    low-res tet boundary). ``settings`` holds every knob (:class:`fracref.config.Settings`);
+    outputs named in ``settings.output`` are written atomically.
+    """
+    from .assemble import assemble, validate_fragments
+    from .export import write_fragments, write_sequence, write_usd
+    from .field import separation_field
+    from .refine import refine_crack
+    from .rig import bind
+
+    settings = settings or Settings()
+    stage = _Stages(progress)
+    total_start = time.perf_counter()
+    anim = lowres if isinstance(lowres, LowresAnimation) else load_animation(lowres)
+    if surface is None:
+        E = cage_surface(anim).validate()
+    elif isinstance(surface, Surface):
+        E = surface.validate()
+    else:
+        E = load_surface(surface)
+    _fit_check(anim, E)
+    out = settings.output
+    for key in ("usd", "obj_seq", "ply_seq", "fragments"):
+        target = getattr(out, key)
+        if target and not Path(target).resolve().parent.is_dir():
+            raise InputError(f"{target}: the folder {Path(target).parent} does not exist; create it first")
+
+    with stage("extract") as note:
+        crack = extract_crack(anim)
+        note["summary"] = f"{crack.piece_count} pieces, {len(crack.faces)} crack faces"
+    with stage("field") as note:
+        strength = _strength_field(settings, E)
+        psi = separation_field(strength, crack, width=settings.field.band_width or None, surface=E)
+        note["summary"] = f"{settings.strength.preset} strength, stress proxy"
+    with stage("refine") as note:
+        r = settings.refine
+        refined, refine_stats = refine_crack(
+            anim,
+            psi,
+            surface=E,
+            target_edge=r.target_edge,
+            vertex_budget=r.vertex_budget,
+            iterations=r.iterations or 6,
+            seed=r.seed,
+            return_stats=True,
+        )
+        note["summary"] = f"{len(refined.vertices):,} crack vertices"
+    with stage("assemble") as note:
+        fragments = assemble(E, refined, crack)
+        note["summary"] = f"{len(fragments)} fragments, {fragments.vertex_count:,} vertices"
+    with stage("bind") as note:
+        rig = bind(fragments, refined, crack, anim)
+    with stage("animate") as note:
+        a, b = _copies(fragments)
+        switch = rig.switch_time
+        gap = 0.0
+        for _, t, x in rig.frames(anim):
+            closed = (switch[a] > t) & (switch[b] > t)
+            if closed.any():
+                gap = max(gap, float(np.linalg.norm(x[a[closed]] - x[b[closed]], axis=1).max()))
+        note["summary"] = f"{anim.frame_count} frames"
+    with stage("export") as note:
+        outputs: dict[str, Path] = {}
+        if out.usd:
+            outputs["usd"] = write_usd(out.usd, fragments, rig, anim, up_axis=out.up_axis, meters_per_unit=out.meters_per_unit)
+        if out.obj_seq:
+            outputs["obj_seq"] = write_sequence(out.obj_seq, fragments, rig, anim, format="obj")
+        if out.ply_seq:
+            outputs["ply_seq"] = write_sequence(out.ply_seq, fragments, rig, anim, format="ply")
+        if out.fragments:
+            outputs["fragments"] = write_fragments(out.fragments, fragments)
+        note["summary"] = ", ".join(str(p) for p in outputs.values()) or "nothing requested"
+
+    check = validate_fragments(fragments, E)
+    report = {
+        "stages": {name: stage.seconds.get(name, 0.0) for name in STAGES},
+        "total_seconds": time.perf_counter() - total_start,
+        "fragments": len(fragments),
+        "output_vertices": fragments.vertex_count,
+        "output_faces": fragments.face_count,
+        "crack_vertices": int(len(refined.vertices)),
+        "lowres": {"nodes": anim.node_count, "tets": anim.tet_count, "frames": anim.frame_count, "pieces": crack.piece_count},
+        "refine": {
+            "flow_seconds": refine_stats.flow_seconds,
+            "remesh_seconds": refine_stats.remesh_seconds,
+            "guard_seconds": refine_stats.guard_seconds,
+            "target_edge": refine_stats.target_edge,
+        },
+        "validation": {
+            "all_closed": bool(check["all_closed"]),
+            "all_manifold": bool(check["all_manifold"]),
+            "volume_relative_error": float(check["volume_relative_error"]),
+            "max_gap_before_fracture": gap,
+        },
+        "mean_strength": {
+            "lowres": mean_strength(strength, E, crack.vertices, crack.faces),
+            "refined": mean_strength(strength, E, refined.vertices, refined.faces),
+        },
+        "settings": settings.as_dict(),
+        "outputs": {k: str(v) for k, v in outputs.items()},
+    }
+    return Result(anim, E, crack, refined, fragments, rig, report, outputs)

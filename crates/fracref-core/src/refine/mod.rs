@@ -1,10 +1,33 @@
 //! Stage ③: crack refinement by a constrained gradient flow of ∫ψ ds with adaptive remeshing
 //! (`DESIGN.md` §4; Chen et al. 2014, after Delaunoy & Prados 2011).
 //!
-//! [`RefinedCrack`] is the contract between this stage and the next ones (assembly, binding).
+//! [`RefinedCrack`] is the contract between this stage and the next ones (assembly, binding);
+//! [`refine_crack`] produces it. The pieces:
+//!
+//! - [`network`]: the mutable non-manifold crack mesh and its invariants;
+//! - [`flow`]: the energy, its gradient and the stable explicit flow;
+//! - [`constraints`]: how each vertex may move, and the cage surface;
+//! - [`guard`]: exact intersection tests and the collision guard;
+//! - [`remesh`]: edge splits, candidate insertion, flips;
+//! - [`bvh`]: the bounding-volume hierarchy they share.
 
-use crate::lowres::Crack;
+use std::time::Instant;
+
+use thiserror::Error;
+
+use crate::field::SeparationField;
+use crate::lowres::{Crack, LowresAnimation};
 use crate::mesh::Vec3;
+
+pub mod bvh;
+pub mod constraints;
+pub mod flow;
+pub mod guard;
+pub mod network;
+pub mod remesh;
+
+pub use constraints::{Constraint, Surface};
+pub use network::{Network, NetworkInvariant};
 
 /// The role of a refined crack vertex, which decides how it may move.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -96,4 +119,300 @@ impl RefinedCrack {
             vertex_kind: kind,
         }
     }
+}
+
+/// Options of [`refine_crack`]. Lengths are in material-space units; a length of 0 means
+/// "derive from the low-res crack" as documented per field.
+#[derive(Debug, Clone, Copy)]
+pub struct RefineOptions {
+    /// Minimum edge length: no insertion, split or flip creates a shorter edge. Default 0:
+    /// 1/8 of the mean low-res crack edge.
+    pub target_edge: f64,
+    /// Edges longer than this are split. Default 0: 3 × `target_edge`. Must be at least
+    /// 2 × `target_edge`.
+    pub max_edge: f64,
+    /// Outside the exterior surface E (and farther than `max_edge` × 2 from it) lengths are this
+    /// many times coarser. Default 4.
+    pub coarse_factor: f64,
+    /// The refined crack has at most this many vertices (more only if the low-res crack
+    /// already has more). Default 100 000.
+    pub vertex_budget: usize,
+    /// Rounds of remeshing, each followed by flow steps. Default 6.
+    pub iterations: usize,
+    /// Flow steps per round (a last round of flow runs after the last remeshing). Default 8.
+    pub flow_steps: usize,
+    /// Random candidate points per face per round. Default 4.
+    pub candidates: usize,
+    /// A candidate is inserted only if |ψ(c) − ψ interpolated| × area / target_edge² exceeds
+    /// this. Default 1e-3.
+    pub resolve_tolerance: f64,
+    /// Seed of the candidate points. Default 0.
+    pub seed: u64,
+    /// Validate the network after every mutation and check it is intersection-free after every
+    /// phase (expensive; tests turn it on). Default false.
+    pub check_invariants: bool,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        RefineOptions {
+            target_edge: 0.0,
+            max_edge: 0.0,
+            coarse_factor: 4.0,
+            vertex_budget: 100_000,
+            iterations: 6,
+            flow_steps: 8,
+            candidates: 4,
+            resolve_tolerance: 1e-3,
+            seed: 0,
+            check_invariants: false,
+        }
+    }
+}
+
+/// Why [`refine_crack`] failed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum RefineError {
+    /// An option out of range.
+    #[error("option {name} = {value}: {hint}")]
+    Option {
+        /// The option.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is allowed.
+        hint: &'static str,
+    },
+    /// The crack does not belong to the animation (a face refers to a tet it does not have).
+    #[error("the crack refers to tet {tet}, but the animation has {tets} tets: extract the crack from this animation")]
+    Mismatch {
+        /// The tet.
+        tet: u32,
+        /// Tets in the animation.
+        tets: usize,
+    },
+    /// The exterior surface is not usable.
+    #[error(
+        "exterior surface: face {face} refers to vertex {vertex}, but there are {count} vertices"
+    )]
+    Exterior {
+        /// The face.
+        face: usize,
+        /// The vertex.
+        vertex: u32,
+        /// Vertex count.
+        count: usize,
+    },
+    /// An internal invariant broke (a bug: please report it with the input).
+    #[error("internal error, please report: {0}")]
+    Invariant(#[from] NetworkInvariant),
+    /// The checks found an intersection (a bug: please report it with the input).
+    #[error("internal error, please report: faces {0} and {1} intersect after {2}")]
+    Intersection(u32, u32, &'static str),
+}
+
+/// What [`refine_crack`] did and how long each phase took.
+#[derive(Debug, Clone, Default)]
+pub struct RefineStats {
+    /// Seconds in the flow (without the guard).
+    pub flow_seconds: f64,
+    /// Seconds in remeshing (without the guard).
+    pub remesh_seconds: f64,
+    /// Seconds in the collision guard.
+    pub guard_seconds: f64,
+    /// Seconds in total.
+    pub total_seconds: f64,
+    /// Vertices of the low-res crack.
+    pub vertices_in: usize,
+    /// Vertices of the refined crack.
+    pub vertices_out: usize,
+    /// Faces of the refined crack.
+    pub faces_out: usize,
+    /// Edge splits, insertions and flips.
+    pub splits: usize,
+    /// Candidate insertions.
+    pub insertions: usize,
+    /// Edge flips.
+    pub flips: usize,
+    /// Vertex moves refused by the guard.
+    pub refused: usize,
+    /// Per flow phase: the energy before and after each accepted step (strictly decreasing).
+    pub energies: Vec<Vec<f64>>,
+    /// The options actually used (lengths resolved).
+    pub target_edge: f64,
+    /// See `target_edge`.
+    pub max_edge: f64,
+}
+
+/// The refined crack and the statistics of the run.
+#[derive(Debug, Clone)]
+pub struct Refinement {
+    /// The refined crack (stage ③ output).
+    pub crack: RefinedCrack,
+    /// What was done.
+    pub stats: RefineStats,
+}
+
+/// Mean length of the edges of the low-res crack faces.
+fn mean_crack_edge(crack: &Crack) -> f64 {
+    let mut sum = 0.0;
+    for f in &crack.faces {
+        let p = f.map(|v| crack.vertices[v as usize]);
+        for i in 0..3 {
+            sum += crate::mesh::vec3::distance(p[i], p[(i + 1) % 3]);
+        }
+    }
+    sum / (3 * crack.faces.len().max(1)) as f64
+}
+
+fn check_intersections(net: &Network, after: &'static str) -> Result<(), RefineError> {
+    match guard::intersecting_pairs(&net.positions, &net.faces).first() {
+        Some(&(a, b)) => Err(RefineError::Intersection(a, b, after)),
+        None => Ok(()),
+    }
+}
+
+/// Stage ③: refine the crack of `anim` (extracted as `crack`) toward low ψ.
+///
+/// Rounds of adaptive remeshing (split long edges, insert candidates where ψ is resolved worst,
+/// flip edges) alternate with the constrained, intersection-free gradient flow of ∫ψ ds
+/// (`DESIGN.md` §4). `exterior` is E (the render mesh, closed): the mesh is fine inside and
+/// near it and `coarse_factor` coarser outside; without it, fine everywhere. Deterministic for
+/// a seed, whatever the number of threads.
+pub fn refine_crack(
+    crack: &Crack,
+    anim: &LowresAnimation,
+    field: &dyn SeparationField,
+    exterior: Option<&Surface>,
+    options: &RefineOptions,
+) -> Result<Refinement, RefineError> {
+    let start = Instant::now();
+    if let Some(&t) = crack
+        .face_tets
+        .iter()
+        .flatten()
+        .find(|&&t| t as usize >= anim.tets.len())
+    {
+        return Err(RefineError::Mismatch {
+            tet: t,
+            tets: anim.tets.len(),
+        });
+    }
+    let target = if options.target_edge == 0.0 {
+        mean_crack_edge(crack) / 8.0
+    } else {
+        options.target_edge
+    };
+    let max_edge = if options.max_edge == 0.0 {
+        3.0 * target
+    } else {
+        options.max_edge
+    };
+    let positive = [
+        ("target_edge", target),
+        ("coarse_factor", options.coarse_factor),
+    ];
+    for (name, value) in positive {
+        if !(value > 0.0 && value.is_finite()) {
+            return Err(RefineError::Option {
+                name,
+                value,
+                hint: "must be a positive finite number",
+            });
+        }
+    }
+    if !(max_edge >= 2.0 * target && max_edge.is_finite()) {
+        return Err(RefineError::Option {
+            name: "max_edge",
+            value: max_edge,
+            hint: "must be at least 2 × target_edge (a split halves an edge)",
+        });
+    }
+    if !(options.coarse_factor >= 1.0) {
+        return Err(RefineError::Option {
+            name: "coarse_factor",
+            value: options.coarse_factor,
+            hint: "must be at least 1",
+        });
+    }
+    if !(options.resolve_tolerance >= 0.0) {
+        return Err(RefineError::Option {
+            name: "resolve_tolerance",
+            value: options.resolve_tolerance,
+            hint: "must be zero or positive",
+        });
+    }
+    let cage = Surface::cage(anim);
+    let mut net = Network::from_crack(crack);
+    let checks = options.check_invariants;
+    let mut stats = RefineStats {
+        vertices_in: net.vertex_count(),
+        target_edge: target,
+        max_edge,
+        ..Default::default()
+    };
+    if checks {
+        net.validate()?;
+        check_intersections(&net, "extraction")?;
+    }
+    let sizing = remesh::Sizing {
+        exterior,
+        near: 2.0 * max_edge,
+        coarse_factor: options.coarse_factor,
+    };
+    let lengths = remesh::Lengths {
+        min_edge: target,
+        max_edge,
+    };
+    let flow_options = flow::FlowOptions {
+        steps: options.flow_steps,
+        ..Default::default()
+    };
+    let budget = options.vertex_budget.max(net.vertex_count());
+    let mut tau = 0.0;
+    for round in 0..=options.iterations {
+        if round < options.iterations {
+            let t = Instant::now();
+            stats.splits +=
+                remesh::split_long_edges(&mut net, &cage, &sizing, &lengths, budget, checks)?;
+            let quota = (budget - net.vertex_count()) / (options.iterations - round);
+            stats.insertions += remesh::insert_candidates(
+                &mut net,
+                field,
+                &sizing,
+                &lengths,
+                options.candidates,
+                options.resolve_tolerance,
+                options.seed,
+                round as u64,
+                quota,
+                checks,
+            )?;
+            stats.flips += remesh::flip_edges(&mut net, field, &lengths, checks)?;
+            stats.remesh_seconds += t.elapsed().as_secs_f64();
+            if checks {
+                check_intersections(&net, "remeshing")?;
+            }
+            // Keep τ on the scale of the new, finer edges.
+            tau *= 0.25;
+        }
+        let t = Instant::now();
+        let report = flow::flow(&mut net, field, &cage, &flow_options, tau);
+        tau = report.tau;
+        stats.guard_seconds += report.guard_seconds;
+        stats.flow_seconds += t.elapsed().as_secs_f64() - report.guard_seconds;
+        stats.refused += report.refused;
+        stats.energies.push(report.energies);
+        if checks {
+            net.validate()?;
+            check_intersections(&net, "a flow phase")?;
+        }
+    }
+    stats.vertices_out = net.vertex_count();
+    stats.faces_out = net.face_count();
+    stats.total_seconds = start.elapsed().as_secs_f64();
+    Ok(Refinement {
+        crack: net.to_refined(),
+        stats,
+    })
 }

@@ -1,0 +1,173 @@
+//! How each crack vertex may move (`DESIGN.md` §4, constraints): free in a sheet or on a
+//! junction curve (with the gradient summed over all its sheets, which is what the full
+//! gradient is there), sliding on the cage surface at a sheet boundary (closest-point
+//! projection after the step), fixed on a partial-crack tip.
+//!
+//! The cage is the boundary of the low-res tet mesh at rest, taken as it is (not inflated): the
+//! lattice meshes fracref builds enclose the exterior surface by construction (`DESIGN.md`
+//! §2.3).
+
+use super::bvh::{Aabb, Bvh};
+use crate::lowres::LowresAnimation;
+use crate::mesh::tet::RestFaces;
+use crate::mesh::vec3::{add, dot, scale, sub, Vec3};
+
+/// How a vertex moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Constraint {
+    /// With the flow (sheet interior, junction curves inside the material).
+    Free,
+    /// With the flow, then projected back onto the cage (sheet boundaries, junction curves
+    /// where they reach the cage).
+    Cage,
+    /// Not at all (partial-crack tips, and where a tip meets the cage or a junction).
+    Fixed,
+}
+
+/// The closest point to `p` on triangle `(a, b, c)` and its barycentric coordinates
+/// (Ericson, *Real-Time Collision Detection*, §5.1.5).
+pub fn closest_point_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> (Vec3, [f64; 3]) {
+    let ab = sub(b, a);
+    let ac = sub(c, a);
+    let ap = sub(p, a);
+    let d1 = dot(ab, ap);
+    let d2 = dot(ac, ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return (a, [1.0, 0.0, 0.0]);
+    }
+    let bp = sub(p, b);
+    let d3 = dot(ab, bp);
+    let d4 = dot(ac, bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return (b, [0.0, 1.0, 0.0]);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (add(a, scale(ab, v)), [1.0 - v, v, 0.0]);
+    }
+    let cp = sub(p, c);
+    let d5 = dot(ab, cp);
+    let d6 = dot(ac, cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return (c, [0.0, 0.0, 1.0]);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (add(a, scale(ac, w)), [1.0 - w, 0.0, w]);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (add(b, scale(sub(c, b), w)), [0.0, 1.0 - w, w]);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    (add(a, add(scale(ab, v), scale(ac, w))), [1.0 - v - w, v, w])
+}
+
+/// A closed triangle surface with a BVH: the cage (closest-point projection) or the exterior
+/// surface E (distance and inside tests).
+#[derive(Debug, Clone)]
+pub struct Surface {
+    /// #F triangles, corner positions.
+    pub triangles: Vec<[Vec3; 3]>,
+    bvh: Bvh,
+}
+
+impl Surface {
+    /// From vertices (#V × 3) and faces (#F × 3, counter-clockwise seen from outside). Indices
+    /// must be in range.
+    pub fn new(vertices: &[Vec3], faces: &[[u32; 3]]) -> Surface {
+        let triangles: Vec<[Vec3; 3]> = faces
+            .iter()
+            .map(|f| f.map(|v| vertices[v as usize]))
+            .collect();
+        let boxes: Vec<Aabb> = triangles.iter().map(|t| Aabb::of(t)).collect();
+        Surface {
+            bvh: Bvh::build(&boxes),
+            triangles,
+        }
+    }
+
+    /// The cage: the boundary faces of the low-res tet mesh at rest (faces of one tet only,
+    /// matched through twins). The animation must be valid.
+    pub fn cage(anim: &LowresAnimation) -> Surface {
+        let of_node = match anim.rest_vertices() {
+            Ok(r) => r.of_node,
+            Err(_) => (0..anim.node_count() as u32).collect(),
+        };
+        let faces = RestFaces::build(&anim.tets, &of_node);
+        let tris: Vec<[u32; 3]> = faces.boundary.iter().map(|f| f.nodes(&anim.tets)).collect();
+        Surface::new(&anim.rest_positions, &tris)
+    }
+
+    /// The closest point on the surface to `p`, and its squared distance. `None` when empty.
+    pub fn closest(&self, p: Vec3) -> Option<(Vec3, f64)> {
+        let point = |i: u32| {
+            let t = &self.triangles[i as usize];
+            closest_point_triangle(p, t[0], t[1], t[2]).0
+        };
+        let (i, d2) = self.bvh.closest(p, |i| {
+            let d = sub(point(i), p);
+            dot(d, d)
+        })?;
+        Some((point(i), d2))
+    }
+
+    /// `p` projected onto the surface (`p` itself when the surface is empty).
+    pub fn project(&self, p: Vec3) -> Vec3 {
+        self.closest(p).map_or(p, |(q, _)| q)
+    }
+
+    /// Whether `p` is inside the closed surface: the parity of the crossings of a ray in a
+    /// fixed generic direction (chosen so that rays through edges and vertices of meshes on
+    /// grids are unlikely).
+    pub fn contains(&self, p: Vec3) -> bool {
+        const DIR: Vec3 = [
+            0.573_576_436_351_046,
+            0.593_892_626_146_236_8,
+            0.564_642_473_395_035_4,
+        ];
+        let mut cand = Vec::new();
+        self.bvh.query_ray(p, DIR, &mut cand);
+        let q = add(p, scale(DIR, 1.0));
+        let mut crossings = 0usize;
+        for i in cand {
+            let t = &self.triangles[i as usize];
+            // Ray–triangle by orientations: the ray's line (p, q) passes inside the triangle
+            // and the triangle's plane is ahead of p.
+            let s = [
+                super::guard::orient3d(p, q, t[0], t[1]),
+                super::guard::orient3d(p, q, t[1], t[2]),
+                super::guard::orient3d(p, q, t[2], t[0]),
+            ];
+            if s.iter().all(|&x| x > 0) || s.iter().all(|&x| x < 0) {
+                let n = crate::mesh::vec3::triangle_normal2(t[0], t[1], t[2]);
+                let tnum = dot(n, sub(t[0], p));
+                let den = dot(n, DIR);
+                if den != 0.0 && tnum / den > 0.0 {
+                    crossings += 1;
+                }
+            }
+        }
+        crossings % 2 == 1
+    }
+
+    /// The diagonal of the surface's bounding box.
+    pub fn diagonal(&self) -> f64 {
+        let mut b = Aabb::EMPTY;
+        for t in &self.triangles {
+            for p in t {
+                b.grow(*p);
+            }
+        }
+        if self.triangles.is_empty() {
+            0.0
+        } else {
+            crate::mesh::vec3::distance(b.lo, b.hi)
+        }
+    }
+}

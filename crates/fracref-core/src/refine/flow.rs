@@ -1,0 +1,264 @@
+//! The gradient flow of E(S) = ∫_S ψ ds (Delaunoy & Prados 2011, as used by Chen et al. 2014).
+//!
+//! With ψ linear on each triangle, E = Σ_j A_j (ψ_a + ψ_b + ψ_c)/3 and, for vertex i of
+//! triangle j = (x_i, x_a, x_b) counter-clockwise with unit normal n_j and e = x_b − x_a,
+//!
+//!   ∂E/∂x_i = Σ_j [ (A_j/3) ∇ψ(x_i) + (1/6)(ψ_i + ψ_a + ψ_b) (n_j × e) ],
+//!
+//! and the flow moves x_i by −τ ∂E/∂x_i / A_i, with A_i one third of the area around i.
+//!
+//! Stability: the area term is a ψ-weighted mean-curvature flow, whose explicit step must
+//! shrink with the square of the edge length. Instead of a fixed step, every step here is
+//! explicit with (1) each vertex's displacement clamped to a fraction of its shortest edge,
+//! (2) the collision guard, and (3) backtracking on τ: a step is accepted only when the energy
+//! decreases, so the energy is monotone at every resolution.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::constraints::{Constraint, Surface};
+use super::guard::guard_step;
+use super::network::Network;
+use crate::field::SeparationField;
+use crate::mesh::vec3::{add, cross, distance, norm, scale, sub, triangle_normal2, Vec3};
+
+/// ψ and ∇ψ at every point (#P), in parallel, in input order.
+pub fn sample(field: &dyn SeparationField, points: &[Vec3]) -> (Vec<f64>, Vec<Vec3>) {
+    points.par_iter().map(|&p| field.sample(p)).unzip()
+}
+
+/// The energy Σ_j A_j (ψ_a + ψ_b + ψ_c)/3 of `faces` (#F × 3) over `positions` (#V × 3) with ψ
+/// given per vertex (#V). Summed in face order, so the value does not depend on threads.
+pub fn energy(positions: &[Vec3], faces: &[[u32; 3]], psi: &[f64]) -> f64 {
+    let per_face: Vec<f64> = faces
+        .par_iter()
+        .map(|f| {
+            let p = f.map(|v| positions[v as usize]);
+            let area = 0.5 * norm(triangle_normal2(p[0], p[1], p[2]));
+            area * (psi[f[0] as usize] + psi[f[1] as usize] + psi[f[2] as usize]) / 3.0
+        })
+        .collect();
+    per_face.iter().sum()
+}
+
+/// The contribution of face `f` to ∂E/∂x of its corner `c` (see the module docs).
+#[inline]
+fn corner_gradient(positions: &[Vec3], f: [u32; 3], c: usize, psi: &[f64], grad: &[Vec3]) -> Vec3 {
+    let p = f.map(|v| positions[v as usize]);
+    let n2 = triangle_normal2(p[0], p[1], p[2]);
+    let len = norm(n2);
+    let area = 0.5 * len;
+    let s = psi[f[0] as usize] + psi[f[1] as usize] + psi[f[2] as usize];
+    let e = sub(p[(c + 2) % 3], p[(c + 1) % 3]);
+    let ne = if len > 0.0 {
+        cross(scale(n2, 1.0 / len), e)
+    } else {
+        [0.0; 3]
+    };
+    add(scale(grad[f[c] as usize], area / 3.0), scale(ne, s / 6.0))
+}
+
+/// ∂E/∂x (#V × 3) for ψ, ∇ψ given per vertex; `vertex_faces(v)` lists the faces around `v`.
+/// Each vertex sums its faces in list order, so the result does not depend on threads.
+pub fn gradient_with<'a>(
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+    psi: &[f64],
+    grad: &[Vec3],
+    vertex_faces: impl Fn(usize) -> &'a [u32] + Sync,
+) -> Vec<Vec3> {
+    (0..positions.len())
+        .into_par_iter()
+        .map(|v| {
+            let mut g = [0.0; 3];
+            for &f in vertex_faces(v) {
+                let face = faces[f as usize];
+                let c = face.iter().position(|&x| x as usize == v).unwrap();
+                g = add(g, corner_gradient(positions, face, c, psi, grad));
+            }
+            g
+        })
+        .collect()
+}
+
+/// E of a mesh under `field` (ψ sampled at the vertices).
+pub fn energy_of(field: &dyn SeparationField, positions: &[Vec3], faces: &[[u32; 3]]) -> f64 {
+    let (psi, _) = sample(field, positions);
+    energy(positions, faces, &psi)
+}
+
+/// ∂E/∂x (#V × 3) of a mesh under `field`.
+pub fn gradient_of(
+    field: &dyn SeparationField,
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+) -> Vec<Vec3> {
+    let (psi, grad) = sample(field, positions);
+    let mut vf = vec![Vec::new(); positions.len()];
+    for (k, f) in faces.iter().enumerate() {
+        for &v in f {
+            vf[v as usize].push(k as u32);
+        }
+    }
+    gradient_with(positions, faces, &psi, &grad, |v| &vf[v])
+}
+
+/// A_i: one third of the area of the faces around each vertex (#V).
+pub fn vertex_areas(net: &Network) -> Vec<f64> {
+    (0..net.vertex_count() as u32)
+        .into_par_iter()
+        .map(|v| {
+            net.vertex_faces(v)
+                .iter()
+                .map(|&f| {
+                    let p = net.faces[f as usize].map(|x| net.positions[x as usize]);
+                    0.5 * norm(triangle_normal2(p[0], p[1], p[2])) / 3.0
+                })
+                .sum()
+        })
+        .collect()
+}
+
+/// Options of [`flow`].
+#[derive(Debug, Clone, Copy)]
+pub struct FlowOptions {
+    /// Accepted steps to take at most.
+    pub steps: usize,
+    /// A vertex moves at most this fraction of its shortest edge per step. Default 0.25.
+    pub max_move: f64,
+    /// Stop when a step lowers the energy by less than this fraction. Default 1e-7.
+    pub tolerance: f64,
+    /// Halvings of τ tried before the flow stops. Default 8.
+    pub backtracks: usize,
+}
+
+impl Default for FlowOptions {
+    fn default() -> Self {
+        FlowOptions {
+            steps: 10,
+            max_move: 0.25,
+            tolerance: 1e-7,
+            backtracks: 8,
+        }
+    }
+}
+
+/// What [`flow`] did.
+#[derive(Debug, Clone, Default)]
+pub struct FlowReport {
+    /// The energy before the first step and after each accepted step.
+    pub energies: Vec<f64>,
+    /// Steps tried and rejected (energy did not decrease).
+    pub rejected: usize,
+    /// Vertex moves refused by the collision guard.
+    pub refused: usize,
+    /// Seconds in the collision guard.
+    pub guard_seconds: f64,
+    /// The step τ to start from next time.
+    pub tau: f64,
+}
+
+/// Run the constrained flow on `net` (see the module docs). Fixed vertices stay; cage vertices
+/// are projected onto `cage` after each move. Every accepted step lowers the energy and leaves
+/// the network intersection-free (given it was) with no face turned over. `tau` is the step to
+/// start from (≤ 0: chosen from the mesh).
+pub fn flow(
+    net: &mut Network,
+    field: &dyn SeparationField,
+    cage: &Surface,
+    options: &FlowOptions,
+    tau: f64,
+) -> FlowReport {
+    let mut report = FlowReport::default();
+    let (mut psi, mut grad) = sample(field, &net.positions);
+    let mut e0 = energy(&net.positions, &net.faces, &psi);
+    report.energies.push(e0);
+    let mut tau = tau;
+    for _ in 0..options.steps {
+        let g = gradient_with(&net.positions, &net.faces, &psi, &grad, |v| {
+            net.vertex_faces(v as u32)
+        });
+        let areas = vertex_areas(net);
+        let shortest: Vec<f64> = (0..net.vertex_count() as u32)
+            .into_par_iter()
+            .map(|v| {
+                net.vertex_faces(v)
+                    .iter()
+                    .flat_map(|&f| {
+                        let face = net.faces[f as usize];
+                        let p = face.map(|x| net.positions[x as usize]);
+                        [
+                            distance(p[0], p[1]),
+                            distance(p[1], p[2]),
+                            distance(p[2], p[0]),
+                        ]
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let dir: Vec<Vec3> = (0..net.vertex_count())
+            .map(|v| match net.constraint[v] {
+                Constraint::Fixed => [0.0; 3],
+                _ if areas[v] > 0.0 => scale(g[v], -1.0 / areas[v]),
+                _ => [0.0; 3],
+            })
+            .collect();
+        if !(tau > 0.0) {
+            // Start where the median vertex moves its full allowance.
+            let mut ratios: Vec<f64> = (0..dir.len())
+                .filter(|&v| norm(dir[v]) > 0.0)
+                .map(|v| options.max_move * shortest[v] / norm(dir[v]))
+                .collect();
+            if ratios.is_empty() {
+                break;
+            }
+            ratios.sort_unstable_by(f64::total_cmp);
+            tau = ratios[ratios.len() / 2];
+        }
+        let mut accepted = false;
+        for _ in 0..=options.backtracks {
+            let mut proposed: Vec<Vec3> = (0..net.vertex_count())
+                .into_par_iter()
+                .map(|v| {
+                    let x = net.positions[v];
+                    let mut step = scale(dir[v], tau);
+                    let len = norm(step);
+                    let cap = options.max_move * shortest[v];
+                    if len > cap {
+                        step = scale(step, cap / len);
+                    }
+                    match net.constraint[v] {
+                        Constraint::Fixed => x,
+                        Constraint::Free => add(x, step),
+                        Constraint::Cage => cage.project(add(x, step)),
+                    }
+                })
+                .collect();
+            let t = Instant::now();
+            let guard = guard_step(&net.positions, &mut proposed, &net.faces);
+            report.guard_seconds += t.elapsed().as_secs_f64();
+            let (p1, g1) = sample(field, &proposed);
+            let e1 = energy(&proposed, &net.faces, &p1);
+            if e1 < e0 {
+                let gain = (e0 - e1) / e0.abs().max(f64::MIN_POSITIVE);
+                net.positions = proposed;
+                psi = p1;
+                grad = g1;
+                e0 = e1;
+                report.energies.push(e1);
+                report.refused += guard.refused;
+                accepted = gain >= options.tolerance;
+                tau *= 1.5;
+                break;
+            }
+            report.rejected += 1;
+            tau *= 0.5;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    report.tau = tau;
+    report
+}

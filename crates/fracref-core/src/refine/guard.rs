@@ -1,0 +1,334 @@
+//! The collision guard: the crack network never intersects itself, decided with exact
+//! predicates (Shewchuk's adaptive `orient3d`/`orient2d`, the `robust` crate).
+//!
+//! Two triangles intersect when their closed point sets meet anywhere other than in the
+//! vertices and edges they share. Triangles sharing an edge intersect only when they are
+//! coplanar and fold onto each other; triangles sharing a vertex intersect when the edge of one
+//! opposite that vertex meets the other. Everything else is the general closed test: two
+//! triangles meet iff an edge of one meets the other.
+
+// Index loops over the three coordinates or corners read closest to the formulas.
+#![allow(clippy::needless_range_loop)]
+
+use rayon::prelude::*;
+
+use super::bvh::{Aabb, Bvh};
+use crate::mesh::vec3::{dot, triangle_normal2, Vec3};
+
+#[inline]
+fn c3(p: Vec3) -> robust::Coord3D<f64> {
+    robust::Coord3D {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
+/// The exact sign of the orientation of `d` relative to the plane of `(a, b, c)`.
+#[inline]
+pub fn orient3d(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> i8 {
+    let v = robust::orient3d(c3(a), c3(b), c3(c), c3(d));
+    if v > 0.0 {
+        1
+    } else if v < 0.0 {
+        -1
+    } else {
+        0
+    }
+}
+
+#[inline]
+fn orient2d(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> i8 {
+    let v = robust::orient2d(
+        robust::Coord { x: a[0], y: a[1] },
+        robust::Coord { x: b[0], y: b[1] },
+        robust::Coord { x: c[0], y: c[1] },
+    );
+    if v > 0.0 {
+        1
+    } else if v < 0.0 {
+        -1
+    } else {
+        0
+    }
+}
+
+/// The projection dropping the dominant axis of the normal of `(a, b, c)`: exact incidence is
+/// preserved for points in that plane, since the projection is a bijection on it.
+fn drop_axis(a: Vec3, b: Vec3, c: Vec3) -> usize {
+    let n = triangle_normal2(a, b, c);
+    let m = n.map(f64::abs);
+    if m[0] >= m[1] && m[0] >= m[2] {
+        0
+    } else if m[1] >= m[2] {
+        1
+    } else {
+        2
+    }
+}
+
+#[inline]
+fn proj(p: Vec3, axis: usize) -> [f64; 2] {
+    match axis {
+        0 => [p[1], p[2]],
+        1 => [p[2], p[0]],
+        _ => [p[0], p[1]],
+    }
+}
+
+/// Closed 2-D segment–segment intersection.
+fn segments_meet_2d(p: [f64; 2], q: [f64; 2], a: [f64; 2], b: [f64; 2]) -> bool {
+    let (o1, o2) = (orient2d(p, q, a), orient2d(p, q, b));
+    let (o3, o4) = (orient2d(a, b, p), orient2d(a, b, q));
+    if o1 != 0 && o1 == o2 || o3 != 0 && o3 == o4 {
+        return false;
+    }
+    if o1 == 0 && o2 == 0 {
+        // Collinear: overlap of the 1-D extents along the dominant direction.
+        let k = if (q[0] - p[0]).abs() + (b[0] - a[0]).abs()
+            >= (q[1] - p[1]).abs() + (b[1] - a[1]).abs()
+        {
+            0
+        } else {
+            1
+        };
+        let (s0, s1) = (p[k].min(q[k]), p[k].max(q[k]));
+        let (t0, t1) = (a[k].min(b[k]), a[k].max(b[k]));
+        return s0 <= t1 && t0 <= s1;
+    }
+    true
+}
+
+/// Closed 2-D point-in-triangle.
+fn point_in_triangle_2d(p: [f64; 2], a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> bool {
+    let (o1, o2, o3) = (orient2d(a, b, p), orient2d(b, c, p), orient2d(c, a, p));
+    !(o1 < 0 || o2 < 0 || o3 < 0) || !(o1 > 0 || o2 > 0 || o3 > 0)
+}
+
+/// Whether the closed segment `pq` meets the closed triangle `(a, b, c)` (non-degenerate).
+pub fn segment_meets_triangle(p: Vec3, q: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bool {
+    let (op, oq) = (orient3d(a, b, c, p), orient3d(a, b, c, q));
+    if op != 0 && op == oq {
+        return false;
+    }
+    if op == 0 && oq == 0 {
+        let k = drop_axis(a, b, c);
+        let (p2, q2, a2, b2, c2) = (proj(p, k), proj(q, k), proj(a, k), proj(b, k), proj(c, k));
+        return point_in_triangle_2d(p2, a2, b2, c2)
+            || point_in_triangle_2d(q2, a2, b2, c2)
+            || segments_meet_2d(p2, q2, a2, b2)
+            || segments_meet_2d(p2, q2, b2, c2)
+            || segments_meet_2d(p2, q2, c2, a2);
+    }
+    // The line pq crosses the plane once; the crossing is inside iff pq sees the three edges
+    // turning the same way (zeros allowed: on an edge or a vertex).
+    let s = [
+        orient3d(p, q, a, b),
+        orient3d(p, q, b, c),
+        orient3d(p, q, c, a),
+    ];
+    !(s.iter().any(|&x| x > 0) && s.iter().any(|&x| x < 0))
+}
+
+/// Whether triangles `t` and `u` (vertex ids `ti`, `ui`, positions `pt`, `pu`) intersect other
+/// than in the vertices and edges they share. Both must be non-degenerate.
+pub fn triangles_intersect(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3]) -> bool {
+    let mut shared = [(0usize, 0usize); 3];
+    let mut ns = 0;
+    for i in 0..3 {
+        for j in 0..3 {
+            if ti[i] == ui[j] {
+                shared[ns] = (i, j);
+                ns += 1;
+            }
+        }
+    }
+    match ns {
+        0 => {
+            (0..3).any(|i| segment_meets_triangle(pt[i], pt[(i + 1) % 3], pu[0], pu[1], pu[2]))
+                || (0..3)
+                    .any(|j| segment_meets_triangle(pu[j], pu[(j + 1) % 3], pt[0], pt[1], pt[2]))
+        }
+        1 => {
+            let (i, j) = shared[0];
+            segment_meets_triangle(pt[(i + 1) % 3], pt[(i + 2) % 3], pu[0], pu[1], pu[2])
+                || segment_meets_triangle(pu[(j + 1) % 3], pu[(j + 2) % 3], pt[0], pt[1], pt[2])
+        }
+        2 => {
+            // Shared edge (a, b); third vertices c of t and d of u.
+            let c = pt[3 - shared[0].0 - shared[1].0];
+            let d = pu[3 - shared[0].1 - shared[1].1];
+            let (a, b) = (pt[shared[0].0], pt[shared[1].0]);
+            if orient3d(a, b, c, d) != 0 {
+                return false;
+            }
+            let k = drop_axis(a, b, c);
+            let (a2, b2) = (proj(a, k), proj(b, k));
+            orient2d(a2, b2, proj(c, k)) == orient2d(a2, b2, proj(d, k))
+        }
+        _ => true,
+    }
+}
+
+fn face_points(positions: &[Vec3], f: [u32; 3]) -> [Vec3; 3] {
+    f.map(|v| positions[v as usize])
+}
+
+/// Every intersecting face pair `(i, j)`, `i < j`, by testing all pairs exactly. O(F²): for
+/// small cases and as the reference the BVH checker is tested against.
+pub fn intersecting_pairs_all(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<(u32, u32)> {
+    (0..faces.len())
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            let pi = face_points(positions, faces[i]);
+            (i + 1..faces.len())
+                .filter(move |&j| {
+                    triangles_intersect(faces[i], pi, faces[j], face_points(positions, faces[j]))
+                })
+                .map(move |j| (i as u32, j as u32))
+        })
+        .collect()
+}
+
+/// Every intersecting face pair `(i, j)`, `i < j`, in ascending order: exact tests on the pairs
+/// whose boxes overlap (a BVH). Same result as [`intersecting_pairs_all`].
+pub fn intersecting_pairs(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<(u32, u32)> {
+    let boxes: Vec<Aabb> = faces
+        .par_iter()
+        .map(|&f| Aabb::of(&face_points(positions, f)))
+        .collect();
+    let bvh = Bvh::build(&boxes);
+    let mut pairs: Vec<(u32, u32)> = (0..faces.len())
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            let mut cand = Vec::new();
+            bvh.query(&boxes[i], &mut cand);
+            let pi = face_points(positions, faces[i]);
+            cand.into_iter()
+                .filter(move |&j| {
+                    j as usize > i
+                        && triangles_intersect(
+                            faces[i],
+                            pi,
+                            faces[j as usize],
+                            face_points(positions, faces[j as usize]),
+                        )
+                })
+                .map(move |j| (i as u32, j))
+        })
+        .collect();
+    pairs.sort_unstable();
+    pairs
+}
+
+/// What [`guard_step`] did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct GuardReport {
+    /// Candidate face pairs tested.
+    pub pairs_tested: usize,
+    /// Vertices sent back to their old position.
+    pub refused: usize,
+}
+
+/// Make a proposed move intersection-free: `new` (#V positions) is moved back to `old`
+/// (#V, an intersection-free configuration of the same `faces`) vertex by vertex where it would
+/// make two faces intersect or turn a face over (its normal against the old one, or zero
+/// area). Only vertices with `new != old` are considered moved. On return the configuration
+/// `new` is intersection-free and no face is inverted.
+///
+/// Candidates are the face pairs whose swept boxes (old ∪ new) overlap, so every intermediate
+/// configuration of the refusal rounds is covered by one BVH build.
+pub fn guard_step(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) -> GuardReport {
+    let moved: Vec<bool> = old.iter().zip(new.iter()).map(|(a, b)| a != b).collect();
+    let face_moved: Vec<bool> = faces
+        .iter()
+        .map(|f| f.iter().any(|&v| moved[v as usize]))
+        .collect();
+    let boxes: Vec<Aabb> = faces
+        .par_iter()
+        .map(|&f| {
+            let a = Aabb::of(&face_points(old, f));
+            a.union(&Aabb::of(&face_points(new, f)))
+        })
+        .collect();
+    let bvh = Bvh::build(&boxes);
+    let pairs: Vec<(u32, u32)> = (0..faces.len())
+        .into_par_iter()
+        .filter(|&i| face_moved[i])
+        .flat_map_iter(|i| {
+            let mut cand = Vec::new();
+            bvh.query(&boxes[i], &mut cand);
+            let face_moved = &face_moved;
+            cand.into_iter()
+                .filter(move |&j| j as usize != i && (!face_moved[j as usize] || j as usize > i))
+                .map(move |j| (i as u32, j))
+        })
+        .collect();
+    let mut report = GuardReport {
+        pairs_tested: pairs.len(),
+        refused: 0,
+    };
+    let mut active = face_moved.clone();
+    loop {
+        let current: &[Vec3] = new;
+        let inverted: Vec<u32> = (0..faces.len())
+            .into_par_iter()
+            .filter(|&i| active[i])
+            .filter(|&i| {
+                let n0 = triangle_normal2(
+                    old[faces[i][0] as usize],
+                    old[faces[i][1] as usize],
+                    old[faces[i][2] as usize],
+                );
+                let p = face_points(current, faces[i]);
+                let n1 = triangle_normal2(p[0], p[1], p[2]);
+                !(dot(n0, n1) > 1e-3 * dot(n0, n0))
+            })
+            .map(|i| i as u32)
+            .collect();
+        let hits: Vec<(u32, u32)> = pairs
+            .par_iter()
+            .filter(|&&(i, j)| active[i as usize] || active[j as usize])
+            .filter(|&&(i, j)| {
+                let (fi, fj) = (faces[i as usize], faces[j as usize]);
+                triangles_intersect(fi, face_points(current, fi), fj, face_points(current, fj))
+            })
+            .copied()
+            .collect();
+        if inverted.is_empty() && hits.is_empty() {
+            break;
+        }
+        let mut reverted = Vec::new();
+        let offenders = inverted
+            .iter()
+            .copied()
+            .chain(hits.iter().flat_map(|&(i, j)| [i, j]));
+        for f in offenders {
+            for v in faces[f as usize] {
+                let v = v as usize;
+                if new[v] != old[v] {
+                    new[v] = old[v];
+                    reverted.push(v);
+                }
+            }
+        }
+        report.refused += reverted.len();
+        if reverted.is_empty() {
+            // Only possible if `old` itself was not intersection-free; nothing left to undo.
+            break;
+        }
+        // Pairs away from the reverted vertices are unchanged (and were clean); re-test only
+        // the faces around what changed.
+        active.iter_mut().for_each(|a| *a = false);
+        let mut touched = vec![false; old.len()];
+        for v in reverted {
+            touched[v] = true;
+        }
+        for (i, f) in faces.iter().enumerate() {
+            if f.iter().any(|&v| touched[v as usize]) {
+                active[i] = true;
+            }
+        }
+    }
+    report
+}

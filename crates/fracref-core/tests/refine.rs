@@ -1,0 +1,565 @@
+//! Stage ③: crack refinement, on procedural fixtures with analytic fields defined here (so the
+//! tests do not depend on the field presets).
+
+mod common;
+
+use common::*;
+use fracref_core::field::{SeparationField, Uniform};
+use fracref_core::lowres::{extract_crack, Crack, ExtractOptions, LowresAnimation};
+use fracref_core::mesh::vec3::{add, distance, dot, norm, scale, sub, Vec3};
+use fracref_core::refine::constraints::closest_point_triangle;
+use fracref_core::refine::guard::{
+    intersecting_pairs, intersecting_pairs_all, triangles_intersect,
+};
+use fracref_core::refine::{
+    flow, refine_crack, RefineError, RefineOptions, RefinedCrack, Refinement, Surface, VertexKind,
+};
+
+fn extract(anim: &LowresAnimation) -> Crack {
+    extract_crack(anim, &ExtractOptions::default()).expect("valid fixture")
+}
+
+/// A rock-like separation field: strength with a weak layer at x = `x0` modulated by a cellular
+/// sine pattern, times the stress proxy (1 + (d/w)²) with d the distance to the low-res crack
+/// (brute force).
+struct Rock {
+    x0: f64,
+    w: f64,
+    crack: Vec<[Vec3; 3]>,
+}
+
+impl Rock {
+    fn new(crack: &Crack, x0: f64) -> Rock {
+        Rock {
+            x0,
+            w: 0.75,
+            crack: crack
+                .faces
+                .iter()
+                .map(|f| f.map(|v| crack.vertices[v as usize]))
+                .collect(),
+        }
+    }
+
+    /// s and ∇s.
+    fn s(&self, x: Vec3) -> (f64, Vec3) {
+        let sig2 = 0.01;
+        let g = (-(x[0] - self.x0).powi(2) / sig2).exp();
+        let h = 0.75 + 0.25 * (5.0 * x[1]).sin() * (5.0 * x[2]).sin();
+        let s = 1.0 - 0.8 * g * h;
+        let ds = [
+            -0.8 * h * g * (-2.0 * (x[0] - self.x0) / sig2),
+            -0.8 * g * 0.25 * 5.0 * (5.0 * x[1]).cos() * (5.0 * x[2]).sin(),
+            -0.8 * g * 0.25 * 5.0 * (5.0 * x[1]).sin() * (5.0 * x[2]).cos(),
+        ];
+        (s, ds)
+    }
+
+    /// The closest point of the low-res crack.
+    fn closest(&self, x: Vec3) -> Vec3 {
+        let mut best = (f64::INFINITY, x);
+        for t in &self.crack {
+            let (q, _) = closest_point_triangle(x, t[0], t[1], t[2]);
+            let d = distance(q, x);
+            if d < best.0 {
+                best = (d, q);
+            }
+        }
+        best.1
+    }
+
+    fn distance(&self, x: Vec3) -> f64 {
+        distance(self.closest(x), x)
+    }
+}
+
+impl SeparationField for Rock {
+    fn sample(&self, x: Vec3) -> (f64, Vec3) {
+        let (s, ds) = self.s(x);
+        let r = sub(x, self.closest(x));
+        let w2 = self.w * self.w;
+        let p = 1.0 + dot(r, r) / w2;
+        (s * p, add(scale(ds, p), scale(r, 2.0 * s / w2)))
+    }
+
+    fn strength(&self, x: Vec3) -> f64 {
+        self.s(x).0
+    }
+}
+
+fn options() -> RefineOptions {
+    RefineOptions {
+        iterations: 3,
+        flow_steps: 6,
+        vertex_budget: 400,
+        check_invariants: true,
+        ..Default::default()
+    }
+}
+
+fn run(anim: &LowresAnimation, field: &dyn SeparationField, o: &RefineOptions) -> Refinement {
+    let crack = extract(anim);
+    refine_crack(&crack, anim, field, None, o).expect("refinement succeeds")
+}
+
+fn area_weighted_strength(c: &RefinedCrack, field: &dyn SeparationField) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for f in &c.faces {
+        let p = f.map(|v| c.vertices[v as usize]);
+        let a = 0.5 * norm(fracref_core::mesh::vec3::triangle_normal2(p[0], p[1], p[2]));
+        let m = scale(add(add(p[0], p[1]), p[2]), 1.0 / 3.0);
+        num += a * field.strength(m);
+        den += a;
+    }
+    num / den
+}
+
+fn edges(c: &RefinedCrack) -> Vec<[u32; 2]> {
+    let mut e: Vec<[u32; 2]> = c
+        .faces
+        .iter()
+        .flat_map(|f| (0..3).map(move |i| [f[i].min(f[(i + 1) % 3]), f[i].max(f[(i + 1) % 3])]))
+        .collect();
+    e.sort_unstable();
+    e.dedup();
+    e
+}
+
+#[test]
+fn gradient_matches_finite_differences() {
+    let anim = two_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    // Perturb the planar crack so every term of the gradient is exercised.
+    let x: Vec<Vec3> = crack
+        .vertices
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let t = i as f64;
+            add(
+                *p,
+                [
+                    0.05 * (1.3 * t).sin(),
+                    0.03 * (0.7 * t).cos(),
+                    0.04 * (2.1 * t).sin(),
+                ],
+            )
+        })
+        .collect();
+    let g = flow::gradient_of(&field, &x, &crack.faces);
+    let h = 1e-6;
+    for v in 0..x.len() {
+        for k in 0..3 {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[v][k] += h;
+            xm[v][k] -= h;
+            let fd = (flow::energy_of(&field, &xp, &crack.faces)
+                - flow::energy_of(&field, &xm, &crack.faces))
+                / (2.0 * h);
+            assert!(
+                (fd - g[v][k]).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "vertex {v} axis {k}: analytic {} vs finite difference {fd}",
+                g[v][k]
+            );
+        }
+    }
+}
+
+#[test]
+fn energy_decreases_at_every_accepted_step_also_at_the_finest_resolution() {
+    let anim = two_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let r = run(&anim, &field, &options());
+    assert!(r.stats.energies.len() == 4);
+    for (phase, e) in r.stats.energies.iter().enumerate() {
+        for w in e.windows(2) {
+            assert!(
+                w[1] < w[0],
+                "phase {phase}: energy rose {} -> {}",
+                w[0],
+                w[1]
+            );
+        }
+    }
+    // The last phase runs on the finest mesh and still takes steps.
+    let last = r.stats.energies.last().unwrap();
+    assert!(
+        last.len() >= 3,
+        "the flow stalled on the refined mesh: {last:?}"
+    );
+    assert!(r.stats.vertices_out > 3 * r.stats.vertices_in);
+}
+
+#[test]
+fn refined_crack_is_intersection_free() {
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let r = run(&anim, &field, &options());
+    let all = intersecting_pairs_all(&r.crack.vertices, &r.crack.faces);
+    assert!(all.is_empty(), "intersecting faces {all:?}");
+    assert_eq!(intersecting_pairs(&r.crack.vertices, &r.crack.faces), all);
+}
+
+#[test]
+fn bvh_checker_agrees_with_all_pairs_on_a_tangled_soup() {
+    // A deterministic soup of small random triangles in a box: many intersect.
+    let mut s = 12345u64;
+    let mut rnd = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut vertices = Vec::new();
+    let mut faces = Vec::new();
+    for t in 0..300u32 {
+        let c = [rnd(), rnd(), rnd()];
+        for _ in 0..3 {
+            vertices.push(add(
+                c,
+                [0.2 * rnd() - 0.1, 0.2 * rnd() - 0.1, 0.2 * rnd() - 0.1],
+            ));
+        }
+        faces.push([3 * t, 3 * t + 1, 3 * t + 2]);
+    }
+    let all = intersecting_pairs_all(&vertices, &faces);
+    assert!(!all.is_empty());
+    let mut all_sorted = all.clone();
+    all_sorted.sort_unstable();
+    assert_eq!(intersecting_pairs(&vertices, &faces), all_sorted);
+}
+
+#[test]
+fn exact_triangle_tests_know_shared_elements() {
+    let t = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    // Sharing an edge, bent: fine. Folded flat onto itself: an intersection.
+    let bent = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
+    assert!(!triangles_intersect([0, 1, 2], t, [0, 1, 3], bent));
+    let folded = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.2, 0.5, 0.0]];
+    assert!(triangles_intersect([0, 1, 2], t, [0, 1, 3], folded));
+    let across = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.2, -0.5, 0.0]];
+    assert!(!triangles_intersect([0, 1, 2], t, [0, 1, 3], across));
+    // Sharing a vertex, piercing: an intersection; apart: fine.
+    let pierce = [[0.0, 0.0, 0.0], [0.3, 0.3, 1.0], [0.3, 0.3, -1.0]];
+    assert!(triangles_intersect([0, 1, 2], t, [0, 4, 5], pierce));
+    let apart = [[0.0, 0.0, 0.0], [-1.0, 0.0, 1.0], [-1.0, 0.0, -1.0]];
+    assert!(!triangles_intersect([0, 1, 2], t, [0, 4, 5], apart));
+    // Disjoint ids but touching at a point: an intersection.
+    let touch = [[0.25, 0.25, 0.0], [0.25, 0.25, 1.0], [1.0, 1.0, 1.0]];
+    assert!(triangles_intersect([0, 1, 2], t, [6, 7, 8], touch));
+}
+
+#[test]
+fn cage_boundary_vertices_lie_on_the_cage() {
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let r = run(&anim, &field, &options());
+    let cage = Surface::cage(&anim);
+    let tol = 1e-9 * cage.diagonal();
+    let mut count = 0;
+    for (v, &k) in r.crack.vertex_kind.iter().enumerate() {
+        if k == VertexKind::Boundary {
+            let (_, d2) = cage.closest(r.crack.vertices[v]).unwrap();
+            assert!(
+                d2.sqrt() <= tol,
+                "boundary vertex {v} is {} off the cage",
+                d2.sqrt()
+            );
+            count += 1;
+        }
+    }
+    assert!(count > 20, "only {count} boundary vertices");
+}
+
+#[test]
+fn planar_crack_in_a_uniform_field_stays_planar() {
+    let anim = two_pieces(3);
+    let o = RefineOptions {
+        target_edge: 0.05,
+        ..options()
+    };
+    let r = run(&anim, &Uniform { strength: 0.5 }, &o);
+    assert!(r.stats.splits > 0, "the test should refine");
+    for (v, p) in r.crack.vertices.iter().enumerate() {
+        assert!(
+            (p[0] - 1.0).abs() <= 1e-12,
+            "vertex {v} left the plane: {p:?}"
+        );
+    }
+    // No insertion: a uniform field is resolved exactly by any mesh.
+    assert_eq!(r.stats.insertions, 0);
+}
+
+#[test]
+fn rock_field_pulls_the_crack_into_weak_material_within_the_stress_band() {
+    let anim = two_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let before = area_weighted_strength(&RefinedCrack::from_crack(&crack), &field);
+    let r = run(&anim, &field, &options());
+    let after = area_weighted_strength(&r.crack, &field);
+    assert!(after < before - 0.2, "mean strength {before} -> {after}");
+    for (v, p) in r.crack.vertices.iter().enumerate() {
+        let d = field.distance(*p);
+        assert!(
+            d <= field.w,
+            "vertex {v} is {d} from the low-res crack (band {})",
+            field.w
+        );
+    }
+    assert!(r.stats.insertions > 0);
+}
+
+fn piece_pairs(faces: &[[u32; 2]]) -> Vec<[u32; 2]> {
+    let mut p = faces.to_vec();
+    p.sort_unstable();
+    p.dedup();
+    p
+}
+
+#[test]
+fn junctions_survive_refinement() {
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let r = run(&anim, &field, &options());
+    assert_eq!(
+        piece_pairs(&r.crack.face_pieces),
+        piece_pairs(&crack.face_pieces)
+    );
+    let junctions = r
+        .crack
+        .vertex_kind
+        .iter()
+        .filter(|&&k| k == VertexKind::Junction)
+        .count();
+    assert!(junctions > 3, "{junctions} junction vertices");
+    // Every junction vertex still has faces of all three sheets around it.
+    for (v, &k) in r.crack.vertex_kind.iter().enumerate() {
+        if k != VertexKind::Junction {
+            continue;
+        }
+        let around: Vec<[u32; 2]> = r
+            .crack
+            .faces
+            .iter()
+            .zip(&r.crack.face_pieces)
+            .filter(|(f, _)| f.contains(&(v as u32)))
+            .map(|(_, p)| *p)
+            .collect();
+        assert_eq!(piece_pairs(&around).len(), 3, "junction vertex {v}");
+    }
+}
+
+#[test]
+fn slits_survive_refinement_with_fixed_tips() {
+    let anim = slit(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let r = run(&anim, &field, &options());
+    assert_eq!(piece_pairs(&r.crack.face_pieces), vec![[0, 0]]);
+    let tips: Vec<usize> = (0..r.crack.vertices.len())
+        .filter(|&v| r.crack.vertex_kind[v] == VertexKind::Tip)
+        .collect();
+    assert!(tips.len() > 1);
+    for v in tips {
+        // Tips are fixed: the original ones stay, inserted ones lie on the tip line y = 0.5.
+        let p = r.crack.vertices[v];
+        assert_eq!((p[0], p[1]), (1.0, 0.5), "tip vertex {v} moved: {p:?}");
+    }
+}
+
+#[test]
+fn minimum_edge_length_and_vertex_budget_are_respected() {
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let target = 0.06;
+    let o = RefineOptions {
+        target_edge: target,
+        flow_steps: 0,
+        vertex_budget: 100_000,
+        ..options()
+    };
+    let r = run(&anim, &field, &o);
+    let nv0 = crack.vertices.len() as u32;
+    for [a, b] in edges(&r.crack) {
+        if a >= nv0 || b >= nv0 {
+            let l = distance(r.crack.vertices[a as usize], r.crack.vertices[b as usize]);
+            assert!(
+                l >= target * (1.0 - 1e-12),
+                "edge {a}-{b} of length {l} < {target}"
+            );
+        }
+    }
+    assert!(r.stats.vertices_out > 100);
+    let small = RefineOptions {
+        vertex_budget: 90,
+        ..o
+    };
+    let r = run(&anim, &field, &small);
+    assert!(
+        r.crack.vertices.len() <= 90,
+        "{} vertices",
+        r.crack.vertices.len()
+    );
+    assert!(
+        r.crack.vertices.len() >= 80,
+        "budget unused: {}",
+        r.crack.vertices.len()
+    );
+}
+
+#[test]
+fn long_edges_are_split_down_to_the_maximum() {
+    let anim = three_pieces(3);
+    let o = RefineOptions {
+        target_edge: 0.05,
+        max_edge: 0.15,
+        flow_steps: 0,
+        vertex_budget: 100_000,
+        ..options()
+    };
+    let r = run(&anim, &Uniform { strength: 1.0 }, &o);
+    for [a, b] in edges(&r.crack) {
+        let l = distance(r.crack.vertices[a as usize], r.crack.vertices[b as usize]);
+        assert!(l <= 0.15 + 1e-12, "edge {a}-{b} of length {l}");
+    }
+}
+
+#[test]
+fn same_seed_same_mesh_bit_for_bit_on_one_or_two_threads() {
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let o = RefineOptions {
+        check_invariants: false,
+        ..options()
+    };
+    let on = |k: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(k)
+            .build()
+            .unwrap()
+            .install(|| refine_crack(&crack, &anim, &field, None, &o).unwrap().crack)
+    };
+    let (a, b) = (on(1), on(2));
+    let bits = |c: &RefinedCrack| {
+        c.vertices
+            .iter()
+            .flatten()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(bits(&a), bits(&b));
+    assert_eq!(a.faces, b.faces);
+    assert_eq!(a.vertex_source_face, b.vertex_source_face);
+    let other = refine_crack(&crack, &anim, &field, None, &RefineOptions { seed: 7, ..o }).unwrap();
+    assert_ne!(bits(&other.crack), bits(&a), "the seed has no effect");
+}
+
+#[test]
+fn correspondence_and_time_are_inherited() {
+    let anim = three_pieces(5);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let r = run(&anim, &field, &options());
+    for (k, &s) in r.crack.face_source.iter().enumerate() {
+        assert_eq!(r.crack.face_times[k], crack.face_times[s as usize]);
+        assert_eq!(r.crack.face_pieces[k], crack.face_pieces[s as usize]);
+    }
+    // The correspondence of every vertex is a point of the low-res crack near it.
+    for (v, p) in r.crack.vertices.iter().enumerate() {
+        let f = crack.faces[r.crack.vertex_source_face[v] as usize];
+        let w = r.crack.vertex_source_bary[v];
+        let mut q = [0.0; 3];
+        for i in 0..3 {
+            q = add(q, scale(crack.vertices[f[i] as usize], w[i]));
+        }
+        assert!(
+            distance(q, *p) <= 0.75,
+            "vertex {v} corresponds to a far point"
+        );
+    }
+}
+
+#[test]
+fn exterior_surface_keeps_the_outside_coarse() {
+    let anim = two_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    // E: a box covering the bottom of the block (z < 0.3); fine up to 2 × max_edge above it.
+    let (v, f) = box_surface([-0.1, -0.1, -0.1], [2.1, 1.1, 0.3]);
+    let e = Surface::new(&v, &f);
+    assert!(e.contains([1.0, 0.5, 0.2]) && !e.contains([1.0, 0.5, 0.8]));
+    let o = RefineOptions {
+        target_edge: 0.03,
+        vertex_budget: 3000,
+        ..options()
+    };
+    let r = refine_crack(&crack, &anim, &field, Some(&e), &o).unwrap();
+    let (lo, hi) = r.crack.vertices.iter().fold((0, 0), |(lo, hi), p| {
+        if p[2] < 0.3 {
+            (lo + 1, hi)
+        } else if p[2] > 0.7 {
+            (lo, hi + 1)
+        } else {
+            (lo, hi)
+        }
+    });
+    assert!(lo > 2 * hi, "{lo} vertices inside E, {hi} outside");
+}
+
+/// A closed box, counter-clockwise seen from outside.
+fn box_surface(lo: Vec3, hi: Vec3) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let v: Vec<Vec3> = (0..8)
+        .map(|i| {
+            [
+                if i & 1 == 0 { lo[0] } else { hi[0] },
+                if i & 2 == 0 { lo[1] } else { hi[1] },
+                if i & 4 == 0 { lo[2] } else { hi[2] },
+            ]
+        })
+        .collect();
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let f = quads
+        .iter()
+        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+        .collect();
+    (v, f)
+}
+
+#[test]
+fn bad_options_are_rejected_with_a_hint() {
+    let anim = two_pieces(3);
+    let crack = extract(&anim);
+    let o = RefineOptions {
+        target_edge: 0.1,
+        max_edge: 0.15,
+        ..options()
+    };
+    let e = refine_crack(&crack, &anim, &Uniform { strength: 1.0 }, None, &o).unwrap_err();
+    assert!(matches!(
+        e,
+        RefineError::Option {
+            name: "max_edge",
+            ..
+        }
+    ));
+    assert!(e.to_string().contains("2 × target_edge"));
+    let other = three_pieces(3);
+    let big = extract(&other);
+    let e = refine_crack(&big, &anim, &Uniform { strength: 1.0 }, None, &options()).unwrap_err();
+    assert!(matches!(e, RefineError::Mismatch { .. }));
+}

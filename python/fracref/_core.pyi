@@ -41,6 +41,30 @@ def unrefined_crack(
     crack_times: F64 | None = None,
     node_origin: I64 | None = None,
 ) -> dict[str, Any]: ...
+def refine_crack(
+    rest_positions: F64,
+    tets: I64,
+    times: F64,
+    frames: F64,
+    crack_tets: I64 | None,
+    crack_times: F64 | None,
+    node_origin: I64 | None,
+    field: Field,
+    surface_vertices: F64 | None = None,
+    surface_faces: I64 | None = None,
+    *,
+    target_edge: float = 0.0,
+    max_edge: float = 0.0,
+    coarse_factor: float = 4.0,
+    vertex_budget: int = 100_000,
+    iterations: int = 6,
+    flow_steps: int = 8,
+    candidates: int = 4,
+    resolve_tolerance: float = 1e-3,
+    seed: int = 0,
+    check_invariants: bool = False,
+) -> tuple[dict[str, Any], dict[str, Any]]: ...
+def crack_intersections(vertices: F64, faces: I64) -> I64: ...
 
 class Field:
     """A separation field ψ sampled in Rust (see crates/fracref-py/src/field.rs)."""

@@ -563,3 +563,40 @@ fn bad_options_are_rejected_with_a_hint() {
     let e = refine_crack(&big, &anim, &Uniform { strength: 1.0 }, None, &options()).unwrap_err();
     assert!(matches!(e, RefineError::Mismatch { .. }));
 }
+
+mod filters {
+    use fracref_core::mesh::vec3::Vec3;
+    use fracref_core::refine::guard::{triangles_intersect, triangles_intersect_exact};
+    use proptest::prelude::*;
+
+    /// Coordinates on a coarse grid, so coplanar, collinear and touching cases are common.
+    fn point() -> impl Strategy<Value = Vec3> {
+        (-3i32..=3, -3i32..=3, -2i32..=2)
+            .prop_map(|(x, y, z)| [x as f64 * 0.5, y as f64 * 0.5, z as f64 * 0.25])
+    }
+
+    fn nondegenerate(p: [Vec3; 3]) -> bool {
+        let n = fracref_core::mesh::vec3::triangle_normal2(p[0], p[1], p[2]);
+        n.iter().any(|&x| x != 0.0)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4000))]
+        #[test]
+        fn filtered_test_is_the_exact_test(
+            t in proptest::array::uniform3(point()),
+            u in proptest::array::uniform3(point()),
+            share in 0usize..3,
+        ) {
+            let mut u = u;
+            let ti = [0, 1, 2];
+            let mut ui = [3, 4, 5];
+            for k in 0..share {
+                u[k] = t[k];
+                ui[k] = ti[k];
+            }
+            prop_assume!(nondegenerate(t) && nondegenerate(u));
+            prop_assert_eq!(triangles_intersect(ti, t, ui, u), triangles_intersect_exact(ti, t, ui, u));
+        }
+    }
+}

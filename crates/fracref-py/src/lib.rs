@@ -17,5 +17,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     lowres::register(m)?;
     field::register(m)?;
+    refine::register(m)?;
     Ok(())
 }

@@ -12,7 +12,7 @@ use crate::convert::{frames, index_rows, indices, points, rows_to_py, scalars};
 use crate::errors::{lowres_error, problem_list};
 
 #[allow(clippy::too_many_arguments)]
-fn animation(
+pub(crate) fn animation(
     rest_positions: PyReadonlyArray2<'_, f64>,
     tets: PyReadonlyArray2<'_, i64>,
     times: PyReadonlyArray1<'_, f64>,

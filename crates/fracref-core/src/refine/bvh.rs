@@ -210,9 +210,12 @@ impl Bvh {
         if self.nodes.is_empty() {
             return;
         }
-        let mut stack = vec![0u32];
-        while let Some(n) = stack.pop() {
-            let node = &self.nodes[n as usize];
+        // A median split of up to 2³² items is at most 32 levels deep: a fixed stack suffices.
+        let mut stack = [0u32; 80];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
             if !node.bb.overlaps(bb) {
                 continue;
             }
@@ -221,8 +224,9 @@ impl Bvh {
                     &self.items[node.start as usize..(node.start + node.count) as usize],
                 );
             } else {
-                stack.push(node.right);
-                stack.push(node.left);
+                stack[top] = node.right;
+                stack[top + 1] = node.left;
+                top += 2;
             }
         }
     }

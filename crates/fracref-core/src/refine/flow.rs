@@ -216,7 +216,7 @@ pub fn flow(
             ratios.sort_unstable_by(f64::total_cmp);
             tau = ratios[ratios.len() / 2];
         }
-        let mut accepted = false;
+        let mut go_on = false;
         for _ in 0..=options.backtracks {
             let mut proposed: Vec<Vec3> = (0..net.vertex_count())
                 .into_par_iter()
@@ -235,11 +235,27 @@ pub fn flow(
                     }
                 })
                 .collect();
+            // Energy first: a step that does not lower it is rejected without the guard.
+            let (mut p1, mut g1) = sample(field, &proposed);
+            let mut e1 = energy(&proposed, &net.faces, &p1);
+            if !(e1 < e0) {
+                report.rejected += 1;
+                tau *= 0.5;
+                continue;
+            }
             let t = Instant::now();
+            let before = proposed.clone();
             let guard = guard_step(&net.positions, &mut proposed, &net.faces);
             report.guard_seconds += t.elapsed().as_secs_f64();
-            let (p1, g1) = sample(field, &proposed);
-            let e1 = energy(&proposed, &net.faces, &p1);
+            if guard.refused > 0 {
+                // Only the refused vertices changed: resample them alone.
+                for v in 0..proposed.len() {
+                    if proposed[v] != before[v] {
+                        (p1[v], g1[v]) = field.sample(proposed[v]);
+                    }
+                }
+                e1 = energy(&proposed, &net.faces, &p1);
+            }
             if e1 < e0 {
                 let gain = (e0 - e1) / e0.abs().max(f64::MIN_POSITIVE);
                 net.positions = proposed;
@@ -248,14 +264,14 @@ pub fn flow(
                 e0 = e1;
                 report.energies.push(e1);
                 report.refused += guard.refused;
-                accepted = gain >= options.tolerance;
+                go_on = gain >= options.tolerance;
                 tau *= 1.5;
                 break;
             }
             report.rejected += 1;
             tau *= 0.5;
         }
-        if !accepted {
+        if !go_on {
             break;
         }
     }

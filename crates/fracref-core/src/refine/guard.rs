@@ -132,7 +132,21 @@ pub fn segment_meets_triangle(p: Vec3, q: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bo
 
 /// Whether triangles `t` and `u` (vertex ids `ti`, `ui`, positions `pt`, `pu`) intersect other
 /// than in the vertices and edges they share. Both must be non-degenerate.
+///
+/// Floating-point filters with wide margins answer the clear cases (separated by a plane,
+/// fanned apart around a shared vertex, on opposite sides of a shared edge); only what they
+/// cannot decide goes to the exact predicates, so the answer is always the exact one.
 pub fn triangles_intersect(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3]) -> bool {
+    intersect(ti, pt, ui, pu, true)
+}
+
+/// [`triangles_intersect`] without the floating-point filters (exact predicates only): the
+/// reference the filters are tested against.
+pub fn triangles_intersect_exact(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3]) -> bool {
+    intersect(ti, pt, ui, pu, false)
+}
+
+fn intersect(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3], filters: bool) -> bool {
     let mut shared = [(0usize, 0usize); 3];
     let mut ns = 0;
     for i in 0..3 {
@@ -145,20 +159,31 @@ pub fn triangles_intersect(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3;
     }
     match ns {
         0 => {
+            if filters && filter::separated(pt, pu) {
+                return false;
+            }
             (0..3).any(|i| segment_meets_triangle(pt[i], pt[(i + 1) % 3], pu[0], pu[1], pu[2]))
                 || (0..3)
                     .any(|j| segment_meets_triangle(pu[j], pu[(j + 1) % 3], pt[0], pt[1], pt[2]))
         }
         1 => {
             let (i, j) = shared[0];
-            segment_meets_triangle(pt[(i + 1) % 3], pt[(i + 2) % 3], pu[0], pu[1], pu[2])
-                || segment_meets_triangle(pu[(j + 1) % 3], pu[(j + 2) % 3], pt[0], pt[1], pt[2])
+            let (t1, t2) = (pt[(i + 1) % 3], pt[(i + 2) % 3]);
+            let (u1, u2) = (pu[(j + 1) % 3], pu[(j + 2) % 3]);
+            if filters && filter::fanned_apart(pt[i], t1, t2, u1, u2) {
+                return false;
+            }
+            segment_meets_triangle(t1, t2, pu[0], pu[1], pu[2])
+                || segment_meets_triangle(u1, u2, pt[0], pt[1], pt[2])
         }
         2 => {
             // Shared edge (a, b); third vertices c of t and d of u.
             let c = pt[3 - shared[0].0 - shared[1].0];
             let d = pu[3 - shared[0].1 - shared[1].1];
             let (a, b) = (pt[shared[0].0], pt[shared[1].0]);
+            if filters && filter::opposite_sides(a, b, c, d) {
+                return false;
+            }
             if orient3d(a, b, c, d) != 0 {
                 return false;
             }
@@ -167,6 +192,85 @@ pub fn triangles_intersect(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3;
             orient2d(a2, b2, proj(c, k)) == orient2d(a2, b2, proj(d, k))
         }
         _ => true,
+    }
+}
+
+/// Conservative floating-point filters: `true` only when the configuration is certainly
+/// disjoint, by margins far above rounding error.
+mod filter {
+    use crate::mesh::vec3::{cross, dot, norm, sub, Vec3};
+
+    /// Relative margin: rounding errors of these few-flop expressions are ~1e-15 relative.
+    const EPS: f64 = 1e-9;
+
+    fn plane_separates(p: [Vec3; 3], q: [Vec3; 3]) -> bool {
+        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        let d = q.map(|x| dot(n, sub(x, p[0])));
+        let scale = norm(n) * q.iter().map(|x| norm(sub(*x, p[0]))).fold(0.0f64, f64::max);
+        let m = EPS * scale;
+        d.iter().all(|&x| x > m) || d.iter().all(|&x| x < -m)
+    }
+
+    /// Whether a plane of one triangle has the other strictly on one side, or their boxes
+    /// are apart.
+    pub fn separated(t: [Vec3; 3], u: [Vec3; 3]) -> bool {
+        for k in 0..3 {
+            let (tl, th) = (
+                t[0][k].min(t[1][k]).min(t[2][k]),
+                t[0][k].max(t[1][k]).max(t[2][k]),
+            );
+            let (ul, uh) = (
+                u[0][k].min(u[1][k]).min(u[2][k]),
+                u[0][k].max(u[1][k]).max(u[2][k]),
+            );
+            if th < ul || uh < tl {
+                return true;
+            }
+        }
+        plane_separates(t, u) || plane_separates(u, t)
+    }
+
+    /// Triangles `(v, t1, t2)` and `(v, u1, u2)` sharing vertex `v` whose projections along
+    /// the normal of the first lie in angular sectors around `v` that meet only at `v`: then
+    /// the triangles meet only at `v` (the first projects onto itself, so only `v` maps to the
+    /// apex).
+    pub fn fanned_apart(v: Vec3, t1: Vec3, t2: Vec3, u1: Vec3, u2: Vec3) -> bool {
+        let n = cross(sub(t1, v), sub(t2, v));
+        let nn = norm(n);
+        let nu = cross(sub(u1, v), sub(u2, v));
+        // The second triangle must not be seen edge-on.
+        if !(dot(n, nu).abs() > 0.2 * nn * norm(nu)) {
+            return false;
+        }
+        let n = [n[0] / nn, n[1] / nn, n[2] / nn];
+        let side = |a: Vec3, b: Vec3| dot(n, cross(a, b));
+        let (mut a1, mut a2) = (sub(t1, v), sub(t2, v));
+        let (mut b1, mut b2) = (sub(u1, v), sub(u2, v));
+        let big = |a: Vec3, b: Vec3| EPS * norm(a) * norm(b);
+        // Order both sectors counter-clockwise about n.
+        if side(a1, a2) < 0.0 {
+            std::mem::swap(&mut a1, &mut a2);
+        }
+        if side(b1, b2) < 0.0 {
+            std::mem::swap(&mut b1, &mut b2);
+        }
+        // Both sectors strictly convex, u starting after t ends and t after u ends (the four
+        // arcs then make exactly one turn).
+        side(a1, a2) > big(a1, a2)
+            && side(b1, b2) > big(b1, b2)
+            && side(a2, b1) > big(a2, b1)
+            && side(b2, a1) > big(b2, a1)
+    }
+
+    /// Whether `c` and `d` lie clearly on opposite sides of edge `(a, b)` within the plane of
+    /// `(a, b, c)` (then triangles `(a, b, c)` and `(a, b, d)` cannot overlap, coplanar or not).
+    pub fn opposite_sides(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> bool {
+        let e = sub(b, a);
+        let n = cross(e, sub(c, a));
+        let m = cross(n, e);
+        let (sc, sd) = (dot(m, sub(c, a)), dot(m, sub(d, a)));
+        let margin = EPS * norm(m) * norm(sub(c, a)).max(norm(sub(d, a)));
+        sc > margin && sd < -margin
     }
 }
 
@@ -237,98 +341,98 @@ pub struct GuardReport {
 /// `new` is intersection-free and no face is inverted.
 ///
 /// Candidates are the face pairs whose swept boxes (old ∪ new) overlap, so every intermediate
-/// configuration of the refusal rounds is covered by one BVH build.
+/// configuration of the refusal rounds is covered by one BVH build; after the first round only
+/// the faces around reverted vertices are re-tested (the other pairs did not change).
 pub fn guard_step(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) -> GuardReport {
-    let moved: Vec<bool> = old.iter().zip(new.iter()).map(|(a, b)| a != b).collect();
     let face_moved: Vec<bool> = faces
-        .iter()
-        .map(|f| f.iter().any(|&v| moved[v as usize]))
+        .par_iter()
+        .map(|f| f.iter().any(|&v| old[v as usize] != new[v as usize]))
         .collect();
     let boxes: Vec<Aabb> = faces
         .par_iter()
-        .map(|&f| {
+        .zip(&face_moved)
+        .map(|(&f, &m)| {
             let a = Aabb::of(&face_points(old, f));
-            a.union(&Aabb::of(&face_points(new, f)))
+            if m {
+                a.union(&Aabb::of(&face_points(new, f)))
+            } else {
+                a
+            }
         })
         .collect();
     let bvh = Bvh::build(&boxes);
-    let pairs: Vec<(u32, u32)> = (0..faces.len())
-        .into_par_iter()
-        .filter(|&i| face_moved[i])
-        .flat_map_iter(|i| {
-            let mut cand = Vec::new();
-            bvh.query(&boxes[i], &mut cand);
-            let face_moved = &face_moved;
-            cand.into_iter()
-                .filter(move |&j| j as usize != i && (!face_moved[j as usize] || j as usize > i))
-                .map(move |j| (i as u32, j))
-        })
+    let mut report = GuardReport::default();
+    let mut active: Vec<u32> = (0..faces.len() as u32)
+        .filter(|&i| face_moved[i as usize])
         .collect();
-    let mut report = GuardReport {
-        pairs_tested: pairs.len(),
-        refused: 0,
-    };
-    let mut active = face_moved.clone();
-    loop {
+    let mut is_active = face_moved;
+    while !active.is_empty() {
         let current: &[Vec3] = new;
-        let inverted: Vec<u32> = (0..faces.len())
-            .into_par_iter()
-            .filter(|&i| active[i])
-            .filter(|&i| {
-                let n0 = triangle_normal2(
-                    old[faces[i][0] as usize],
-                    old[faces[i][1] as usize],
-                    old[faces[i][2] as usize],
-                );
-                let p = face_points(current, faces[i]);
-                let n1 = triangle_normal2(p[0], p[1], p[2]);
-                !(dot(n0, n1) > 1e-3 * dot(n0, n0))
-            })
-            .map(|i| i as u32)
-            .collect();
-        let hits: Vec<(u32, u32)> = pairs
+        let results: Vec<(usize, Vec<u32>)> = active
             .par_iter()
-            .filter(|&&(i, j)| active[i as usize] || active[j as usize])
-            .filter(|&&(i, j)| {
-                let (fi, fj) = (faces[i as usize], faces[j as usize]);
-                triangles_intersect(fi, face_points(current, fi), fj, face_points(current, fj))
+            .map_init(Vec::new, |cand, &i| {
+                let fi = faces[i as usize];
+                let pi = face_points(current, fi);
+                let mut bad = Vec::new();
+                let n0 = triangle_normal2(
+                    old[fi[0] as usize],
+                    old[fi[1] as usize],
+                    old[fi[2] as usize],
+                );
+                let n1 = triangle_normal2(pi[0], pi[1], pi[2]);
+                if !(dot(n0, n1) > 1e-3 * dot(n0, n0)) {
+                    bad.push(i);
+                    return (0, bad);
+                }
+                cand.clear();
+                bvh.query(&boxes[i as usize], cand);
+                let mut tested = 0;
+                for &j in cand.iter() {
+                    // Each pair once: from its smaller face when both are active.
+                    if j == i || is_active[j as usize] && j < i {
+                        continue;
+                    }
+                    tested += 1;
+                    let fj = faces[j as usize];
+                    if triangles_intersect(fi, pi, fj, face_points(current, fj)) {
+                        bad.push(i);
+                        bad.push(j);
+                    }
+                }
+                (tested, bad)
             })
-            .copied()
             .collect();
-        if inverted.is_empty() && hits.is_empty() {
-            break;
-        }
         let mut reverted = Vec::new();
-        let offenders = inverted
-            .iter()
-            .copied()
-            .chain(hits.iter().flat_map(|&(i, j)| [i, j]));
-        for f in offenders {
-            for v in faces[f as usize] {
-                let v = v as usize;
-                if new[v] != old[v] {
-                    new[v] = old[v];
-                    reverted.push(v);
+        for (tested, bad) in results {
+            report.pairs_tested += tested;
+            for f in bad {
+                for v in faces[f as usize] {
+                    let v = v as usize;
+                    if new[v] != old[v] {
+                        new[v] = old[v];
+                        reverted.push(v as u32);
+                    }
                 }
             }
         }
         report.refused += reverted.len();
-        if reverted.is_empty() {
-            // Only possible if `old` itself was not intersection-free; nothing left to undo.
-            break;
-        }
-        // Pairs away from the reverted vertices are unchanged (and were clean); re-test only
-        // the faces around what changed.
-        active.iter_mut().for_each(|a| *a = false);
+        // Re-test only the faces around what changed.
+        is_active.iter_mut().for_each(|a| *a = false);
+        let mut next = Vec::new();
         let mut touched = vec![false; old.len()];
-        for v in reverted {
-            touched[v] = true;
+        for &v in &reverted {
+            touched[v as usize] = true;
         }
         for (i, f) in faces.iter().enumerate() {
             if f.iter().any(|&v| touched[v as usize]) {
-                active[i] = true;
+                is_active[i] = true;
+                next.push(i as u32);
             }
         }
+        if reverted.is_empty() {
+            break;
+        }
+        active = next;
     }
     report
 }

@@ -416,3 +416,19 @@ pub fn refine_crack(
         stats,
     })
 }
+
+impl Surface {
+    /// [`Surface::new`] with the face indices checked: the exterior surface E given by a user.
+    pub fn checked(vertices: &[Vec3], faces: &[[u32; 3]]) -> Result<Surface, RefineError> {
+        for (face, f) in faces.iter().enumerate() {
+            if let Some(&vertex) = f.iter().find(|&&v| v as usize >= vertices.len()) {
+                return Err(RefineError::Exterior {
+                    face,
+                    vertex,
+                    count: vertices.len(),
+                });
+            }
+        }
+        Ok(Surface::new(vertices, faces))
+    }
+}

@@ -1,0 +1,122 @@
+"""Stage ③ driver: the constrained gradient flow of ∫ψ ds with adaptive remeshing, in Rust."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import _core
+from ..errors import InputError
+from ..lowres.animation import LowresAnimation
+from .crack import RefinedCrack
+
+__all__ = ["RefineStats", "refine_crack"]
+
+
+@dataclass(frozen=True)
+class RefineStats:
+    """What a refinement did and how long each phase took (seconds, wall clock)."""
+
+    flow_seconds: float
+    remesh_seconds: float
+    guard_seconds: float
+    total_seconds: float
+    vertices_in: int
+    vertices_out: int
+    faces_out: int
+    splits: int
+    insertions: int
+    flips: int
+    refused: int
+    """Vertex moves the collision guard refused."""
+    energies: tuple[tuple[float, ...], ...]
+    """Per flow phase, the energy before and after each accepted step (strictly decreasing)."""
+    target_edge: float
+    """The minimum edge length used (resolved from the default when 0 was given)."""
+    max_edge: float
+
+
+def _surface(surface: Any) -> tuple[np.ndarray, np.ndarray]:
+    if hasattr(surface, "vertices") and hasattr(surface, "faces"):
+        v, f = surface.vertices, surface.faces
+    else:
+        try:
+            v, f = surface
+        except (TypeError, ValueError):
+            raise InputError("surface: give (vertices (n, 3), faces (m, 3)) or a mesh with .vertices and .faces") from None
+    v = np.ascontiguousarray(v, dtype=np.float64)
+    f = np.ascontiguousarray(f, dtype=np.int64)
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+        raise InputError(f"surface: vertices must be (n, 3) and faces (m, 3), got {v.shape} and {f.shape}")
+    if len(f) and (f.min() < 0 or f.max() >= len(v)):
+        bad = int(np.flatnonzero((f < 0).any(axis=1) | (f >= len(v)).any(axis=1))[0])
+        raise InputError(f"surface: face {bad} {f[bad].tolist()} refers to a vertex outside 0..{len(v) - 1}")
+    if not np.isfinite(v).all():
+        raise InputError("surface: vertices must be finite")
+    return v, f
+
+
+def refine_crack(
+    anim: LowresAnimation,
+    field: _core.Field,
+    *,
+    surface: Any = None,
+    target_edge: float = 0.0,
+    max_edge: float = 0.0,
+    coarse_factor: float = 4.0,
+    vertex_budget: int = 100_000,
+    iterations: int = 6,
+    flow_steps: int = 8,
+    candidates: int = 4,
+    resolve_tolerance: float = 1e-3,
+    seed: int = 0,
+    check_invariants: bool = False,
+    return_stats: bool = False,
+) -> RefinedCrack | tuple[RefinedCrack, RefineStats]:
+    """Refine the crack of ``anim`` toward low ψ (``field``), in material space.
+
+    - ``surface``: the exterior surface E as ``(V (n, 3), F (m, 3))`` or a mesh with
+      ``.vertices``/``.faces`` (e.g. trimesh); the crack is fine inside and near it and
+      ``coarse_factor`` times coarser outside. Default: fine everywhere.
+    - ``target_edge``: minimum edge length (0: 1/8 of the mean low-res crack edge);
+      ``max_edge``: longer edges are split (0: 3 × ``target_edge``; at least 2 × ``target_edge``).
+    - ``vertex_budget``: at most this many vertices; ``iterations`` rounds of remeshing, each
+      followed by ``flow_steps`` flow steps; ``candidates`` random points per face per round;
+      a point is inserted where |ψ − ψ interpolated| × area / target_edge² > ``resolve_tolerance``.
+    - ``seed``: the same input, field and seed give the same mesh bit for bit.
+    - ``check_invariants``: validate after every mutation (slow; for debugging and tests).
+
+    Returns the :class:`RefinedCrack`, and its :class:`RefineStats` with ``return_stats=True``.
+    Raises :class:`~fracref.LowresError` for an invalid animation and
+    :class:`~fracref.InputError` for bad options or surface.
+    """
+    if not isinstance(field, _core.Field):
+        raise InputError(f"field must be a fracref Field (e.g. Field.uniform(1.0)), got {type(field).__name__}")
+    for name, value in (("vertex_budget", vertex_budget), ("iterations", iterations), ("flow_steps", flow_steps),
+                        ("candidates", candidates), ("seed", seed)):
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 0:
+            raise InputError(f"{name} = {value!r}: must be a non-negative integer")
+    sv, sf = _surface(surface) if surface is not None else (None, None)
+    crack, stats = _core.refine_crack(
+        *anim.core_args(),
+        field,
+        sv,
+        sf,
+        target_edge=float(target_edge),
+        max_edge=float(max_edge),
+        coarse_factor=float(coarse_factor),
+        vertex_budget=int(vertex_budget),
+        iterations=int(iterations),
+        flow_steps=int(flow_steps),
+        candidates=int(candidates),
+        resolve_tolerance=float(resolve_tolerance),
+        seed=int(seed),
+        check_invariants=bool(check_invariants),
+    )
+    refined = RefinedCrack.from_dict(crack)
+    if not return_stats:
+        return refined
+    stats["energies"] = tuple(tuple(e) for e in stats["energies"])
+    return refined, RefineStats(**stats)

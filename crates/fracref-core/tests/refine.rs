@@ -172,7 +172,7 @@ fn energy_decreases_at_every_accepted_step_also_at_the_finest_resolution() {
     let crack = extract(&anim);
     let field = Rock::new(&crack, 1.15);
     let r = run(&anim, &field, &options());
-    assert!(r.stats.energies.len() == 4);
+    assert_eq!(r.stats.energies.len(), 3);
     for (phase, e) in r.stats.energies.iter().enumerate() {
         for w in e.windows(2) {
             assert!(
@@ -591,10 +591,8 @@ mod filters {
             let mut u = u;
             let ti = [0, 1, 2];
             let mut ui = [3, 4, 5];
-            for k in 0..share {
-                u[k] = t[k];
-                ui[k] = ti[k];
-            }
+            u[..share].copy_from_slice(&t[..share]);
+            ui[..share].copy_from_slice(&ti[..share]);
             prop_assume!(nondegenerate(t) && nondegenerate(u));
             prop_assert_eq!(triangles_intersect(ti, t, ui, u), triangles_intersect_exact(ti, t, ui, u));
         }

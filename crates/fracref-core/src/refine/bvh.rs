@@ -184,6 +184,12 @@ impl Bvh {
         id
     }
 
+    /// The items in leaf order (spatially coherent): iterating queries in this order keeps
+    /// the tree and the data in cache.
+    pub fn items_in_order(&self) -> &[u32] {
+        &self.items
+    }
+
     /// Number of items.
     pub fn len(&self) -> usize {
         self.leaf_of.len()

@@ -362,7 +362,10 @@ pub fn guard_step(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) -> GuardRe
         .collect();
     let bvh = Bvh::build(&boxes);
     let mut report = GuardReport::default();
-    let mut active: Vec<u32> = (0..faces.len() as u32)
+    let mut active: Vec<u32> = bvh
+        .items_in_order()
+        .iter()
+        .copied()
         .filter(|&i| face_moved[i as usize])
         .collect();
     let mut is_active = face_moved;

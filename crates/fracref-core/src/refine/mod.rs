@@ -137,9 +137,10 @@ pub struct RefineOptions {
     /// The refined crack has at most this many vertices (more only if the low-res crack
     /// already has more). Default 100 000.
     pub vertex_budget: usize,
-    /// Rounds of remeshing, each followed by flow steps. Default 6.
+    /// Rounds of remeshing, each followed by flow steps, coarse to fine: round r splits edges
+    /// down to `max_edge` × 2^(iterations − 1 − r). Default 6.
     pub iterations: usize,
-    /// Flow steps per round (a last round of flow runs after the last remeshing). Default 8.
+    /// Flow steps per round. Default 8.
     pub flow_steps: usize,
     /// Random candidate points per face per round. Default 4.
     pub candidates: usize,
@@ -370,32 +371,37 @@ pub fn refine_crack(
     };
     let budget = options.vertex_budget.max(net.vertex_count());
     let mut tau = 0.0;
-    for round in 0..=options.iterations {
-        if round < options.iterations {
-            let t = Instant::now();
-            stats.splits +=
-                remesh::split_long_edges(&mut net, &cage, &sizing, &lengths, budget, checks)?;
-            let quota = (budget - net.vertex_count()) / (options.iterations - round);
-            stats.insertions += remesh::insert_candidates(
-                &mut net,
-                field,
-                &sizing,
-                &lengths,
-                options.candidates,
-                options.resolve_tolerance,
-                options.seed,
-                round as u64,
-                quota,
-                checks,
-            )?;
-            stats.flips += remesh::flip_edges(&mut net, field, &lengths, checks)?;
-            stats.remesh_seconds += t.elapsed().as_secs_f64();
-            if checks {
-                check_intersections(&net, "remeshing")?;
-            }
-            // Keep τ on the scale of the new, finer edges.
-            tau *= 0.25;
+    for round in 0..options.iterations {
+        // Coarse to fine: round r splits edges down to max_edge × 2^(rounds left − 1), so only
+        // the last round flows on the finest mesh.
+        let level = (options.iterations - 1 - round).min(30) as i32;
+        let round_lengths = remesh::Lengths {
+            min_edge: target,
+            max_edge: max_edge * 2f64.powi(level),
+        };
+        let t = Instant::now();
+        stats.splits +=
+            remesh::split_long_edges(&mut net, &cage, &sizing, &round_lengths, budget, checks)?;
+        let quota = (budget - net.vertex_count()) / (options.iterations - round);
+        stats.insertions += remesh::insert_candidates(
+            &mut net,
+            field,
+            &sizing,
+            &lengths,
+            options.candidates,
+            options.resolve_tolerance,
+            options.seed,
+            round as u64,
+            quota,
+            checks,
+        )?;
+        stats.flips += remesh::flip_edges(&mut net, field, &lengths, checks)?;
+        stats.remesh_seconds += t.elapsed().as_secs_f64();
+        if checks {
+            check_intersections(&net, "remeshing")?;
         }
+        // Keep τ on the scale of the new, finer edges.
+        tau *= 0.25;
         let t = Instant::now();
         let report = flow::flow(&mut net, field, &cage, &flow_options, tau);
         tau = report.tau;

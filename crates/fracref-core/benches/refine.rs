@@ -108,6 +108,15 @@ fn bench(c: &mut Criterion) {
         s.refused,
         s.energies.iter().map(|e| e.len() - 1).sum::<usize>()
     );
+    // The bench field's own cost (a BVH distance query per sample), to tell it apart from
+    // refinement's: a sampled narrow-band field is cheaper.
+    let t = Instant::now();
+    let probe: f64 = r.crack.vertices.iter().map(|&p| field.sample(p).0).sum();
+    let per_sample = t.elapsed().as_secs_f64() / r.crack.vertices.len() as f64;
+    println!(
+        "field: {:.2} µs per sample, single thread (checksum {probe:.3})",
+        per_sample * 1e6
+    );
     let json = format!(
         "{{\"machine\": \"2-core\", \"profile\": \"release\", \"tets\": {}, \"vertices_in\": {}, \"vertices_out\": {}, \"faces_out\": {}, \"flow_s\": {}, \"remesh_s\": {}, \"guard_s\": {}, \"total_s\": {}}}\n",
         anim.tets.len(),

@@ -598,3 +598,40 @@ mod filters {
         }
     }
 }
+
+#[test]
+fn guard_refuses_the_moves_that_would_intersect_and_keeps_the_others() {
+    use fracref_core::refine::guard::guard_step;
+    // Sheet A: the unit square at z = 0; sheet B: a smaller square above it at z = 0.1.
+    let old: Vec<Vec3> = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.2, 0.2, 0.1],
+        [0.8, 0.2, 0.1],
+        [0.8, 0.8, 0.1],
+        [0.2, 0.8, 0.1],
+        [0.0, 0.0, 5.0],
+        [1.0, 0.0, 5.0],
+        [0.0, 1.0, 5.0],
+    ];
+    // A third sheet far away, whose move is harmless.
+    let faces = vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7], [8, 9, 10]];
+    assert!(intersecting_pairs_all(&old, &faces).is_empty());
+    let mut new = old.clone();
+    new[4][2] = -0.5; // pokes through sheet A
+    new[10][2] = 5.3; // harmless
+    let report = guard_step(&old, &mut new, &faces);
+    assert_eq!(report.refused, 1);
+    assert_eq!(new[4], old[4]);
+    assert_eq!(new[10][2], 5.3);
+    assert!(intersecting_pairs_all(&new, &faces).is_empty());
+    // Turning a face over is refused too.
+    let mut flipped = old.clone();
+    flipped[5] = [0.1, 0.9, 0.1];
+    flipped[4] = [0.9, 0.1, 0.1];
+    guard_step(&old, &mut flipped, &faces);
+    assert!(intersecting_pairs_all(&flipped, &faces).is_empty());
+    assert!(flipped[4] == old[4] || flipped[5] == old[5]);
+}

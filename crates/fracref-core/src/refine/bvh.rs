@@ -200,6 +200,25 @@ impl Bvh {
         self.leaf_of.is_empty()
     }
 
+    /// Refit every node to new item boxes (#items, same items as built): O(n), no rebuild. The
+    /// tree stays valid for any boxes; its quality degrades only as items move far.
+    pub fn refit(&mut self, boxes: &[Aabb]) {
+        // Children are created after their parent, so a reverse sweep sees children first.
+        for n in (0..self.nodes.len()).rev() {
+            let node = self.nodes[n];
+            let bb = if node.left == u32::MAX {
+                self.items[node.start as usize..(node.start + node.count) as usize]
+                    .iter()
+                    .fold(Aabb::EMPTY, |b, &i| b.union(&boxes[i as usize]))
+            } else {
+                self.nodes[node.left as usize]
+                    .bb
+                    .union(&self.nodes[node.right as usize].bb)
+            };
+            self.nodes[n].bb = bb;
+        }
+    }
+
     /// Grow the box of `item` to also contain `bb` (a refit of its leaf and ancestors; boxes
     /// only grow, so earlier query guarantees stay conservative).
     pub fn grow_item(&mut self, item: u32, bb: &Aabb) {

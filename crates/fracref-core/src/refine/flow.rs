@@ -18,7 +18,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::constraints::{Constraint, Surface};
-use super::guard::guard_step;
+use super::guard::Guard;
 use super::network::Network;
 use crate::field::SeparationField;
 use crate::mesh::vec3::{add, cross, distance, norm, scale, sub, triangle_normal2, Vec3};
@@ -175,6 +175,7 @@ pub fn flow(
     let mut e0 = energy(&net.positions, &net.faces, &psi);
     report.energies.push(e0);
     let mut tau = tau;
+    let mut guard = Guard::default();
     for _ in 0..options.steps {
         let g = gradient_with(&net.positions, &net.faces, &psi, &grad, |v| {
             net.vertex_faces(v as u32)
@@ -245,9 +246,9 @@ pub fn flow(
             }
             let t = Instant::now();
             let before = proposed.clone();
-            let guard = guard_step(&net.positions, &mut proposed, &net.faces);
+            let checked = guard.step(&net.positions, &mut proposed, &net.faces);
             report.guard_seconds += t.elapsed().as_secs_f64();
-            if guard.refused > 0 {
+            if checked.refused > 0 {
                 // Only the refused vertices changed: resample them alone.
                 for v in 0..proposed.len() {
                     if proposed[v] != before[v] {
@@ -263,7 +264,7 @@ pub fn flow(
                 grad = g1;
                 e0 = e1;
                 report.energies.push(e1);
-                report.refused += guard.refused;
+                report.refused += checked.refused;
                 go_on = gain >= options.tolerance;
                 tau *= 1.5;
                 break;

@@ -227,7 +227,35 @@ mod filter {
                 return true;
             }
         }
-        plane_separates(t, u) || plane_separates(u, t)
+        plane_separates(t, u) || plane_separates(u, t) || edge_axes_separate(t, u)
+    }
+
+    /// The separating-axis test on the in-plane edge normals of both triangles (n × e): decides
+    /// the nearly coplanar neighbours of a flat sheet, where the plane tests cannot.
+    fn edge_axes_separate(t: [Vec3; 3], u: [Vec3; 3]) -> bool {
+        for (p, q) in [(t, u), (u, t)] {
+            let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+            for i in 0..3 {
+                let axis = cross(n, sub(p[(i + 1) % 3], p[i]));
+                let (mut plo, mut phi) = (f64::INFINITY, f64::NEG_INFINITY);
+                let (mut qlo, mut qhi) = (f64::INFINITY, f64::NEG_INFINITY);
+                let mut reach: f64 = 0.0;
+                for k in 0..3 {
+                    let (dp, dq) = (sub(p[k], p[0]), sub(q[k], p[0]));
+                    let (a, b) = (dot(axis, dp), dot(axis, dq));
+                    plo = plo.min(a);
+                    phi = phi.max(a);
+                    qlo = qlo.min(b);
+                    qhi = qhi.max(b);
+                    reach = reach.max(norm(dp)).max(norm(dq));
+                }
+                let m = EPS * norm(axis) * reach;
+                if phi + m < qlo || qhi + m < plo {
+                    return true;
+                }
+            }
+        }
+        false
     }
 
     /// Triangles `(v, t1, t2)` and `(v, u1, u2)` sharing vertex `v` whose projections along
@@ -344,6 +372,29 @@ pub struct GuardReport {
 /// configuration of the refusal rounds is covered by one BVH build; after the first round only
 /// the faces around reverted vertices are re-tested (the other pairs did not change).
 pub fn guard_step(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) -> GuardReport {
+    Guard::default().step(old, new, faces)
+}
+
+/// [`guard_step`] with its BVH kept between calls on the same faces (a flow phase): later
+/// steps refit the tree instead of rebuilding it.
+#[derive(Debug, Clone, Default)]
+pub struct Guard {
+    bvh: Option<Bvh>,
+}
+
+impl Guard {
+    /// See [`guard_step`]. The faces must be the same in every call on one `Guard`.
+    pub fn step(&mut self, old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) -> GuardReport {
+        guard_with(&mut self.bvh, old, new, faces)
+    }
+}
+
+fn guard_with(
+    tree: &mut Option<Bvh>,
+    old: &[Vec3],
+    new: &mut [Vec3],
+    faces: &[[u32; 3]],
+) -> GuardReport {
     let face_moved: Vec<bool> = faces
         .par_iter()
         .map(|f| f.iter().any(|&v| old[v as usize] != new[v as usize]))
@@ -360,7 +411,11 @@ pub fn guard_step(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) -> GuardRe
             }
         })
         .collect();
-    let bvh = Bvh::build(&boxes);
+    match tree {
+        Some(t) if t.len() == boxes.len() => t.refit(&boxes),
+        _ => *tree = Some(Bvh::build(&boxes)),
+    }
+    let bvh = tree.as_ref().expect("built above");
     let mut report = GuardReport::default();
     let mut active: Vec<u32> = bvh
         .items_in_order()

@@ -451,8 +451,18 @@ impl Network {
     /// directions (one consistently oriented sheet), and the other diagonal not already an
     /// edge. Junction, boundary and tip edges are never flippable.
     pub fn flippable(&self, a: u32, b: u32) -> Option<([u32; 2], [u32; 2])> {
-        let around = self.edge_faces(a, b);
-        if around.len() != 2 {
+        let mut around = [u32::MAX; 2];
+        let mut n = 0;
+        for &f in &self.vertex_faces[a as usize] {
+            if self.faces[f as usize].contains(&b) {
+                if n == 2 {
+                    return None;
+                }
+                around[n] = f;
+                n += 1;
+            }
+        }
+        if n != 2 {
             return None;
         }
         let (f, g) = (around[0], around[1]);

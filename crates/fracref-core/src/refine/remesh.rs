@@ -79,18 +79,23 @@ pub fn split_long_edges(
     let mut moved: Vec<(u32, Vec3)> = Vec::new();
     for _pass in 0..16 {
         let fine = sizing.fine_faces(net);
-        let mut long: Vec<(f64, [u32; 2])> = net
-            .edges()
+        // An edge is long when it is longer than the limit of any face around it.
+        let mut long: Vec<(f64, [u32; 2])> = (0..net.face_count())
             .into_par_iter()
-            .filter_map(|[a, b]| {
-                let around = net.edge_faces(a, b);
-                let is_fine = around.iter().any(|&f| fine[f as usize]);
-                let factor = if is_fine { 1.0 } else { sizing.coarse_factor };
-                let len = distance(net.positions[a as usize], net.positions[b as usize]);
-                (len > lengths.max_edge * factor).then_some((len, [a, b]))
+            .flat_map_iter(|k| {
+                let f = net.faces[k];
+                let factor = if fine[k] { 1.0 } else { sizing.coarse_factor };
+                let limit = lengths.max_edge * factor;
+                let pos = &net.positions;
+                (0..3).filter_map(move |i| {
+                    let (a, b) = (f[i], f[(i + 1) % 3]);
+                    let len = distance(pos[a as usize], pos[b as usize]);
+                    (len > limit).then_some((len, [a.min(b), a.max(b)]))
+                })
             })
             .collect();
         long.sort_unstable_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+        long.dedup_by(|x, y| x.1 == y.1);
         let mut done = 0;
         for (_, [a, b]) in long {
             if net.vertex_count() >= budget {
@@ -271,77 +276,86 @@ pub fn flip_edges(
     let mut bvh = Bvh::build(&boxes);
     let mut flips = 0;
     let mut cand = Vec::new();
-    for [a, b] in net.edges() {
-        let Some(([f, g], [c, d])) = net.flippable(a, b) else {
-            continue;
-        };
-        let pos = |v: u32| net.positions[v as usize];
-        let (pa, pb, pc, pd) = (pos(a), pos(b), pos(c), pos(d));
-        if distance(pc, pd) < lengths.min_edge {
-            continue;
-        }
-        // Old faces as (a, b, c) and (b, a, d) in their orientation; new (c, a, d), (d, b, c).
-        let forward = {
-            let face = net.faces[f as usize];
-            let i = face.iter().position(|&x| x == a).unwrap();
-            face[(i + 1) % 3] == b
-        };
-        let (tri_f, tri_g) = if forward {
-            ([pa, pb, pc], [pb, pa, pd])
-        } else {
-            ([pb, pa, pc], [pa, pb, pd])
-        };
-        let (new1, new2) = if forward {
-            ([pc, pa, pd], [pd, pb, pc])
-        } else {
-            ([pc, pb, pd], [pd, pa, pc])
-        };
-        let n_old = add(
-            triangle_normal2(tri_f[0], tri_f[1], tri_f[2]),
-            triangle_normal2(tri_g[0], tri_g[1], tri_g[2]),
-        );
-        let (n1, n2) = (
-            triangle_normal2(new1[0], new1[1], new1[2]),
-            triangle_normal2(new2[0], new2[1], new2[2]),
-        );
-        if !(dot(n1, n_old) > 0.0 && dot(n2, n_old) > 0.0) {
-            continue;
-        }
-        let ids1 = if forward { [c, a, d] } else { [c, b, d] };
-        let ids2 = if forward { [d, b, c] } else { [d, a, c] };
-        let tri_energy = |ids: [u32; 3], t: [Vec3; 3]| {
-            let sum: f64 = ids.iter().map(|&v| psi[v as usize]).sum();
-            0.5 * norm(triangle_normal2(t[0], t[1], t[2])) * sum / 3.0
-        };
-        let e_old = tri_energy([a, b, c], tri_f) + tri_energy([a, b, d], tri_g);
-        let e_new = tri_energy(ids1, new1) + tri_energy(ids2, new2);
-        let q_old = min_angle(tri_f).min(min_angle(tri_g));
-        let q_new = min_angle(new1).min(min_angle(new2));
-        let delaunay = angle_at(pc, pa, pb) + angle_at(pd, pa, pb) > std::f64::consts::PI + 1e-9;
-        let want = (e_new < e_old && q_new >= q_old)
-            || (delaunay && q_new > q_old && e_new <= e_old * (1.0 + 1e-4));
-        if !want {
-            continue;
-        }
-        let region = Aabb::of(&tri_f).union(&Aabb::of(&tri_g));
-        cand.clear();
-        bvh.query(&region, &mut cand);
-        let hit = cand.iter().any(|&h| {
-            if h == f || h == g {
-                return false;
+    // Every edge once, from the smaller of its two faces, in face then corner order (no sort).
+    for k in 0..net.face_count() as u32 {
+        for corner in 0..3 {
+            let face = net.faces[k as usize];
+            let (a, b) = (face[corner], face[(corner + 1) % 3]);
+            let Some(([f, g], [c, d])) = net.flippable(a, b) else {
+                continue;
+            };
+            if f.min(g) != k {
+                continue;
             }
-            let hf = net.faces[h as usize];
-            let hp = hf.map(|v| net.positions[v as usize]);
-            triangles_intersect(ids1, new1, hf, hp) || triangles_intersect(ids2, new2, hf, hp)
-        });
-        if hit {
-            continue;
-        }
-        if net.flip_edge(a, b) {
-            bvh.grow_item(f, &region);
-            bvh.grow_item(g, &region);
-            flips += 1;
-            check(net, checks)?;
+            let pos = |v: u32| net.positions[v as usize];
+            let (pa, pb, pc, pd) = (pos(a), pos(b), pos(c), pos(d));
+            if distance(pc, pd) < lengths.min_edge {
+                continue;
+            }
+            // Old faces as (a, b, c) and (b, a, d) in their orientation; new (c, a, d), (d, b, c).
+            let forward = {
+                let face = net.faces[f as usize];
+                let i = face.iter().position(|&x| x == a).unwrap();
+                face[(i + 1) % 3] == b
+            };
+            let (tri_f, tri_g) = if forward {
+                ([pa, pb, pc], [pb, pa, pd])
+            } else {
+                ([pb, pa, pc], [pa, pb, pd])
+            };
+            let (new1, new2) = if forward {
+                ([pc, pa, pd], [pd, pb, pc])
+            } else {
+                ([pc, pb, pd], [pd, pa, pc])
+            };
+            let n_old = add(
+                triangle_normal2(tri_f[0], tri_f[1], tri_f[2]),
+                triangle_normal2(tri_g[0], tri_g[1], tri_g[2]),
+            );
+            let (n1, n2) = (
+                triangle_normal2(new1[0], new1[1], new1[2]),
+                triangle_normal2(new2[0], new2[1], new2[2]),
+            );
+            if !(dot(n1, n_old) > 0.0 && dot(n2, n_old) > 0.0) {
+                continue;
+            }
+            let ids1 = if forward { [c, a, d] } else { [c, b, d] };
+            let ids2 = if forward { [d, b, c] } else { [d, a, c] };
+            let tri_energy = |ids: [u32; 3], t: [Vec3; 3]| {
+                let sum: f64 = ids.iter().map(|&v| psi[v as usize]).sum();
+                0.5 * norm(triangle_normal2(t[0], t[1], t[2])) * sum / 3.0
+            };
+            let e_old = tri_energy([a, b, c], tri_f) + tri_energy([a, b, d], tri_g);
+            let e_new = tri_energy(ids1, new1) + tri_energy(ids2, new2);
+            let q_old = min_angle(tri_f).min(min_angle(tri_g));
+            let q_new = min_angle(new1).min(min_angle(new2));
+            let delaunay =
+                angle_at(pc, pa, pb) + angle_at(pd, pa, pb) > std::f64::consts::PI + 1e-9;
+            let want = (e_new < e_old && q_new >= q_old)
+                || (delaunay && q_new > q_old && e_new <= e_old * (1.0 + 1e-4));
+            if !want {
+                continue;
+            }
+            let region = Aabb::of(&tri_f).union(&Aabb::of(&tri_g));
+            cand.clear();
+            bvh.query(&region, &mut cand);
+            let hit = cand.iter().any(|&h| {
+                if h == f || h == g {
+                    return false;
+                }
+                let hf = net.faces[h as usize];
+                let hp = hf.map(|v| net.positions[v as usize]);
+                triangles_intersect(ids1, new1, hf, hp) || triangles_intersect(ids2, new2, hf, hp)
+            });
+            if hit {
+                continue;
+            }
+            if net.flip_edge(a, b) {
+                bvh.grow_item(f, &region);
+                bvh.grow_item(g, &region);
+                flips += 1;
+                check(net, checks)?;
+            }
         }
     }
     Ok(flips)

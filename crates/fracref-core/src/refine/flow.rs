@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use super::constraints::{Constraint, Surface};
 use super::guard::Guard;
-use super::network::Network;
+use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
 use crate::mesh::vec3::{add, cross, distance, norm, scale, sub, triangle_normal2, Vec3};
 
@@ -131,6 +131,8 @@ pub struct FlowOptions {
     pub tolerance: f64,
     /// Halvings of τ tried before the flow stops. Default 8.
     pub backtracks: usize,
+    /// Validate the network after every accepted step (expensive; tests turn it on).
+    pub checks: bool,
 }
 
 impl Default for FlowOptions {
@@ -140,6 +142,7 @@ impl Default for FlowOptions {
             max_move: 0.25,
             tolerance: 1e-7,
             backtracks: 8,
+            checks: false,
         }
     }
 }
@@ -162,14 +165,15 @@ pub struct FlowReport {
 /// Run the constrained flow on `net` (see the module docs). Fixed vertices stay; cage vertices
 /// are projected onto `cage` after each move. Every accepted step lowers the energy and leaves
 /// the network intersection-free (given it was) with no face turned over. `tau` is the step to
-/// start from (≤ 0: chosen from the mesh).
+/// start from (≤ 0: chosen from the mesh). Fails only when `options.checks` finds a broken
+/// invariant (a bug).
 pub fn flow(
     net: &mut Network,
     field: &dyn SeparationField,
     cage: &Surface,
     options: &FlowOptions,
     tau: f64,
-) -> FlowReport {
+) -> Result<FlowReport, NetworkInvariant> {
     let mut report = FlowReport::default();
     let (mut psi, mut grad) = sample(field, &net.positions);
     let mut e0 = energy(&net.positions, &net.faces, &psi);
@@ -266,6 +270,9 @@ pub fn flow(
                 report.energies.push(e1);
                 report.refused += checked.refused;
                 go_on = gain >= options.tolerance;
+                if options.checks {
+                    net.validate()?;
+                }
                 tau *= 1.5;
                 break;
             }
@@ -277,5 +284,5 @@ pub fn flow(
         }
     }
     report.tau = tau;
-    report
+    Ok(report)
 }

@@ -24,6 +24,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     lowres::register(m)?;
     field::register(m)?;
     mesh::register(m)?;
+    refine::register(m)?;
     rig::register(m)?;
     sim::register(m)?;
     Ok(())

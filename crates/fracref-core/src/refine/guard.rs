@@ -1,0 +1,496 @@
+//! The collision guard: the crack network never intersects itself, decided with exact
+//! predicates (Shewchuk's adaptive `orient3d`/`orient2d`, the `robust` crate).
+//!
+//! Two triangles intersect when their closed point sets meet anywhere other than in the
+//! vertices and edges they share. Triangles sharing an edge intersect only when they are
+//! coplanar and fold onto each other; triangles sharing a vertex intersect when the edge of one
+//! opposite that vertex meets the other. Everything else is the general closed test: two
+//! triangles meet iff an edge of one meets the other.
+
+// Index loops over the three coordinates or corners read closest to the formulas.
+#![allow(clippy::needless_range_loop)]
+
+use rayon::prelude::*;
+
+use super::bvh::{Aabb, Bvh};
+use crate::mesh::vec3::{dot, triangle_normal2, Vec3};
+
+#[inline]
+fn c3(p: Vec3) -> robust::Coord3D<f64> {
+    robust::Coord3D {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
+/// The exact sign of the orientation of `d` relative to the plane of `(a, b, c)`.
+#[inline]
+pub fn orient3d(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> i8 {
+    let v = robust::orient3d(c3(a), c3(b), c3(c), c3(d));
+    if v > 0.0 {
+        1
+    } else if v < 0.0 {
+        -1
+    } else {
+        0
+    }
+}
+
+#[inline]
+fn orient2d(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> i8 {
+    let v = robust::orient2d(
+        robust::Coord { x: a[0], y: a[1] },
+        robust::Coord { x: b[0], y: b[1] },
+        robust::Coord { x: c[0], y: c[1] },
+    );
+    if v > 0.0 {
+        1
+    } else if v < 0.0 {
+        -1
+    } else {
+        0
+    }
+}
+
+/// The projection dropping the dominant axis of the normal of `(a, b, c)`: exact incidence is
+/// preserved for points in that plane, since the projection is a bijection on it.
+fn drop_axis(a: Vec3, b: Vec3, c: Vec3) -> usize {
+    let n = triangle_normal2(a, b, c);
+    let m = n.map(f64::abs);
+    if m[0] >= m[1] && m[0] >= m[2] {
+        0
+    } else if m[1] >= m[2] {
+        1
+    } else {
+        2
+    }
+}
+
+#[inline]
+fn proj(p: Vec3, axis: usize) -> [f64; 2] {
+    match axis {
+        0 => [p[1], p[2]],
+        1 => [p[2], p[0]],
+        _ => [p[0], p[1]],
+    }
+}
+
+/// Closed 2-D segment–segment intersection.
+fn segments_meet_2d(p: [f64; 2], q: [f64; 2], a: [f64; 2], b: [f64; 2]) -> bool {
+    let (o1, o2) = (orient2d(p, q, a), orient2d(p, q, b));
+    let (o3, o4) = (orient2d(a, b, p), orient2d(a, b, q));
+    if o1 != 0 && o1 == o2 || o3 != 0 && o3 == o4 {
+        return false;
+    }
+    if o1 == 0 && o2 == 0 {
+        // Collinear: overlap of the 1-D extents along the dominant direction.
+        let k = if (q[0] - p[0]).abs() + (b[0] - a[0]).abs()
+            >= (q[1] - p[1]).abs() + (b[1] - a[1]).abs()
+        {
+            0
+        } else {
+            1
+        };
+        let (s0, s1) = (p[k].min(q[k]), p[k].max(q[k]));
+        let (t0, t1) = (a[k].min(b[k]), a[k].max(b[k]));
+        return s0 <= t1 && t0 <= s1;
+    }
+    true
+}
+
+/// Closed 2-D point-in-triangle.
+fn point_in_triangle_2d(p: [f64; 2], a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> bool {
+    let (o1, o2, o3) = (orient2d(a, b, p), orient2d(b, c, p), orient2d(c, a, p));
+    !(o1 < 0 || o2 < 0 || o3 < 0) || !(o1 > 0 || o2 > 0 || o3 > 0)
+}
+
+/// Whether the closed segment `pq` meets the closed triangle `(a, b, c)` (non-degenerate).
+pub fn segment_meets_triangle(p: Vec3, q: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bool {
+    let (op, oq) = (orient3d(a, b, c, p), orient3d(a, b, c, q));
+    if op != 0 && op == oq {
+        return false;
+    }
+    if op == 0 && oq == 0 {
+        let k = drop_axis(a, b, c);
+        let (p2, q2, a2, b2, c2) = (proj(p, k), proj(q, k), proj(a, k), proj(b, k), proj(c, k));
+        return point_in_triangle_2d(p2, a2, b2, c2)
+            || point_in_triangle_2d(q2, a2, b2, c2)
+            || segments_meet_2d(p2, q2, a2, b2)
+            || segments_meet_2d(p2, q2, b2, c2)
+            || segments_meet_2d(p2, q2, c2, a2);
+    }
+    // The line pq crosses the plane once; the crossing is inside iff pq sees the three edges
+    // turning the same way (zeros allowed: on an edge or a vertex).
+    let s = [
+        orient3d(p, q, a, b),
+        orient3d(p, q, b, c),
+        orient3d(p, q, c, a),
+    ];
+    !(s.iter().any(|&x| x > 0) && s.iter().any(|&x| x < 0))
+}
+
+/// Whether triangles `t` and `u` (vertex ids `ti`, `ui`, positions `pt`, `pu`) intersect other
+/// than in the vertices and edges they share. Both must be non-degenerate.
+///
+/// Floating-point filters with wide margins answer the clear cases (separated by a plane,
+/// fanned apart around a shared vertex, on opposite sides of a shared edge); only what they
+/// cannot decide goes to the exact predicates, so the answer is always the exact one.
+pub fn triangles_intersect(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3]) -> bool {
+    intersect(ti, pt, ui, pu, true)
+}
+
+/// [`triangles_intersect`] without the floating-point filters (exact predicates only): the
+/// reference the filters are tested against.
+pub fn triangles_intersect_exact(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3]) -> bool {
+    intersect(ti, pt, ui, pu, false)
+}
+
+fn intersect(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3], filters: bool) -> bool {
+    let mut shared = [(0usize, 0usize); 3];
+    let mut ns = 0;
+    for i in 0..3 {
+        for j in 0..3 {
+            if ti[i] == ui[j] {
+                shared[ns] = (i, j);
+                ns += 1;
+            }
+        }
+    }
+    match ns {
+        0 => {
+            if filters && filter::separated(pt, pu) {
+                return false;
+            }
+            (0..3).any(|i| segment_meets_triangle(pt[i], pt[(i + 1) % 3], pu[0], pu[1], pu[2]))
+                || (0..3)
+                    .any(|j| segment_meets_triangle(pu[j], pu[(j + 1) % 3], pt[0], pt[1], pt[2]))
+        }
+        1 => {
+            let (i, j) = shared[0];
+            let (t1, t2) = (pt[(i + 1) % 3], pt[(i + 2) % 3]);
+            let (u1, u2) = (pu[(j + 1) % 3], pu[(j + 2) % 3]);
+            if filters && filter::fanned_apart(pt[i], t1, t2, u1, u2) {
+                return false;
+            }
+            segment_meets_triangle(t1, t2, pu[0], pu[1], pu[2])
+                || segment_meets_triangle(u1, u2, pt[0], pt[1], pt[2])
+        }
+        2 => {
+            // Shared edge (a, b); third vertices c of t and d of u.
+            let c = pt[3 - shared[0].0 - shared[1].0];
+            let d = pu[3 - shared[0].1 - shared[1].1];
+            let (a, b) = (pt[shared[0].0], pt[shared[1].0]);
+            if filters && filter::opposite_sides(a, b, c, d) {
+                return false;
+            }
+            if orient3d(a, b, c, d) != 0 {
+                return false;
+            }
+            let k = drop_axis(a, b, c);
+            let (a2, b2) = (proj(a, k), proj(b, k));
+            orient2d(a2, b2, proj(c, k)) == orient2d(a2, b2, proj(d, k))
+        }
+        _ => true,
+    }
+}
+
+/// Conservative floating-point filters: `true` only when the configuration is certainly
+/// disjoint, by margins far above rounding error.
+mod filter {
+    use crate::mesh::vec3::{cross, dot, norm, sub, Vec3};
+
+    /// Relative margin: rounding errors of these few-flop expressions are ~1e-15 relative.
+    const EPS: f64 = 1e-9;
+
+    fn plane_separates(p: [Vec3; 3], q: [Vec3; 3]) -> bool {
+        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        let d = q.map(|x| dot(n, sub(x, p[0])));
+        let scale = norm(n) * q.iter().map(|x| norm(sub(*x, p[0]))).fold(0.0f64, f64::max);
+        let m = EPS * scale;
+        d.iter().all(|&x| x > m) || d.iter().all(|&x| x < -m)
+    }
+
+    /// Whether a plane of one triangle has the other strictly on one side, or their boxes
+    /// are apart.
+    pub fn separated(t: [Vec3; 3], u: [Vec3; 3]) -> bool {
+        for k in 0..3 {
+            let (tl, th) = (
+                t[0][k].min(t[1][k]).min(t[2][k]),
+                t[0][k].max(t[1][k]).max(t[2][k]),
+            );
+            let (ul, uh) = (
+                u[0][k].min(u[1][k]).min(u[2][k]),
+                u[0][k].max(u[1][k]).max(u[2][k]),
+            );
+            if th < ul || uh < tl {
+                return true;
+            }
+        }
+        plane_separates(t, u) || plane_separates(u, t) || edge_axes_separate(t, u)
+    }
+
+    /// The separating-axis test on the in-plane edge normals of both triangles (n × e): decides
+    /// the nearly coplanar neighbours of a flat sheet, where the plane tests cannot.
+    fn edge_axes_separate(t: [Vec3; 3], u: [Vec3; 3]) -> bool {
+        for (p, q) in [(t, u), (u, t)] {
+            let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+            for i in 0..3 {
+                let axis = cross(n, sub(p[(i + 1) % 3], p[i]));
+                let (mut plo, mut phi) = (f64::INFINITY, f64::NEG_INFINITY);
+                let (mut qlo, mut qhi) = (f64::INFINITY, f64::NEG_INFINITY);
+                let mut reach: f64 = 0.0;
+                for k in 0..3 {
+                    let (dp, dq) = (sub(p[k], p[0]), sub(q[k], p[0]));
+                    let (a, b) = (dot(axis, dp), dot(axis, dq));
+                    plo = plo.min(a);
+                    phi = phi.max(a);
+                    qlo = qlo.min(b);
+                    qhi = qhi.max(b);
+                    reach = reach.max(norm(dp)).max(norm(dq));
+                }
+                let m = EPS * norm(axis) * reach;
+                if phi + m < qlo || qhi + m < plo {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// Triangles `(v, t1, t2)` and `(v, u1, u2)` sharing vertex `v` whose projections along
+    /// the normal of the first lie in angular sectors around `v` that meet only at `v`: then
+    /// the triangles meet only at `v` (the first projects onto itself, so only `v` maps to the
+    /// apex).
+    pub fn fanned_apart(v: Vec3, t1: Vec3, t2: Vec3, u1: Vec3, u2: Vec3) -> bool {
+        let n = cross(sub(t1, v), sub(t2, v));
+        let nn = norm(n);
+        let nu = cross(sub(u1, v), sub(u2, v));
+        // The second triangle must not be seen edge-on.
+        if !(dot(n, nu).abs() > 0.2 * nn * norm(nu)) {
+            return false;
+        }
+        let n = [n[0] / nn, n[1] / nn, n[2] / nn];
+        let side = |a: Vec3, b: Vec3| dot(n, cross(a, b));
+        let (mut a1, mut a2) = (sub(t1, v), sub(t2, v));
+        let (mut b1, mut b2) = (sub(u1, v), sub(u2, v));
+        let big = |a: Vec3, b: Vec3| EPS * norm(a) * norm(b);
+        // Order both sectors counter-clockwise about n.
+        if side(a1, a2) < 0.0 {
+            std::mem::swap(&mut a1, &mut a2);
+        }
+        if side(b1, b2) < 0.0 {
+            std::mem::swap(&mut b1, &mut b2);
+        }
+        // Both sectors strictly convex, u starting after t ends and t after u ends (the four
+        // arcs then make exactly one turn).
+        side(a1, a2) > big(a1, a2)
+            && side(b1, b2) > big(b1, b2)
+            && side(a2, b1) > big(a2, b1)
+            && side(b2, a1) > big(b2, a1)
+    }
+
+    /// Whether `c` and `d` lie clearly on opposite sides of edge `(a, b)` within the plane of
+    /// `(a, b, c)` (then triangles `(a, b, c)` and `(a, b, d)` cannot overlap, coplanar or not).
+    pub fn opposite_sides(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> bool {
+        let e = sub(b, a);
+        let n = cross(e, sub(c, a));
+        let m = cross(n, e);
+        let (sc, sd) = (dot(m, sub(c, a)), dot(m, sub(d, a)));
+        let margin = EPS * norm(m) * norm(sub(c, a)).max(norm(sub(d, a)));
+        sc > margin && sd < -margin
+    }
+}
+
+fn face_points(positions: &[Vec3], f: [u32; 3]) -> [Vec3; 3] {
+    f.map(|v| positions[v as usize])
+}
+
+/// Every intersecting face pair `(i, j)`, `i < j`, by testing all pairs exactly. O(F²): for
+/// small cases and as the reference the BVH checker is tested against.
+pub fn intersecting_pairs_all(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<(u32, u32)> {
+    (0..faces.len())
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            let pi = face_points(positions, faces[i]);
+            (i + 1..faces.len())
+                .filter(move |&j| {
+                    triangles_intersect(faces[i], pi, faces[j], face_points(positions, faces[j]))
+                })
+                .map(move |j| (i as u32, j as u32))
+        })
+        .collect()
+}
+
+/// Every intersecting face pair `(i, j)`, `i < j`, in ascending order: exact tests on the pairs
+/// whose boxes overlap (a BVH). Same result as [`intersecting_pairs_all`].
+pub fn intersecting_pairs(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<(u32, u32)> {
+    let boxes: Vec<Aabb> = faces
+        .par_iter()
+        .map(|&f| Aabb::of(&face_points(positions, f)))
+        .collect();
+    let bvh = Bvh::build(&boxes);
+    let mut pairs: Vec<(u32, u32)> = (0..faces.len())
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            let mut cand = Vec::new();
+            bvh.query(&boxes[i], &mut cand);
+            let pi = face_points(positions, faces[i]);
+            cand.into_iter()
+                .filter(move |&j| {
+                    j as usize > i
+                        && triangles_intersect(
+                            faces[i],
+                            pi,
+                            faces[j as usize],
+                            face_points(positions, faces[j as usize]),
+                        )
+                })
+                .map(move |j| (i as u32, j))
+        })
+        .collect();
+    pairs.sort_unstable();
+    pairs
+}
+
+/// What [`guard_step`] did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct GuardReport {
+    /// Candidate face pairs tested.
+    pub pairs_tested: usize,
+    /// Vertices sent back to their old position.
+    pub refused: usize,
+}
+
+/// Make a proposed move intersection-free: `new` (#V positions) is moved back to `old`
+/// (#V, an intersection-free configuration of the same `faces`) vertex by vertex where it would
+/// make two faces intersect or turn a face over (its normal against the old one, or zero
+/// area). Only vertices with `new != old` are considered moved. On return the configuration
+/// `new` is intersection-free and no face is inverted.
+///
+/// Candidates are the face pairs whose swept boxes (old ∪ new) overlap, so every intermediate
+/// configuration of the refusal rounds is covered by one BVH build; after the first round only
+/// the faces around reverted vertices are re-tested (the other pairs did not change).
+pub fn guard_step(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) -> GuardReport {
+    Guard::default().step(old, new, faces)
+}
+
+/// [`guard_step`] with its BVH kept between calls on the same faces (a flow phase): later
+/// steps refit the tree instead of rebuilding it.
+#[derive(Debug, Clone, Default)]
+pub struct Guard {
+    bvh: Option<Bvh>,
+}
+
+impl Guard {
+    /// See [`guard_step`]. The faces must be the same in every call on one `Guard`.
+    pub fn step(&mut self, old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) -> GuardReport {
+        guard_with(&mut self.bvh, old, new, faces)
+    }
+}
+
+fn guard_with(
+    tree: &mut Option<Bvh>,
+    old: &[Vec3],
+    new: &mut [Vec3],
+    faces: &[[u32; 3]],
+) -> GuardReport {
+    let face_moved: Vec<bool> = faces
+        .par_iter()
+        .map(|f| f.iter().any(|&v| old[v as usize] != new[v as usize]))
+        .collect();
+    let boxes: Vec<Aabb> = faces
+        .par_iter()
+        .zip(&face_moved)
+        .map(|(&f, &m)| {
+            let a = Aabb::of(&face_points(old, f));
+            if m {
+                a.union(&Aabb::of(&face_points(new, f)))
+            } else {
+                a
+            }
+        })
+        .collect();
+    match tree {
+        Some(t) if t.len() == boxes.len() => t.refit(&boxes),
+        _ => *tree = Some(Bvh::build(&boxes)),
+    }
+    let bvh = tree.as_ref().expect("built above");
+    let mut report = GuardReport::default();
+    let mut active: Vec<u32> = bvh
+        .items_in_order()
+        .iter()
+        .copied()
+        .filter(|&i| face_moved[i as usize])
+        .collect();
+    let mut is_active = face_moved;
+    while !active.is_empty() {
+        let current: &[Vec3] = new;
+        let results: Vec<(usize, Vec<u32>)> = active
+            .par_iter()
+            .map_init(Vec::new, |cand, &i| {
+                let fi = faces[i as usize];
+                let pi = face_points(current, fi);
+                let mut bad = Vec::new();
+                let n0 = triangle_normal2(
+                    old[fi[0] as usize],
+                    old[fi[1] as usize],
+                    old[fi[2] as usize],
+                );
+                let n1 = triangle_normal2(pi[0], pi[1], pi[2]);
+                if !(dot(n0, n1) > 1e-3 * dot(n0, n0)) {
+                    bad.push(i);
+                    return (0, bad);
+                }
+                cand.clear();
+                bvh.query(&boxes[i as usize], cand);
+                let mut tested = 0;
+                for &j in cand.iter() {
+                    // Each pair once: from its smaller face when both are active.
+                    if j == i || is_active[j as usize] && j < i {
+                        continue;
+                    }
+                    tested += 1;
+                    let fj = faces[j as usize];
+                    if triangles_intersect(fi, pi, fj, face_points(current, fj)) {
+                        bad.push(i);
+                        bad.push(j);
+                    }
+                }
+                (tested, bad)
+            })
+            .collect();
+        let mut reverted = Vec::new();
+        for (tested, bad) in results {
+            report.pairs_tested += tested;
+            for f in bad {
+                for v in faces[f as usize] {
+                    let v = v as usize;
+                    if new[v] != old[v] {
+                        new[v] = old[v];
+                        reverted.push(v as u32);
+                    }
+                }
+            }
+        }
+        report.refused += reverted.len();
+        // Re-test only the faces around what changed.
+        is_active.iter_mut().for_each(|a| *a = false);
+        let mut next = Vec::new();
+        let mut touched = vec![false; old.len()];
+        for &v in &reverted {
+            touched[v as usize] = true;
+        }
+        for (i, f) in faces.iter().enumerate() {
+            if f.iter().any(|&v| touched[v as usize]) {
+                is_active[i] = true;
+                next.push(i as u32);
+            }
+        }
+        if reverted.is_empty() {
+            break;
+        }
+        active = next;
+    }
+    report
+}

@@ -119,7 +119,7 @@ pub struct Bvh {
     leaf_of: Vec<u32>,
 }
 
-const LEAF: usize = 4;
+const LEAF: usize = 8;
 
 impl Bvh {
     /// Build over `boxes` (#items). Deterministic.

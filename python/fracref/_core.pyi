@@ -43,6 +43,22 @@ def unrefined_crack(
 ) -> dict[str, Any]: ...
 def surface_problems(vertices: F64, faces: I64) -> list[str]: ...
 def surface_volume(vertices: F64, faces: I64) -> float: ...
+def surface_self_intersections(vertices: F64, faces: I64) -> I64: ...
+def assemble(
+    vertices: F64,
+    faces: I64,
+    crack_vertices: F64,
+    crack_faces: I64,
+    crack_face_pieces: I64,
+    lowres_positions: F64,
+    lowres_tets: I64,
+    tet_piece: I64,
+    *,
+    perturbation: float = 1e-9,
+    max_attempts: int = 6,
+    validate: bool = True,
+) -> dict[str, Any]: ...
+def validate_fragments(meshes: list[tuple[int, F64, I64]], exterior_volume: float | None = None) -> list[str]: ...
 
 class Field:
     """A separation field ψ sampled in Rust (see crates/fracref-py/src/field.rs)."""

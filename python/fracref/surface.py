@@ -20,6 +20,7 @@ from .errors import InputError
 
 __all__ = ["Surface", "SurfaceError", "load_surface", "BUILTINS"]
 
+
 SUFFIXES = (".obj", ".ply", ".stl", ".off")
 
 BUILTINS: dict[str, Callable[[], Surface]] = {}
@@ -65,17 +66,86 @@ class Surface:
                 arr.setflags(write=False)
         return cls(V, F, corner_uv, corner_normals, name)
 
-    def problems(self) -> list[str]:
-        """What keeps this from being a closed, outward, manifold surface; empty when it is one."""
-        return list(_core.surface_problems(self.vertices, self.faces))
+    def problems(self, *, self_intersections: bool = False) -> list[str]:
+        """What keeps this from being a closed, outward, manifold surface; empty when it is one.
 
-    def validate(self) -> Surface:
+        With ``self_intersections`` a valid topology is also checked, exactly, for faces that
+        cross or touch other than along what they share.
+        """
+        problems = list(_core.surface_problems(self.vertices, self.faces))
+        if self_intersections and not problems:
+            pairs = _core.surface_self_intersections(self.vertices, self.faces)
+            if len(pairs):
+                f, g = (int(x) for x in pairs[0])
+                problems.append(
+                    f"{len(pairs)} pair(s) of faces intersect each other (first: faces {f} and {g}, "
+                    f"near {np.round(self.vertices[self.faces[f]].mean(axis=0), 6).tolist()}); "
+                    "the surface must not intersect itself: remesh or boolean-union the overlapping parts"
+                )
+        return problems
+
+    def validate(self, *, self_intersections: bool = False) -> Surface:
         """Raise :class:`SurfaceError` with every problem; return ``self`` when valid."""
-        problems = self.problems()
+        problems = self.problems(self_intersections=self_intersections)
         if problems:
             where = self.name or "surface"
             raise SurfaceError(f"{where}: " + "; ".join(problems))
         return self
+
+    def repair(self, *, merge_tolerance: float = 1e-9, validate: bool = True) -> Surface:
+        """A repaired copy for the common fixable defects, with trimesh.
+
+        Merges vertices closer than ``merge_tolerance`` × the bounding-box diagonal, drops faces
+        that become degenerate or duplicated, makes the winding consistent and outward, and fills
+        small holes. Corner UVs and normals follow their faces (flipped faces get their corners
+        reversed; faces filling holes get NaN). With ``validate`` a surface that is still not
+        closed and manifold raises :class:`SurfaceError` saying what is left.
+        """
+        import trimesh
+
+        V = np.asarray(self.vertices, dtype=np.float64)
+        F = np.asarray(self.faces, dtype=np.int64)
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        step = max(float(np.linalg.norm(hi - lo)) * merge_tolerance, np.finfo(float).tiny)
+        keys = np.round((V - lo) / step).astype(np.int64)
+        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        V2 = V[first]
+        F2 = inverse.reshape(-1)[F]
+        keep = (F2[:, 0] != F2[:, 1]) & (F2[:, 1] != F2[:, 2]) & (F2[:, 0] != F2[:, 2])
+        area = np.linalg.norm(np.cross(V2[F2[:, 1]] - V2[F2[:, 0]], V2[F2[:, 2]] - V2[F2[:, 0]]), axis=1)
+        keep &= area > 0
+        idx = np.flatnonzero(keep)
+        _, unique_rows = np.unique(np.sort(F2[idx], axis=1), axis=0, return_index=True)
+        idx = idx[np.sort(unique_rows)]
+        F2 = F2[idx]
+        mesh = trimesh.Trimesh(V2, F2, process=False)
+        trimesh.repair.fix_winding(mesh)
+        trimesh.repair.fix_inversion(mesh)
+        trimesh.repair.fill_holes(mesh)
+        V3 = np.asarray(mesh.vertices, dtype=np.float64)
+        F3 = np.asarray(mesh.faces, dtype=np.int64)
+        if mesh.volume < 0:
+            F3 = F3[:, ::-1]
+        n = len(F2)
+        # trimesh flips faces in place and appends hole fillers, so face i < n is still F2[i].
+        aligned = len(F3) >= n and bool((np.sort(F3[:n], axis=1) == np.sort(F2, axis=1)).all())
+
+        def carry(corners: np.ndarray | None) -> np.ndarray | None:
+            if corners is None or not aligned:
+                return None
+            out = np.full((len(F3),) + corners.shape[1:], np.nan)
+            src = corners[idx]
+            for i in range(n):
+                # Rotate the source corners onto the output face's vertex order.
+                a, b = F3[i], F2[i]
+                order = [int(np.flatnonzero(b == v)[0]) for v in a]
+                out[i] = src[i][order]
+            return out
+
+        repaired = Surface.from_arrays(
+            V3, F3, corner_uv=carry(self.corner_uv), corner_normals=carry(self.corner_normals), name=self.name
+        )
+        return repaired.validate() if validate else repaired
 
     def volume(self) -> float:
         """Signed enclosed volume (positive when outward)."""
@@ -86,12 +156,13 @@ class Surface:
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
 
-def load_surface(path: str | os.PathLike[str], *, validate: bool = True) -> Surface:
+def load_surface(path: str | os.PathLike[str], *, validate: bool = True, repair: bool = False) -> Surface:
     """Read a surface from OBJ/PLY/STL/OFF, or ``builtin:NAME`` (see :data:`BUILTINS`).
 
     Vertices at the same position are merged (files often split them at UV seams); UVs and
     normals are kept per face corner. With ``validate`` the surface must be closed, manifold
-    and outward, else :class:`SurfaceError` says what and where.
+    and outward, else :class:`SurfaceError` says what and where. With ``repair``, the common
+    fixable defects are repaired first (:meth:`Surface.repair`).
     """
     text = os.fspath(path)
     if text.startswith("builtin:"):
@@ -100,6 +171,8 @@ def load_surface(path: str | os.PathLike[str], *, validate: bool = True) -> Surf
             known = ", ".join(f"builtin:{k}" for k in sorted(BUILTINS)) or "none registered"
             raise InputError(f"{text}: unknown built-in shape; choose one of {known}")
         surface = BUILTINS[name]()
+        if repair:
+            surface = surface.repair(validate=validate)
         return surface.validate() if validate else surface
     p = Path(text)
     if not p.is_file():
@@ -126,4 +199,6 @@ def load_surface(path: str | os.PathLike[str], *, validate: bool = True) -> Surf
     surface = Surface.from_arrays(
         merged, inverse.reshape(-1)[F], corner_uv=corner_uv, corner_normals=corner_normals, name=str(p)
     )
+    if repair:
+        surface = surface.repair(validate=validate)
     return surface.validate() if validate else surface

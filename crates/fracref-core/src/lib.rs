@@ -12,6 +12,7 @@
 //!   extraction: pieces, separated faces, separation times).
 //! - [`field`]: stage ②, the separation field ψ sampled by refinement.
 //! - [`refine`]: stage ③, the refined crack network.
+//! - [`assemble`]: stage ④, cutting the exterior surface with the crack into closed fragments.
 //!
 //! Naming follows the libigl convention: `V` #V × 3 positions, `F` #F × 3 triangles
 //! (counter-clockwise seen from outside), `T` #T × 4 tets (positively oriented).
@@ -19,6 +20,7 @@
 // `!(x > y)` is used on purpose throughout: unlike `x <= y`, it is also true when x is NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod assemble;
 pub mod field;
 pub mod lowres;
 pub mod mesh;

@@ -6,6 +6,7 @@
 
 use pyo3::prelude::*;
 
+mod assemble;
 mod convert;
 mod errors;
 mod field;
@@ -19,5 +20,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     lowres::register(m)?;
     field::register(m)?;
     mesh::register(m)?;
+    assemble::register(m)?;
     Ok(())
 }

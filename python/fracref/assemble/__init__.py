@@ -1,5 +1,7 @@
-"""Stage ④: fragment assembly (DESIGN.md §5). :class:`Fragments` is the stage's output contract."""
+"""Stage ④: fragment assembly (DESIGN.md §5). :class:`Fragments` is the stage's output contract;
+:func:`assemble` builds it, :func:`validate_fragments` checks any fragment set."""
 
+from .assemble import AssembleError, FragmentReport, assemble, validate_fragments
 from .fragments import FACE_KINDS, Fragment, Fragments
 
-__all__ = ["FACE_KINDS", "Fragment", "Fragments"]
+__all__ = ["AssembleError", "FACE_KINDS", "Fragment", "FragmentReport", "Fragments", "assemble", "validate_fragments"]

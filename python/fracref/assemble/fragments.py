@@ -48,6 +48,11 @@ class Fragments:
     fragments: list[Fragment] = field(default_factory=list)
     exterior_volume: float = 0.0
     """Volume enclosed by E, which the fragment volumes add up to."""
+    crack_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The translation applied to the crack to put it in general position against E (zero
+    when none was needed); fracture vertices sit on the crack moved by it."""
+    intersection_points: int = 0
+    """How many points the cut of E with the crack created."""
 
     def __len__(self) -> int:
         return len(self.fragments)

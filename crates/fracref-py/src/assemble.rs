@@ -1,0 +1,167 @@
+//! Bindings of `fracref_core::assemble` (and the exact surface self-intersection check).
+
+use fracref_core::assemble::{
+    assemble as core_assemble, validate_fragments as core_validate, AssembleError, AssembleOptions,
+    FaceKind, Fragment, PieceLookup,
+};
+use fracref_core::mesh::tri::self_intersections;
+use fracref_core::refine::{RefinedCrack, VertexKind};
+use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use crate::convert::{index_rows, indices, points, rows_to_py};
+
+/// A `fracref.assemble.AssembleError` with the core message.
+fn assemble_error(py: Python<'_>, e: &AssembleError) -> PyErr {
+    let build = || -> PyResult<PyErr> {
+        let cls = py
+            .import("fracref.assemble.assemble")?
+            .getattr("AssembleError")?;
+        Ok(PyErr::from_value(cls.call1((e.to_string(),))?))
+    };
+    build().unwrap_or_else(|err| err)
+}
+
+fn fragment_dict<'py>(py: Python<'py>, f: &Fragment) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let faces: Vec<[i64; 3]> = f.faces.iter().map(|t| t.map(i64::from)).collect();
+    d.set_item("piece", f.piece)?;
+    d.set_item("vertices", rows_to_py(py, &f.vertices))?;
+    d.set_item("faces", rows_to_py(py, &faces))?;
+    let kinds: Vec<u8> = f.face_kind.iter().map(|&k| k as u8).collect();
+    d.set_item("face_kind", kinds.into_pyarray(py))?;
+    let src: Vec<i64> = f.face_source.iter().map(|&x| i64::from(x)).collect();
+    d.set_item("face_source", src.into_pyarray(py))?;
+    let vcf: Vec<i64> = f
+        .vertex_crack_face
+        .iter()
+        .map(|c| c.map_or(-1, i64::from))
+        .collect();
+    d.set_item("vertex_crack_face", vcf.into_pyarray(py))?;
+    let bary: Vec<f64> = f.corner_bary.iter().flatten().flatten().copied().collect();
+    d.set_item(
+        "corner_bary",
+        bary.into_pyarray(py).reshape([f.faces.len(), 3, 3])?,
+    )?;
+    Ok(d)
+}
+
+/// Cut E with a crack network and close every piece; see `fracref.assemble.assemble`.
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, crack_vertices, crack_faces, crack_face_pieces, lowres_positions, lowres_tets, tet_piece, *, perturbation = 1e-9, max_attempts = 6, validate = true))]
+#[allow(clippy::too_many_arguments)]
+fn assemble<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, i64>,
+    crack_vertices: PyReadonlyArray2<'py, f64>,
+    crack_faces: PyReadonlyArray2<'py, i64>,
+    crack_face_pieces: PyReadonlyArray2<'py, i64>,
+    lowres_positions: PyReadonlyArray2<'py, f64>,
+    lowres_tets: PyReadonlyArray2<'py, i64>,
+    tet_piece: PyReadonlyArray1<'py, i64>,
+    perturbation: f64,
+    max_attempts: usize,
+    validate: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let ev = points("vertices", &vertices)?;
+    let ef = index_rows::<3>("faces", &faces)?;
+    let cv = points("crack_vertices", &crack_vertices)?;
+    let cf = index_rows::<3>("crack_faces", &crack_faces)?;
+    let cp = index_rows::<2>("crack_face_pieces", &crack_face_pieces)?;
+    let lp = points("lowres_positions", &lowres_positions)?;
+    let lt = index_rows::<4>("lowres_tets", &lowres_tets)?;
+    let tp = indices("tet_piece", &tet_piece)?;
+    let (nv, nf) = (cv.len(), cf.len());
+    let crack = RefinedCrack {
+        vertices: cv,
+        faces: cf,
+        face_pieces: cp,
+        face_tets: vec![[0, 0]; nf],
+        face_times: vec![0.0; nf],
+        face_source: (0..nf as u32).collect(),
+        vertex_source_face: vec![0; nv],
+        vertex_source_bary: vec![[1.0, 0.0, 0.0]; nv],
+        vertex_kind: vec![VertexKind::Interior; nv],
+    };
+    let lookup = PieceLookup {
+        positions: &lp,
+        tets: &lt,
+        tet_piece: &tp,
+    };
+    let options = AssembleOptions {
+        perturbation,
+        max_attempts,
+        validate,
+    };
+    let out = py
+        .detach(|| core_assemble(&ev, &ef, &crack, &lookup, &options))
+        .map_err(|e| assemble_error(py, &e))?;
+    let d = PyDict::new(py);
+    let list = PyList::empty(py);
+    for f in &out.fragments {
+        list.append(fragment_dict(py, f)?)?;
+    }
+    d.set_item("fragments", list)?;
+    d.set_item("exterior_volume", out.exterior_volume)?;
+    d.set_item("crack_offset", out.crack_offset.to_vec())?;
+    d.set_item("intersection_points", out.intersection_points)?;
+    Ok(d)
+}
+
+/// Problems of a fragment set: `meshes` is a list of `(piece, vertices, faces)`.
+#[pyfunction]
+#[pyo3(signature = (meshes, exterior_volume = None))]
+fn validate_fragments(
+    py: Python<'_>,
+    meshes: Vec<(u32, PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, i64>)>,
+    exterior_volume: Option<f64>,
+) -> PyResult<Vec<String>> {
+    let mut frags = Vec::with_capacity(meshes.len());
+    for (i, (piece, v, f)) in meshes.iter().enumerate() {
+        let vertices = points(&format!("fragment {i} vertices"), v)?;
+        let faces = index_rows::<3>(&format!("fragment {i} faces"), f)?;
+        let n = faces.len();
+        frags.push(Fragment {
+            piece: *piece,
+            vertices,
+            faces,
+            face_kind: vec![FaceKind::Exterior; n],
+            face_source: vec![0; n],
+            vertex_crack_face: Vec::new(),
+            corner_bary: Vec::new(),
+        });
+    }
+    Ok(py
+        .detach(|| core_validate(&frags, exterior_volume))
+        .iter()
+        .map(|p| p.to_string())
+        .collect())
+}
+
+/// Pairs of faces that intersect other than along what they share (exact).
+#[pyfunction]
+fn surface_self_intersections<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, i64>,
+) -> PyResult<Bound<'py, numpy::PyArray2<i64>>> {
+    let v = points("vertices", &vertices)?;
+    let f = index_rows::<3>("faces", &faces)?;
+    if f.iter().flatten().any(|&i| i as usize >= v.len()) {
+        return Err(pyo3::exceptions::PyValueError::new_err(
+            "faces refer to missing vertices",
+        ));
+    }
+    let pairs = py.detach(|| self_intersections(&v, &f));
+    let wide: Vec<[i64; 2]> = pairs.iter().map(|p| p.map(i64::from)).collect();
+    Ok(rows_to_py(py, &wide))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(assemble, m)?)?;
+    m.add_function(wrap_pyfunction!(validate_fragments, m)?)?;
+    m.add_function(wrap_pyfunction!(surface_self_intersections, m)?)?;
+    Ok(())
+}

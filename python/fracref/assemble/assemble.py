@@ -50,6 +50,7 @@ def assemble(
     perturbation: float = 1e-9,
     max_attempts: int = 6,
     validate: bool = True,
+    check_self_intersections: bool = True,
 ) -> Fragments:
     """Cut ``surface`` (E) with ``refined`` and close every piece (DESIGN.md §5).
 
@@ -58,6 +59,8 @@ def assemble(
     exactly on the other mesh is handled by translating the crack by ``perturbation`` × E's
     diagonal (deterministically; ``Fragments.crack_offset`` reports it). With ``validate`` the
     fragments are checked (closed, manifold, outward, volumes adding up) before returning.
+    ``check_self_intersections`` runs the exact self-intersection test of E first (skip it only
+    for a surface already checked).
 
     Raises :class:`~fracref.surface.SurfaceError` for a bad E (open, non-manifold,
     self-intersecting, inconsistently oriented; see :meth:`Surface.repair`) and
@@ -71,7 +74,7 @@ def assemble(
         raise InputError(f"anim must be a fracref.lowres.LowresAnimation, got {type(anim).__name__}")
     if not perturbation > 0 or max_attempts < 1:
         raise InputError("perturbation must be > 0 and max_attempts ≥ 1")
-    surface.validate(self_intersections=True)
+    surface.validate(self_intersections=check_self_intersections)
     crack = crack if crack is not None else extract_crack(anim)
     if len(crack.tet_piece) != len(anim.tets):
         raise InputError(f"crack has {len(crack.tet_piece)} tet pieces but the animation has {len(anim.tets)} tets; pass the crack extracted from this animation")

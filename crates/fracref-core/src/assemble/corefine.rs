@@ -19,7 +19,7 @@ use rayon::prelude::*;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
 use crate::mesh::bvh::{triangle_box, Bvh};
-use crate::mesh::vec3::{add, scale, sub, triangle_normal2, Vec3};
+use crate::mesh::vec3::{add, bounding_box, scale, sub, triangle_normal2, Vec3};
 
 /// A configuration that is not in general position (or that rounding made inconsistent).
 #[derive(Debug, Clone)]
@@ -65,22 +65,33 @@ pub(crate) struct Edges {
 }
 
 impl Edges {
+    /// Edge ids in increasing order of `(lower end, upper end)`, so they do not depend on
+    /// the face order or the thread count.
     pub(crate) fn new(faces: &[[u32; 3]]) -> Self {
-        let mut ids: HashMap<[u32; 2], u32> = HashMap::with_capacity(faces.len() * 2);
-        let mut ends = Vec::with_capacity(faces.len() * 3 / 2);
-        let of_face = faces
-            .iter()
-            .map(|f| {
-                std::array::from_fn(|k| {
-                    let (a, b) = (f[k], f[(k + 1) % 3]);
-                    let key = [a.min(b), a.max(b)];
-                    *ids.entry(key).or_insert_with(|| {
-                        ends.push(key);
-                        (ends.len() - 1) as u32
-                    })
+        let mut half: Vec<(u64, u32)> = faces
+            .par_iter()
+            .enumerate()
+            .flat_map_iter(|(f, t)| {
+                (0..3).map(move |k| {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    (
+                        (u64::from(a.min(b)) << 32) | u64::from(a.max(b)),
+                        (3 * f + k) as u32,
+                    )
                 })
             })
             .collect();
+        half.par_sort_unstable();
+        let mut ends = Vec::with_capacity(faces.len() * 3 / 2);
+        let mut of_face = vec![[0u32; 3]; faces.len()];
+        let mut last = u64::MAX;
+        for &(key, slot) in &half {
+            if key != last {
+                ends.push([(key >> 32) as u32, key as u32]);
+                last = key;
+            }
+            of_face[(slot / 3) as usize][(slot % 3) as usize] = (ends.len() - 1) as u32;
+        }
         Edges { ends, of_face }
     }
 }
@@ -99,7 +110,8 @@ pub(crate) struct Corefined {
     /// Every vertex: E's (ids `0..#VE`), the crack's (`#VE..#VE + #VC`), then the
     /// intersection points.
     pub positions: Vec<Vec3>,
-    /// The faces of both meshes after cutting, with the orientation of their source face.
+    /// The faces of both meshes after cutting, with the orientation of their source face
+    /// (crack faces outside E's bounding box left out: they cannot be inside E).
     pub faces: Vec<[u32; 3]>,
     /// Per face, its source.
     pub origin: Vec<Origin>,
@@ -111,13 +123,14 @@ pub(crate) struct Corefined {
 fn pair_segment(
     t: u32,
     c: u32,
+    c_input: u32,
     tp: [Vec3; 3],
     cp: [Vec3; 3],
     te: [u32; 3],
     ce: [u32; 3],
 ) -> Result<Option<[Key; 2]>, Degenerate> {
     let degenerate = || {
-        Degenerate(format!("E face {t} and crack face {c} touch without crossing (a vertex on the other's plane or an edge through the other's edge)"))
+        Degenerate(format!("E face {t} and crack face {c_input} touch without crossing (a vertex on the other's plane or an edge through the other's edge)"))
     };
     let st = cp.map(|q| side(tp[0], tp[1], tp[2], q));
     if st.contains(&0.0) {
@@ -181,8 +194,21 @@ pub(crate) fn corefine(
     ev: &[Vec3],
     ef: &[[u32; 3]],
     cv: &[Vec3],
-    cf: &[[u32; 3]],
+    cf_all: &[[u32; 3]],
 ) -> Result<Corefined, Degenerate> {
+    // Only crack faces whose box meets E's box can cut it (a point on a crack edge inside E
+    // lies in the box of every face around that edge, so edges stay whole). `cf` and every
+    // crack face id below are local to this subset; `near` maps them back.
+    let (elo, ehi) = bounding_box(ev).unwrap_or(([0.0; 3], [0.0; 3]));
+    let near: Vec<u32> = (0..cf_all.len() as u32)
+        .into_par_iter()
+        .filter(|&c| {
+            let (lo, hi) = triangle_box(cf_all[c as usize].map(|i| cv[i as usize]), 0.0);
+            (0..3).all(|k| !(lo[k] > ehi[k]) && !(elo[k] > hi[k]))
+        })
+        .collect();
+    let cf_near: Vec<[u32; 3]> = near.iter().map(|&c| cf_all[c as usize]).collect();
+    let cf = &cf_near[..];
     let e_edges = Edges::new(ef);
     let c_edges = Edges::new(cf);
     let tri = |v: &[Vec3], f: [u32; 3]| f.map(|i| v[i as usize]);
@@ -205,6 +231,7 @@ pub(crate) fn corefine(
                 if let Some(seg) = pair_segment(
                     t as u32,
                     c,
+                    near[c as usize],
                     tp,
                     tri(cv, cfc),
                     e_edges.of_face[t],
@@ -270,7 +297,7 @@ pub(crate) fn corefine(
     let e_global: Vec<[u32; 3]> = ef.to_vec();
     let c_global: Vec<[u32; 3]> = cf.iter().map(|f| f.map(|i| i + ve)).collect();
     let e_faces = cut_mesh(
-        "E face",
+        &|f| format!("E face {f}"),
         &e_global,
         ef,
         &e_edges,
@@ -279,7 +306,7 @@ pub(crate) fn corefine(
         &positions,
     )?;
     let c_faces = cut_mesh(
-        "crack face",
+        &|f| format!("crack face {}", near[f]),
         &c_global,
         cf,
         &c_edges,
@@ -293,8 +320,11 @@ pub(crate) fn corefine(
         origin.extend(std::iter::repeat(Origin::Exterior(t as u32)).take(sub.len()));
         faces.extend(sub);
     }
-    for (c, sub) in c_faces.into_iter().enumerate() {
-        origin.extend(std::iter::repeat(Origin::Crack(c as u32)).take(sub.len()));
+    // Crack faces outside E's box are outside E: they are left out here (a crack part
+    // inside the box that only they joined to the rest is then a shell of its own, which
+    // the winding number places outside).
+    for (i, sub) in c_faces.into_iter().enumerate() {
+        origin.extend(std::iter::repeat(Origin::Crack(near[i])).take(sub.len()));
         faces.extend(sub);
     }
     Ok(Corefined {
@@ -308,7 +338,7 @@ pub(crate) fn corefine(
 /// The faces replacing each face of one mesh (`global` its faces in global vertex ids,
 /// `local` in its own ids, which the edge lists use).
 fn cut_mesh(
-    what: &str,
+    name: &(dyn Fn(usize) -> String + Sync),
     global: &[[u32; 3]],
     local: &[[u32; 3]],
     edges: &Edges,
@@ -338,7 +368,7 @@ fn cut_mesh(
                 }
             }
             retriangulate(global[f], &boundary, &segments[f], positions)
-                .map_err(|why| Degenerate(format!("{what} {f}: {why}")))
+                .map_err(|why| Degenerate(format!("{}: {why}", name(f))))
         })
         .collect()
 }

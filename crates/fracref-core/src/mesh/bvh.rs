@@ -61,10 +61,11 @@ impl Bvh {
     /// Build over `boxes` (#B).
     pub(crate) fn new(boxes: Vec<Aabb>) -> Self {
         let mut items: Vec<u32> = (0..boxes.len() as u32).collect();
-        let mut nodes = Vec::with_capacity(2 * boxes.len() / LEAF + 1);
-        if !boxes.is_empty() {
-            build(&boxes, &mut items, 0, &mut nodes);
-        }
+        let nodes = if boxes.is_empty() {
+            Vec::new()
+        } else {
+            build(&boxes, &mut items, 0)
+        };
         Bvh {
             nodes,
             items,
@@ -98,22 +99,25 @@ impl Bvh {
     }
 }
 
-/// Build the subtree over `items` (whose first element sits at `offset` in the full list).
-fn build(boxes: &[Aabb], items: &mut [u32], offset: usize, nodes: &mut Vec<Node>) -> u32 {
+/// Subtrees over more items than this are built in parallel.
+const PARALLEL: usize = 4096;
+
+/// The subtree over `items` (whose first element sits at `offset` in the full list), its
+/// root first, child indices relative to the returned list.
+fn build(boxes: &[Aabb], items: &mut [u32], offset: usize) -> Vec<Node> {
     let bounds = items
         .iter()
         .map(|&i| boxes[i as usize])
         .reduce(|a, b| union(&a, &b))
         .expect("non-empty");
-    let id = nodes.len() as u32;
-    nodes.push(Node {
+    let mut nodes = vec![Node {
         bounds,
         start: offset as u32,
         end: (offset + items.len()) as u32,
         children: [u32::MAX; 2],
-    });
+    }];
     if items.len() <= LEAF {
-        return id;
+        return nodes;
     }
     let centre = |i: u32, k: usize| boxes[i as usize].0[k] + boxes[i as usize].1[k];
     let mut lo = [f64::INFINITY; 3];
@@ -131,9 +135,31 @@ fn build(boxes: &[Aabb], items: &mut [u32], offset: usize, nodes: &mut Vec<Node>
     items.select_nth_unstable_by(mid, |&a, &b| {
         centre(a, axis).total_cmp(&centre(b, axis)).then(a.cmp(&b))
     });
+    let n = items.len();
     let (left, right) = items.split_at_mut(mid);
-    let l = build(boxes, left, offset, nodes);
-    let r = build(boxes, right, offset + mid, nodes);
-    nodes[id as usize].children = [l, r];
-    id
+    let (l, r) = if n > PARALLEL {
+        rayon::join(
+            || build(boxes, left, offset),
+            || build(boxes, right, offset + mid),
+        )
+    } else {
+        (
+            build(boxes, left, offset),
+            build(boxes, right, offset + mid),
+        )
+    };
+    let shift = |sub: Vec<Node>, by: u32| {
+        sub.into_iter().map(move |mut node| {
+            if node.children[0] != u32::MAX {
+                node.children = node.children.map(|c| c + by);
+            }
+            node
+        })
+    };
+    let (nl, nr) = (l.len() as u32, r.len() as u32);
+    nodes[0].children = [1, 1 + nl];
+    nodes.reserve((nl + nr) as usize);
+    nodes.extend(shift(l, 1));
+    nodes.extend(shift(r, 1 + nl));
+    nodes
 }

@@ -303,10 +303,18 @@ fn segment_meets_triangle(p: Vec3, q: Vec3, t: [Vec3; 3]) -> bool {
 
 /// Whether faces `f` and `g` intersect other than along what they share.
 fn faces_intersect(v: &[Vec3], f: [u32; 3], g: [u32; 3]) -> bool {
-    let shared: Vec<u32> = f.iter().copied().filter(|x| g.contains(x)).collect();
+    let mut shared = [0u32; 3];
+    let mut n = 0;
+    for &x in &f {
+        if g.contains(&x) {
+            shared[n] = x;
+            n += 1;
+        }
+    }
+    let shared = &shared[..n];
     let pf = f.map(|i| v[i as usize]);
     let pg = g.map(|i| v[i as usize]);
-    match shared.len() {
+    match n {
         3 => true,
         2 => {
             // Across a shared edge, only a fold onto the same side (coplanar) overlaps.

@@ -56,6 +56,7 @@ def assemble(
     *,
     perturbation: float = 1e-9,
     max_attempts: int = 6,
+    boundary_extension: float = 1e-7,
     validate: bool = True,
 ) -> dict[str, Any]: ...
 def validate_fragments(meshes: list[tuple[int, F64, I64]], exterior_volume: float | None = None) -> list[str]: ...

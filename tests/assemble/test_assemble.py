@@ -59,6 +59,21 @@ def test_a_slit_of_the_low_res_crack_is_kept_on_both_sides():
     assert [f.piece for f in frags] == [0, 1]
 
 
+def test_e_may_be_the_cage_itself():
+    # The unrefined crack ends exactly on the block's boundary, which is E here.
+    import trimesh
+
+    anim = split_block((4, 2, 2), spacing=0.5)
+    m = trimesh.creation.box(bounds=[[0, 0, 0], [2, 1, 1]]).subdivide()
+    e = Surface.from_arrays(m.vertices, m.faces, name="cage")
+    refined = RefinedCrack.unrefined(anim)
+    frags = assemble(e, refined, anim)
+    check(frags, e, refined)
+    assert [round(f.volume(), 6) for f in frags] == [1.0, 1.0]
+    with pytest.raises(AssembleError, match="says piece"):
+        assemble(e, refined, anim, boundary_extension=0.0)
+
+
 @pytest.mark.parametrize("k", [3, 4])
 def test_junctions_of_three_and_four_pieces(k):
     e = sphere(centre=(1.01, 0.49, 0.5))

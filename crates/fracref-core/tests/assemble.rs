@@ -232,6 +232,35 @@ fn a_plane_through_box_vertices_and_edges_is_perturbed_into_general_position() {
 }
 
 #[test]
+fn a_crack_ending_exactly_on_e_is_extended_through_it() {
+    // E is the cage itself: the sheet's boundary lies on E's faces, edges and vertices.
+    let e = boxed([0.0, 0.0, 0.0], [2.0, 1.0, 1.0], 4);
+    let mut b = CrackBuilder::default();
+    b.plane([1.0, 0.5, 0.5], [1.0, 0.0, 0.0], 0.5, 4, [0, 1]);
+    let out = check(&e, &b.build(), 0);
+    assert_eq!(pieces(&out), vec![0, 1]);
+    let v: Vec<f64> = out.fragments.iter().map(|f| f.volume()).collect();
+    assert!(
+        (v[0] - 1.0).abs() < 1e-6 && (v[1] - 1.0).abs() < 1e-6,
+        "{v:?}"
+    );
+    // Without the extension the sheet only touches E and cannot separate the halves.
+    let (p, t, tp) = big_tet(0);
+    let lookup = PieceLookup {
+        positions: &p,
+        tets: &t,
+        tet_piece: &tp,
+    };
+    let mut b = CrackBuilder::default();
+    b.plane([1.0, 0.5, 0.5], [1.0, 0.0, 0.0], 0.5, 4, [0, 1]);
+    let options = AssembleOptions {
+        boundary_extension: 0.0,
+        ..AssembleOptions::default()
+    };
+    assert!(assemble(&e.0, &e.1, &b.build(), &lookup, &options).is_err());
+}
+
+#[test]
 fn a_plane_grazing_e_at_a_vertex() {
     let e = icosphere(2, 1.0, [0.0; 3]);
     let top = e.0.iter().map(|p| p[2]).fold(f64::MIN, f64::max);

@@ -49,7 +49,7 @@ fn fragment_dict<'py>(py: Python<'py>, f: &Fragment) -> PyResult<Bound<'py, PyDi
 
 /// Cut E with a crack network and close every piece; see `fracref.assemble.assemble`.
 #[pyfunction]
-#[pyo3(signature = (vertices, faces, crack_vertices, crack_faces, crack_face_pieces, lowres_positions, lowres_tets, tet_piece, *, perturbation = 1e-9, max_attempts = 6, validate = true))]
+#[pyo3(signature = (vertices, faces, crack_vertices, crack_faces, crack_face_pieces, lowres_positions, lowres_tets, tet_piece, *, perturbation = 1e-9, max_attempts = 6, boundary_extension = 1e-7, validate = true))]
 #[allow(clippy::too_many_arguments)]
 fn assemble<'py>(
     py: Python<'py>,
@@ -63,6 +63,7 @@ fn assemble<'py>(
     tet_piece: PyReadonlyArray1<'py, i64>,
     perturbation: f64,
     max_attempts: usize,
+    boundary_extension: f64,
     validate: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let ev = points("vertices", &vertices)?;
@@ -93,6 +94,7 @@ fn assemble<'py>(
     let options = AssembleOptions {
         perturbation,
         max_attempts,
+        boundary_extension,
         validate,
     };
     let out = py

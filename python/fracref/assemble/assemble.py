@@ -49,6 +49,7 @@ def assemble(
     crack: Crack | None = None,
     perturbation: float = 1e-9,
     max_attempts: int = 6,
+    boundary_extension: float = 1e-7,
     validate: bool = True,
     check_self_intersections: bool = True,
 ) -> Fragments:
@@ -57,7 +58,10 @@ def assemble(
     ``anim`` supplies the low-res tets (and, through ``crack`` or :func:`extract_crack`, their
     pieces) that label the parts of E no crack reaches. A crack vertex, E vertex or edge lying
     exactly on the other mesh is handled by translating the crack by ``perturbation`` × E's
-    diagonal (deterministically; ``Fragments.crack_offset`` reports it). With ``validate`` the
+    diagonal (deterministically; ``Fragments.crack_offset`` reports it). The open boundary of
+    every sheet between two pieces (on the cage) is first pushed outward in its sheet by
+    ``boundary_extension`` × the diagonal, so a crack ending exactly on E (E given as the cage
+    itself) still crosses it. With ``validate`` the
     fragments are checked (closed, manifold, outward, volumes adding up) before returning.
     ``check_self_intersections`` runs the exact self-intersection test of E first (skip it only
     for a surface already checked).
@@ -72,8 +76,8 @@ def assemble(
         raise InputError(f"refined must be a fracref.refine.RefinedCrack, got {type(refined).__name__}")
     if not isinstance(anim, LowresAnimation):
         raise InputError(f"anim must be a fracref.lowres.LowresAnimation, got {type(anim).__name__}")
-    if not perturbation > 0 or max_attempts < 1:
-        raise InputError("perturbation must be > 0 and max_attempts ≥ 1")
+    if not perturbation > 0 or max_attempts < 1 or not boundary_extension >= 0:
+        raise InputError("perturbation must be > 0, max_attempts ≥ 1 and boundary_extension ≥ 0")
     surface.validate(self_intersections=check_self_intersections)
     crack = crack if crack is not None else extract_crack(anim)
     if len(crack.tet_piece) != len(anim.tets):
@@ -92,6 +96,7 @@ def assemble(
         np.ascontiguousarray(crack.tet_piece, dtype=np.int64),
         perturbation=float(perturbation),
         max_attempts=int(max_attempts),
+        boundary_extension=float(boundary_extension),
         validate=bool(validate),
     )
     fragments = []

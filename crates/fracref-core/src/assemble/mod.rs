@@ -15,13 +15,19 @@
 //!    low-res tet containing it.
 //! 4. Fragment p = every shell of piece p, each face oriented away from its cell.
 //!
+//! **Cracks ending on E.** The open boundary of every sheet between two different pieces lies
+//! on the cage; when E is the cage itself it lies on E, touching instead of crossing. It is
+//! first pushed outward in its sheet by `options.boundary_extension` × E's diagonal.
+//!
 //! **Degeneracies.** A crack vertex exactly on an E plane, an E vertex on a crack plane, or
 //! edges through edges make the signs zero. Then the whole crack is translated by a tiny
-//! deterministic vector (`options.perturbation` × the diagonal of E's box, along fixed
-//! irrational directions, growing with each attempt) and the cut starts again, up to
+//! deterministic vector (`options.perturbation` × the diagonal of E's box, along fixed generic
+//! directions, growing with each attempt) and the cut starts again, up to
 //! `options.max_attempts` times; the translation used is returned in
 //! [`Fragments::crack_offset`] (and is the crack position the fragments use). Input in
-//! general position is cut as it is (zero offset).
+//! general position is cut as it is (zero offset). Only the new points' positions are
+//! rounded; when rounding makes a cut triangle inconsistent (two points coinciding, cut
+//! segments crossing in its plane) that is detected and handled the same way.
 
 mod cells;
 mod corefine;
@@ -106,6 +112,10 @@ pub struct AssembleOptions {
     pub perturbation: f64,
     /// Attempts (the first without translation) before giving up. Default `6`.
     pub max_attempts: usize,
+    /// How far the open boundary of every sheet between two different pieces is pushed
+    /// outward in its plane, relative to E's diagonal, so that a crack ending exactly on E
+    /// (E given as the cage itself) still crosses it. Default `1e-7`; `0` turns it off.
+    pub boundary_extension: f64,
     /// Validate every fragment (and the volume sum) before returning. Default `true`.
     pub validate: bool,
 }
@@ -115,6 +125,7 @@ impl Default for AssembleOptions {
         Self {
             perturbation: 1e-9,
             max_attempts: 6,
+            boundary_extension: 1e-7,
             validate: true,
         }
     }
@@ -316,6 +327,60 @@ fn check_inputs(
     Ok(())
 }
 
+/// The crack positions with the open boundary of every sheet between two different pieces
+/// moved by `distance` outward in the sheet (slit tips stay). Such a boundary lies on the cage,
+/// where E may end too; pushed out, the sheet crosses E there instead of touching it.
+fn extend_boundary(crack: &RefinedCrack, distance: f64) -> Vec<Vec3> {
+    use crate::mesh::vec3::{add, cross, dot, norm, scale, sub};
+    let mut out = crack.vertices.clone();
+    if !(distance > 0.0) {
+        return out;
+    }
+    let mut count: std::collections::HashMap<[u32; 2], (u32, usize, usize)> = Default::default();
+    for (f, t) in crack.faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let e = count.entry([a.min(b), a.max(b)]).or_insert((0, f, k));
+            e.0 += 1;
+        }
+    }
+    let mut push = vec![[0.0; 3]; out.len()];
+    let mut pinned = vec![false; out.len()];
+    let mut edges: Vec<_> = count.into_iter().filter(|e| e.1 .0 == 1).collect();
+    edges.sort_unstable_by_key(|e| e.0);
+    for (_, (_, f, k)) in edges {
+        let t = crack.faces[f];
+        let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+        if crack.face_pieces[f][0] == crack.face_pieces[f][1] {
+            pinned[a as usize] = true;
+            pinned[b as usize] = true;
+            continue;
+        }
+        let p = |i: u32| crack.vertices[i as usize];
+        let e = sub(p(b), p(a));
+        let n = cross(e, sub(p(c), p(a)));
+        // In the face's plane, perpendicular to the edge, away from the third vertex.
+        let out_dir = cross(e, n);
+        let l = norm(out_dir);
+        if !(l > 0.0) {
+            continue;
+        }
+        let mut d = scale(out_dir, 1.0 / l);
+        if dot(d, sub(p(c), p(a))) > 0.0 {
+            d = scale(d, -1.0);
+        }
+        push[a as usize] = add(push[a as usize], d);
+        push[b as usize] = add(push[b as usize], d);
+    }
+    for (v, d) in push.iter().enumerate() {
+        let l = norm(*d);
+        if l > 0.0 && !pinned[v] {
+            out[v] = add(out[v], scale(*d, distance / l));
+        }
+    }
+    out
+}
+
 /// Cut E (`ev` #V × 3, `ef` #F × 3, closed, outward) with the refined crack and close every
 /// piece (see the module docs for the method).
 ///
@@ -332,6 +397,7 @@ pub fn assemble(
     check_inputs(ev, ef, crack, lookup)?;
     let (lo, hi) = bounding_box(ev).unwrap_or(([0.0; 3], [0.0; 3]));
     let diagonal = distance(lo, hi);
+    let base = extend_boundary(crack, options.boundary_extension * diagonal);
     let mut last = String::new();
     let attempts = options.max_attempts.max(1);
     for attempt in 0..attempts {
@@ -343,8 +409,7 @@ pub fn assemble(
             let s = options.perturbation * diagonal * attempt as f64 / n;
             d.map(|x| x * s)
         };
-        let cv: Vec<Vec3> = crack
-            .vertices
+        let cv: Vec<Vec3> = base
             .iter()
             .map(|p| [p[0] + offset[0], p[1] + offset[1], p[2] + offset[2]])
             .collect();

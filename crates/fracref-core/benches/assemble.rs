@@ -103,9 +103,12 @@ fn bench(cr: &mut Criterion) {
     let t1 = Instant::now();
     let problems = validate_fragments(&out.fragments, Some(out.exterior_volume));
     let validation = t1.elapsed();
+    let t2 = Instant::now();
+    let crossings = fracref_core::mesh::tri::self_intersections(&e.0, &e.1).len();
+    let self_check = t2.elapsed();
     let total: f64 = out.fragments.iter().map(|f| f.volume()).sum();
     println!(
-        "bunny: {} vertices {} faces; crack {} vertices {} faces; {} fragments, {} vertices, {} faces, {} intersection points; first run {:.3} s, validation {:.3} s ({} problems, volume rel. error {:.1e})",
+        "bunny: {} vertices {} faces; crack {} vertices {} faces; {} fragments, {} vertices, {} faces, {} intersection points; first run {:.3} s, validation {:.3} s ({} problems, volume rel. error {:.1e}); E self-intersection check {:.3} s ({} pairs)",
         e.0.len(),
         e.1.len(),
         crack.vertices.len(),
@@ -118,6 +121,8 @@ fn bench(cr: &mut Criterion) {
         validation.as_secs_f64(),
         problems.len(),
         (total - out.exterior_volume).abs() / out.exterior_volume,
+        self_check.as_secs_f64(),
+        crossings,
     );
     let mut group = cr.benchmark_group("assemble");
     group.sample_size(10);

@@ -13,7 +13,7 @@
 use rayon::prelude::*;
 
 use super::corefine::{Corefined, Origin};
-use super::{AssembleError, FaceKind, Fragment, PieceLookup};
+use super::{AssembleError, FaceKind, Fragment, IdMap, PieceLookup};
 use crate::mesh::tet::signed_volume as tet_volume;
 use crate::mesh::vec3::{cross, dot, norm, scale, sub, triangle_normal2, Vec3};
 use crate::refine::RefinedCrack;
@@ -378,7 +378,7 @@ fn build_fragment(
     ef: &[[u32; 3]],
     corner_root: &[u32],
 ) -> Building {
-    let mut local: std::collections::HashMap<u32, u32> = Default::default();
+    let mut local: IdMap<u32, u32> = Default::default();
     let mut frag = Fragment {
         piece,
         ..Default::default()
@@ -454,7 +454,7 @@ fn split_pinched_edges(
     half: &[(u64, u32)],
 ) -> Fragment {
     let frag = &mut b.frag;
-    let mut uses: std::collections::HashMap<(u32, u32), u32> = Default::default();
+    let mut uses: IdMap<(u32, u32), u32> = Default::default();
     for f in &frag.faces {
         for k in 0..3 {
             let (u, v) = (f[k], f[(k + 1) % 3]);
@@ -470,10 +470,9 @@ fn split_pinched_edges(
         return std::mem::take(frag);
     }
     pinched.sort_unstable();
-    let face_of_side: std::collections::HashMap<u32, usize> =
-        b.side.iter().enumerate().map(|(i, &s)| (s, i)).collect();
+    let face_of_side: IdMap<u32, usize> = b.side.iter().enumerate().map(|(i, &s)| (s, i)).collect();
     // (face index, local edge (u, v) sorted) → midpoint vertex.
-    let mut mid: std::collections::HashMap<(usize, (u32, u32)), u32> = Default::default();
+    let mut mid: IdMap<(usize, (u32, u32)), u32> = Default::default();
     let mut pairs = Vec::new();
     for &(u, v) in &pinched {
         let (ga, gb) = (b.global[u as usize], b.global[v as usize]);

@@ -13,11 +13,10 @@
 //! (spade) in its own plane, with its boundary split at the points on its edges and every
 //! intersection segment as a constraint.
 
-use std::collections::HashMap;
-
 use rayon::prelude::*;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
+use super::IdMap;
 use crate::mesh::bvh::{triangle_box, Bvh};
 use crate::mesh::vec3::{add, bounding_box, scale, sub, triangle_normal2, Vec3};
 
@@ -245,7 +244,7 @@ pub(crate) fn corefine(
         .collect::<Result<_, Degenerate>>()?;
 
     let nv0 = (ev.len() + cv.len()) as u32;
-    let mut ids: HashMap<Key, u32> = HashMap::new();
+    let mut ids: IdMap<Key, u32> = IdMap::default();
     let mut keys: Vec<Key> = Vec::new();
     let mut e_segments: Vec<Vec<[u32; 2]>> = vec![Vec::new(); ef.len()];
     let mut c_segments: Vec<Vec<[u32; 2]>> = vec![Vec::new(); cf.len()];
@@ -275,8 +274,8 @@ pub(crate) fn corefine(
         })
         .collect();
     // Points on each edge, sorted along it from its lower end.
-    let mut e_on_edge: HashMap<u32, Vec<(f64, u32)>> = HashMap::new();
-    let mut c_on_edge: HashMap<u32, Vec<(f64, u32)>> = HashMap::new();
+    let mut e_on_edge: IdMap<u32, Vec<(f64, u32)>> = IdMap::default();
+    let mut c_on_edge: IdMap<u32, Vec<(f64, u32)>> = IdMap::default();
     for (i, (&k, &(s, _))) in keys.iter().zip(&points).enumerate() {
         let id = nv0 + i as u32;
         match k {
@@ -342,7 +341,7 @@ fn cut_mesh(
     global: &[[u32; 3]],
     local: &[[u32; 3]],
     edges: &Edges,
-    on_edge: &HashMap<u32, Vec<(f64, u32)>>,
+    on_edge: &IdMap<u32, Vec<(f64, u32)>>,
     segments: &[Vec<[u32; 2]>],
     positions: &[Vec3],
 ) -> Result<Vec<Vec<[u32; 3]>>, Degenerate> {
@@ -394,7 +393,7 @@ fn retriangulate(
     let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
         ConstrainedDelaunayTriangulation::new();
     let mut global_of: Vec<u32> = Vec::new();
-    let mut handle_of: HashMap<u32, spade::handles::FixedVertexHandle> = HashMap::new();
+    let mut handle_of: IdMap<u32, spade::handles::FixedVertexHandle> = IdMap::default();
     let mut insert = |cdt: &mut ConstrainedDelaunayTriangulation<Point2<f64>>,
                       g: u32|
      -> Result<spade::handles::FixedVertexHandle, String> {

@@ -40,6 +40,38 @@ use crate::refine::RefinedCrack;
 
 pub use cells::winding_number as surface_winding_number;
 
+/// A fast, deterministic hasher for the integer keys of this module (a multiply–rotate mix in
+/// the style of FxHash). SipHash's flood resistance buys nothing for mesh ids and costs a
+/// third of the run time on large inputs.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct IdHasher(u64);
+
+impl std::hash::Hasher for IdHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(8) {
+            let mut b = [0u8; 8];
+            b[..chunk.len()].copy_from_slice(chunk);
+            self.write_u64(u64::from_le_bytes(b));
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_u32(&mut self, x: u32) {
+        self.write_u64(u64::from(x));
+    }
+    fn write_usize(&mut self, x: usize) {
+        self.write_u64(x as u64);
+    }
+}
+
+/// A `HashMap` with [`IdHasher`].
+pub(crate) type IdMap<K, V> =
+    std::collections::HashMap<K, V, std::hash::BuildHasherDefault<IdHasher>>;
+
 /// What an output face is made of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 #[repr(u8)]
@@ -336,7 +368,7 @@ fn extend_boundary(crack: &RefinedCrack, distance: f64) -> Vec<Vec3> {
     if !(distance > 0.0) {
         return out;
     }
-    let mut count: std::collections::HashMap<[u32; 2], (u32, usize, usize)> = Default::default();
+    let mut count: IdMap<[u32; 2], (u32, usize, usize)> = Default::default();
     for (f, t) in crack.faces.iter().enumerate() {
         for k in 0..3 {
             let (a, b) = (t[k], t[(k + 1) % 3]);

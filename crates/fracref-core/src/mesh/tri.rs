@@ -275,6 +275,15 @@ fn segments_meet(p: [f64; 2], q: [f64; 2], a: [f64; 2], b: [f64; 2]) -> bool {
 
 /// Whether the closed segment `pq` meets the closed triangle `t`.
 fn segment_meets_triangle(p: Vec3, q: Vec3, t: [Vec3; 3]) -> bool {
+    // Disjoint boxes (a conservative, exact comparison) settle most pairs before any predicate.
+    if (0..3).any(|k| {
+        let (slo, shi) = (p[k].min(q[k]), p[k].max(q[k]));
+        let tlo = t[0][k].min(t[1][k]).min(t[2][k]);
+        let thi = t[0][k].max(t[1][k]).max(t[2][k]);
+        shi < tlo || thi < slo
+    }) {
+        return false;
+    }
     let (sp, sq) = (orient3d(t[0], t[1], t[2], p), orient3d(t[0], t[1], t[2], q));
     if (sp > 0.0 && sq > 0.0) || (sp < 0.0 && sq < 0.0) {
         return false;

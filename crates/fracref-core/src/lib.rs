@@ -12,6 +12,7 @@
 //!   extraction: pieces, separated faces, separation times).
 //! - [`field`]: stage ②, the separation field ψ sampled by refinement.
 //! - [`refine`]: stage ③, the refined crack network.
+//! - [`assemble`]: stage ④, cutting the exterior surface with the crack into closed fragments.
 //! - [`rig`]: stages ⑤ and ⑥, binding output vertices to the low-res tets and evaluating frames.
 //! - [`sim`]: the built-in low-res fracture simulator (XPBD, fracture by node duplication) and
 //!   its embedding mesh (a body-centred-cubic lattice clipped to a surface).
@@ -22,6 +23,7 @@
 // `!(x > y)` is used on purpose throughout: unlike `x <= y`, it is also true when x is NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod assemble;
 pub mod field;
 pub mod lowres;
 pub mod mesh;

@@ -9,6 +9,7 @@
 
 use pyo3::prelude::*;
 
+mod assemble;
 mod convert;
 mod errors;
 mod field;
@@ -24,6 +25,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     lowres::register(m)?;
     field::register(m)?;
     mesh::register(m)?;
+    assemble::register(m)?;
     refine::register(m)?;
     rig::register(m)?;
     sim::register(m)?;

@@ -39,7 +39,35 @@ fn surface_volume(
     Ok(py.detach(|| signed_volume(&v, &f)))
 }
 
+/// Whether each of `points` (n × 3) lies inside the closed surface (V, F): ray parity with
+/// exact orientation tests, through a BVH.
+#[pyfunction]
+fn surface_contains<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, i64>,
+    points_in: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, numpy::PyArray1<bool>>> {
+    use numpy::IntoPyArray;
+    use rayon::prelude::*;
+
+    let v = points("vertices", &vertices)?;
+    let f = index_rows::<3>("faces", &faces)?;
+    let x = points("points", &points_in)?;
+    if f.iter().flatten().any(|&i| i as usize >= v.len()) {
+        return Err(pyo3::exceptions::PyValueError::new_err(
+            "faces refer to missing vertices",
+        ));
+    }
+    let inside: Vec<bool> = py.detach(|| {
+        let surface = fracref_core::refine::Surface::new(&v, &f);
+        x.par_iter().map(|&p| surface.contains(p)).collect()
+    });
+    Ok(inside.into_pyarray(py))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(surface_contains, m)?)?;
     m.add_function(wrap_pyfunction!(surface_problems, m)?)?;
     m.add_function(wrap_pyfunction!(surface_volume, m)?)?;
     Ok(())

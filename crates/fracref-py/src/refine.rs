@@ -73,7 +73,7 @@ fn refine_error(py: Python<'_>, e: &RefineError) -> PyErr {
 #[pyo3(signature = (
     animation, field, surface_vertices=None, surface_faces=None, *, target_edge=0.0, max_edge=0.0,
     coarse_factor=4.0, vertex_budget=100_000, iterations=6, flow_steps=8, candidates=4,
-    resolve_tolerance=1e-3, seed=0, check_invariants=false
+    resolve_tolerance=1e-3, cage_margin=0.0, seed=0, check_invariants=false
 ))]
 #[allow(clippy::too_many_arguments)]
 fn refine_crack<'py>(
@@ -90,6 +90,7 @@ fn refine_crack<'py>(
     flow_steps: usize,
     candidates: usize,
     resolve_tolerance: f64,
+    cage_margin: f64,
     seed: u64,
     check_invariants: bool,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
@@ -115,6 +116,7 @@ fn refine_crack<'py>(
         flow_steps,
         candidates,
         resolve_tolerance,
+        cage_margin,
         seed,
         check_invariants,
     };

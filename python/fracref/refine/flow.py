@@ -71,6 +71,7 @@ def refine_crack(
     flow_steps: int = 8,
     candidates: int = 4,
     resolve_tolerance: float = 1e-3,
+    cage_margin: float = 0.0,
     seed: int = 0,
     check_invariants: bool = False,
     return_stats: bool = False,
@@ -85,6 +86,9 @@ def refine_crack(
     - ``vertex_budget``: at most this many vertices; ``iterations`` rounds of remeshing, each
       followed by ``flow_steps`` flow steps; ``candidates`` random points per face per round;
       a point is inserted where |ψ − ψ interpolated| × area / target_edge² > ``resolve_tolerance``.
+    - ``cage_margin``: push the cage (the low-res tet boundary the crack's boundary slides on)
+      outward by this distance; use it when E is the tet boundary itself, so the crack ends
+      outside E and assembly cuts E cleanly (DESIGN.md §2.3).
     - ``seed``: the same input, field and seed give the same mesh bit for bit.
     - ``check_invariants``: validate after every mutation (slow; for debugging and tests).
 
@@ -112,6 +116,7 @@ def refine_crack(
         flow_steps=int(flow_steps),
         candidates=int(candidates),
         resolve_tolerance=float(resolve_tolerance),
+        cage_margin=float(cage_margin),
         seed=int(seed),
         check_invariants=bool(check_invariants),
     )

@@ -104,6 +104,48 @@ impl Surface {
         Surface::new(&anim.rest_positions, &tris)
     }
 
+    /// The cage pushed outward by `margin` (DESIGN.md §2.3): every cage vertex moves `margin`
+    /// along its area-weighted normal. For an exterior surface E that *is* the tet boundary (or
+    /// conforms to it), this keeps the crack's boundary strictly outside E, so assembly cuts E
+    /// transversally instead of along a curve lying in E. `margin = 0` is [`Surface::cage`].
+    pub fn cage_inflated(anim: &LowresAnimation, margin: f64) -> Surface {
+        if margin == 0.0 {
+            return Surface::cage(anim);
+        }
+        let of_node = match anim.rest_vertices() {
+            Ok(r) => r.of_node,
+            Err(_) => (0..anim.node_count() as u32).collect(),
+        };
+        let faces = RestFaces::build(&anim.tets, &of_node);
+        let tris: Vec<[u32; 3]> = faces
+            .boundary
+            .iter()
+            .map(|f| f.nodes(&anim.tets).map(|n| of_node[n as usize]))
+            .collect();
+        let mut normal = vec![[0.0; 3]; anim.node_count()];
+        for t in &tris {
+            let [a, b, c] = t.map(|v| anim.rest_positions[v as usize]);
+            let n = crate::mesh::vec3::triangle_normal2(a, b, c);
+            for &v in t {
+                normal[v as usize] = add(normal[v as usize], n);
+            }
+        }
+        let moved: Vec<Vec3> = anim
+            .rest_positions
+            .iter()
+            .zip(&normal)
+            .map(|(&p, &n)| {
+                let l = dot(n, n).sqrt();
+                if l > 0.0 {
+                    add(p, scale(n, margin / l))
+                } else {
+                    p
+                }
+            })
+            .collect();
+        Surface::new(&moved, &tris)
+    }
+
     /// The closest point on the surface to `p`, and its squared distance. `None` when empty.
     pub fn closest(&self, p: Vec3) -> Option<(Vec3, f64)> {
         let point = |i: u32| {

@@ -147,6 +147,10 @@ pub struct RefineOptions {
     /// A candidate is inserted only if |ψ(c) − ψ interpolated| × area / target_edge² exceeds
     /// this. Default 1e-3.
     pub resolve_tolerance: f64,
+    /// Push the cage outward by this distance before sliding boundary vertices on it (see
+    /// [`Surface::cage_inflated`]); boundary vertices start projected onto the pushed cage.
+    /// Use it when the exterior surface E is the tet boundary itself. Default 0.
+    pub cage_margin: f64,
     /// Seed of the candidate points. Default 0.
     pub seed: u64,
     /// Validate the network after every mutation and check it is intersection-free after every
@@ -165,6 +169,7 @@ impl Default for RefineOptions {
             flow_steps: 8,
             candidates: 4,
             resolve_tolerance: 1e-3,
+            cage_margin: 0.0,
             seed: 0,
             check_invariants: false,
         }
@@ -343,8 +348,22 @@ pub fn refine_crack(
             hint: "must be zero or positive",
         });
     }
-    let cage = Surface::cage(anim);
+    if !(options.cage_margin >= 0.0 && options.cage_margin.is_finite()) {
+        return Err(RefineError::Option {
+            name: "cage_margin",
+            value: options.cage_margin,
+            hint: "must be zero or a positive distance",
+        });
+    }
+    let cage = Surface::cage_inflated(anim, options.cage_margin);
     let mut net = Network::from_crack(crack);
+    if options.cage_margin > 0.0 {
+        for v in 0..net.vertex_count() {
+            if net.constraint[v] == Constraint::Cage {
+                net.positions[v] = cage.project(net.positions[v]);
+            }
+        }
+    }
     let checks = options.check_invariants;
     let mut stats = RefineStats {
         vertices_in: net.vertex_count(),

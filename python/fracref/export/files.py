@@ -46,26 +46,41 @@ def _format(fmt: str, allowed: tuple[str, ...]) -> str:
     return f
 
 
-def _write_obj(fh: IO[str], parts: list[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]], header: str) -> None:
-    """``parts``: (group name, V (n, 3), F (m, 3), face kind (m,), corner UVs (m, 3, 2))."""
-    fh.write(f"# {header}\nmtllib fracref.mtl\n")
+def _lines(row: str, values: np.ndarray) -> str:
+    """``row`` formatted once per row of ``values``: one C-level ``%`` over the whole array
+    (numpy.savetxt formats row by row in Python, ~20x slower on big meshes)."""
+    return (row * len(values)) % tuple(values.ravel().tolist()) if len(values) else ""
+
+
+def _obj_static(parts: list[tuple[str, int, np.ndarray, np.ndarray, np.ndarray]]) -> list[str]:
+    """The per-fragment OBJ text that does not change between frames: texture coordinates,
+    the group, materials and faces. ``parts``: (group name, vertex count, F (m, 3), face kind
+    (m,), corner UVs (m, 3, 2))."""
+    blocks = []
     v_off = t_off = 1
-    for name, V, F, kind, uv in parts:
-        np.savetxt(fh, V, fmt="v %.9g %.9g %.9g")
-        np.savetxt(fh, uv.reshape(-1, 2), fmt="vt %.9g %.9g")
-        fh.write(f"g {name}\n")
+    for name, n, F, kind, uv in parts:
+        text = [_lines("vt %.9g %.9g\n", uv.reshape(-1, 2)), f"g {name}\n"]
         corner = t_off + np.arange(3 * len(F)).reshape(-1, 3)
         for code, mat in enumerate(MATERIALS):
             rows = np.flatnonzero(kind == code)
             if not len(rows):
                 continue
-            fh.write(f"usemtl {mat}\n")
             both = np.empty((len(rows), 6), dtype=np.int64)
             both[:, 0::2] = F[rows] + v_off
             both[:, 1::2] = corner[rows]
-            np.savetxt(fh, both, fmt="f %d/%d %d/%d %d/%d")
-        v_off += len(V)
+            text += [f"usemtl {mat}\n", _lines("f %d/%d %d/%d %d/%d\n", both)]
+        blocks.append("".join(text))
+        v_off += n
         t_off += 3 * len(F)
+    return blocks
+
+
+def _write_obj(fh: IO[str], positions: list[np.ndarray], static: list[str], header: str) -> None:
+    """One OBJ: per fragment its ``v`` lines (``positions``), then its static block."""
+    fh.write(f"# {header}\nmtllib fracref.mtl\n")
+    for V, block in zip(positions, static):
+        fh.write(_lines("v %.9g %.9g %.9g\n", np.asarray(V, dtype=np.float64)))
+        fh.write(block)
 
 
 def _write_ply(fh: IO[bytes], parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], header: str) -> None:
@@ -122,6 +137,8 @@ def write_sequence(
     st = corner_st(fragments)
     names = [f"fragment_{i:03d}" for i in range(len(fragments))]
     files = []
+    if fmt == "obj":
+        static = _obj_static([(names[i], len(f.vertices), f.faces, np.asarray(f.face_kind), st[i]) for i, f in enumerate(fragments)])
     with atomic_dir(folder) as tmp:
         if fmt == "obj":
             (tmp / "fracref.mtl").write_text(_MTL)
@@ -131,7 +148,7 @@ def write_sequence(
             pos = rig.split(x)
             if fmt == "obj":
                 with open(tmp / name, "w") as fh:
-                    _write_obj(fh, [(names[i], pos[i], f.faces, f.face_kind, st[i]) for i, f in enumerate(fragments)], header)
+                    _write_obj(fh, pos, static, header)
             else:
                 with open(tmp / name, "wb") as fh:
                     _write_ply(fh, [(i, pos[i], f.faces, f.face_kind) for i, f in enumerate(fragments)], header)
@@ -173,7 +190,7 @@ def write_fragments(folder: str | os.PathLike[str], fragments: Fragments, *, for
             header = f"fracref {name} piece {f.piece}"
             if fmt == "obj":
                 with open(tmp / file, "w") as fh:
-                    _write_obj(fh, [(name, V, F, np.asarray(f.face_kind), st[i])], header)
+                    _write_obj(fh, [V], _obj_static([(name, len(V), F, np.asarray(f.face_kind), st[i])]), header)
             elif fmt == "ply":
                 with open(tmp / file, "wb") as fh:
                     _write_ply(fh, [(i, V, F, np.asarray(f.face_kind))], header)

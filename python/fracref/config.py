@@ -70,10 +70,10 @@ class OutputSettings:
     """Folder for one PLY per frame."""
     fragments: str = ""
     """Folder for the rest-pose fragments (one mesh each) and fragments.json."""
-    up_axis: str = "Z"
-    """USD up axis, Y or Z."""
-    meters_per_unit: float = 1.0
-    """USD scene scale."""
+    up_axis: str = ""
+    """USD up axis, Y or Z; empty takes the animation's (the built-in simulator's is Y), else Z."""
+    meters_per_unit: float = 0.0
+    """USD scene scale; 0 takes the animation's (meta meters_per_unit or units), else 1."""
 
 
 @dataclass

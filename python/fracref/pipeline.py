@@ -112,8 +112,8 @@ def _crack_inside(surface: Surface, vertices: np.ndarray, faces: np.ndarray) -> 
     """(F,) whether each crack face's centroid lies inside E."""
     from . import _core
 
-    centroids = vertices[faces].mean(axis=1)
-    return np.asarray(_core.winding_numbers(surface.vertices, surface.faces, centroids)) > 0.5
+    centroids = np.ascontiguousarray(vertices[faces].mean(axis=1))
+    return np.asarray(_core.surface_contains(surface.vertices, surface.faces, centroids))
 
 
 def mean_strength(strength, surface: Surface, vertices: np.ndarray, faces: np.ndarray) -> float | None:  # noqa: ANN001
@@ -211,7 +211,7 @@ def refine(
         )
         note["summary"] = f"{len(refined.vertices):,} crack vertices"
     with stage("assemble") as note:
-        fragments = assemble(E, refined, crack)
+        fragments = assemble(E, refined, anim, crack=crack)
         note["summary"] = f"{len(fragments)} fragments, {fragments.vertex_count:,} vertices"
     with stage("bind") as note:
         rig = bind(fragments, refined, crack, anim)
@@ -227,7 +227,7 @@ def refine(
     with stage("export") as note:
         outputs: dict[str, Path] = {}
         if out.usd:
-            outputs["usd"] = write_usd(out.usd, fragments, rig, anim, up_axis=out.up_axis, meters_per_unit=out.meters_per_unit)
+            outputs["usd"] = write_usd(out.usd, fragments, rig, anim, up_axis=out.up_axis or None, meters_per_unit=out.meters_per_unit or None)
         if out.obj_seq:
             outputs["obj_seq"] = write_sequence(out.obj_seq, fragments, rig, anim, format="obj")
         if out.ply_seq:
@@ -252,9 +252,10 @@ def refine(
             "target_edge": refine_stats.target_edge,
         },
         "validation": {
-            "all_closed": bool(check["all_closed"]),
-            "all_manifold": bool(check["all_manifold"]),
-            "volume_relative_error": float(check["volume_relative_error"]),
+            "all_closed": not any("open" in p or "boundary" in p for p in check.problems),
+            "all_manifold": not any("manifold" in p for p in check.problems),
+            "problems": check.problems,
+            "volume_relative_error": abs(check.total_volume - check.expected_volume) / abs(check.expected_volume),
             "max_gap_before_fracture": gap,
         },
         "mean_strength": {

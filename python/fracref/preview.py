@@ -49,11 +49,10 @@ class UsdAnimation:
     fps: float
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounding box over every mesh and frame."""
-        pts = [p for m in self.meshes for p in m.points if len(p)]
-        lo = np.min([p.min(axis=0) for p in pts], axis=0)
-        hi = np.max([p.max(axis=0) for p in pts], axis=0)
-        return lo, hi
+        """The box the camera frames: every mesh over every frame, ignoring the farthest 1% of
+        points on each side (a few far-flung splinters must not shrink the object to a dot)."""
+        pts = np.concatenate([p for m in self.meshes for p in m.points if len(p)])
+        return np.percentile(pts, 1, axis=0), np.percentile(pts, 99, axis=0)
 
 
 def _open_stage(path: Path):  # noqa: ANN202
@@ -146,25 +145,40 @@ class _Scene:
         self.shape = shape
 
     def frame(self, layers: list[list[tuple[np.ndarray, np.ndarray, tuple]]], titles: list[str]) -> np.ndarray:
+        """Render one frame. The scene (ground, meshes, camera) is built on the first call; later
+        calls only move the points and retitle, since the topology is static."""
         p = self.plotter
+        if not hasattr(self, "_polys"):
+            self._polys: list[list] = []
+            self._texts: list = []
+            for view, layer in enumerate(layers):
+                p.subplot(0, view)
+                ground = self.pv.Plane(
+                    center=self.centre - self.up * (self.centre @ self.up - self.ground_height),
+                    direction=self.up,
+                    i_size=self.radius * 6,
+                    j_size=self.radius * 6,
+                )
+                p.add_mesh(ground, color=(0.93, 0.93, 0.93), show_edges=False)
+                polys = []
+                for points, faces, colour in layer:
+                    poly = None
+                    if len(faces):
+                        actor = p.add_mesh(_poly(self.pv, points, faces), color=colour, smooth_shading=False)
+                        poly = actor.mapper.dataset  # the plotter's own copy, which it draws
+                    polys.append(poly)
+                self._polys.append(polys)
+                self._texts.append(p.add_text(" ", font_size=10, color="black"))
+                side = np.cross(self.up, [1.0, 0.0, 0.0]) if abs(self.up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+                eye = self.centre + self.radius * (2.2 * side - 2.6 * np.cross(side, self.up) + 1.3 * self.up)
+                p.camera_position = [tuple(eye), tuple(self.centre), tuple(self.up)]
         for view, (layer, title) in enumerate(zip(layers, titles)):
-            p.subplot(0, view)
-            p.clear_actors()
-            ground = self.pv.Plane(
-                center=self.centre - self.up * (self.centre @ self.up - self.ground_height),
-                direction=self.up,
-                i_size=self.radius * 6,
-                j_size=self.radius * 6,
-            )
-            p.add_mesh(ground, color=(0.93, 0.93, 0.93), show_edges=False)
-            for points, faces, colour in layer:
-                if len(faces):
-                    p.add_mesh(_poly(self.pv, points, faces), color=colour, smooth_shading=False)
-            if title:
-                p.add_text(title, font_size=10, color="black")
-            side = np.cross(self.up, [1.0, 0.0, 0.0]) if abs(self.up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-            eye = self.centre + self.radius * (2.2 * side - 2.6 * np.cross(side, self.up) + 1.3 * self.up)
-            p.camera_position = [tuple(eye), tuple(self.centre), tuple(self.up)]
+            for poly, (points, _, _) in zip(self._polys[view], layer):
+                if poly is not None:
+                    poly.points = points
+                    poly.Modified()
+            self._texts[view].SetText(2, title or " ")  # 2: the upper-left corner
+        p.render()
         return np.asarray(p.screenshot(return_img=True))
 
     def close(self) -> None:
@@ -211,8 +225,9 @@ def render_preview(
             raise InputError("lowres must be a LowresAnimation")
         low_surface = _tet_boundary(lowres.tets)
         low_frames = [np.asarray(lowres.frames[int(np.argmin(np.abs(lowres.times - t)))], dtype=np.float64) for t in anim.times]
-        lo = np.minimum(lo, np.min([f.min(axis=0) for f in low_frames], axis=0))
-        hi = np.maximum(hi, np.max([f.max(axis=0) for f in low_frames], axis=0))
+        low = np.concatenate(low_frames)
+        lo = np.minimum(lo, np.percentile(low, 1, axis=0))
+        hi = np.maximum(hi, np.percentile(low, 99, axis=0))
     shape = (1, 2) if low_surface is not None else (1, 1)
     scene = _Scene(pv, (lo, hi), anim.up_axis, (size[0] * shape[1], size[1]), shape=shape)
     images = []

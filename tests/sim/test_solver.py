@@ -33,7 +33,7 @@ def test_drop_output_is_valid_and_records_its_setup(ball_mesh):
     assert anim.frame_count == 19 and anim.times[-1] == pytest.approx(0.6)
     assert anim.crack_tets is not None and anim.node_origin is not None
     assert anim.meta["scenario"] == "drop" and anim.meta["material"] == "brittle"
-    assert anim.meta["seed"] == 0 and anim.meta["units"] == "m"
+    assert anim.meta["seed"] == 0 and anim.meta["up_axis"] == "Y" and anim.meta["meters_per_unit"] > 0
     # Rest positions are the lattice's, exactly, through node_origin.
     V, _, _ = ball_mesh
     assert np.array_equal(anim.rest_positions, V[anim.node_origin])
@@ -131,11 +131,11 @@ def test_a_mesh_in_millimetres_is_simulated_at_a_tabletop_size(ball_mesh):
     V, T, frac = ball_mesh
     mm = (np.asarray(V) * 1000.0, T, frac)  # a 200 mm ball in millimetre units
     anim = quick(mm, duration=0.2)
-    assert anim.meta["metres_per_unit"] == pytest.approx(0.4 / (np.ptp(mm[0], axis=0) ** 2).sum() ** 0.5)
+    assert anim.meta["meters_per_unit"] == pytest.approx(0.4 / (np.ptp(mm[0], axis=0) ** 2).sum() ** 0.5)
     assert np.array_equal(anim.rest_positions, mm[0][anim.node_origin])
-    # Falling 1 m in simulated metres is 1 / metres_per_unit mesh units.
+    # Falling 1 m in simulated metres is 1 / meters_per_unit mesh units.
     fell = anim.frames[0, :, 1].min() - anim.frames[-1, :, 1].min()
-    assert fell * anim.meta["metres_per_unit"] == pytest.approx(0.5 * 9.81 * 0.2**2, rel=0.05)
+    assert fell * anim.meta["meters_per_unit"] == pytest.approx(0.5 * 9.81 * 0.2**2, rel=0.05)
 
 
 def test_breaking_never_adds_energy(ball_mesh):

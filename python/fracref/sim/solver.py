@@ -317,15 +317,16 @@ def simulate(
     )
     meta = {
         "fps": float(fps),
-        "units": "m",
-        "up": "y",
+        # The keys the USD export reads: gravity is along -y, and one mesh unit is
+        # `meters_per_unit` simulated metres.
+        "up_axis": "Y",
         "source": f"fracref simulate ({name})",
         "scenario": scenario,
         "material": material_name,
         "material_parameters": {k: float(v) for k, v in dataclasses.asdict(mat).items()},
         "scenario_parameters": {k: (None if v is None else float(v)) for k, v in merged.items()},
         "seed": int(seed),
-        "metres_per_unit": scale,
+        "meters_per_unit": scale,
         "substeps_per_frame": int(substeps),
         "pieces": int(out["pieces"]),
         "separated_faces": int(out["separated_faces"]),

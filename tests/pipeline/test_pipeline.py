@@ -1,0 +1,157 @@
+"""Stages ①–⑦ chained: fracref.pipeline.refine, fracref refine, fracref demo."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fracref.cli import main
+from fracref.config import Settings
+from fracref.export import usd_problems
+from fracref.lowres import save_lowres, split_block
+from fracref.pipeline import STAGES, cage_surface, refine
+from fracref.surface import Surface
+from regions import thirds
+
+BOX_FACES = np.array(
+    [[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+     [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]]
+)
+
+
+def box(lo, hi, name="inner box") -> Surface:
+    V = np.array([[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1]) for x in (lo[0], hi[0])], dtype=float)
+    return Surface.from_arrays(V, BOX_FACES, name=name)
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    """Three pieces meeting at a junction in a 2 × 2 × 1 block, and a box E inside the cage."""
+    anim = split_block((8, 8, 4), spacing=0.25, label=thirds, frames=9, separate_at=[0.3, 0.4, 0.5])
+    folder = tmp_path_factory.mktemp("scene")
+    path = save_lowres(anim, folder / "three.lowres.npz")
+    surface = box([0.1, 0.1, 0.1], [1.9, 1.9, 0.9])
+    from fracref.export.files import write_fragments  # noqa: F401  (the export module imports)
+
+    mesh = folder / "inner.obj"
+    V, F = surface.vertices, surface.faces
+    mesh.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in V) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F))
+    return anim, path, surface, mesh
+
+
+def small() -> Settings:
+    s = Settings()
+    s.refine.vertex_budget = 3000
+    s.refine.iterations = 3
+    return s
+
+
+def test_refine_report_and_validity(scene, tmp_path):
+    anim, _, surface, _ = scene
+    s = small()
+    s.output.usd = str(tmp_path / "out.usda")
+    seen = []
+    result = refine(anim, surface=surface, settings=s, progress=lambda stage, msg: seen.append(stage))
+    r = result.report
+    assert set(r["stages"]) == set(STAGES) and all(v >= 0 for v in r["stages"].values())
+    assert r["total_seconds"] >= sum(r["stages"].values()) * 0.99
+    assert r["fragments"] == 3 == len(result.fragments)
+    assert r["output_vertices"] == result.fragments.vertex_count and r["output_faces"] == result.fragments.face_count
+    assert r["crack_vertices"] == len(result.refined.vertices) > len(result.crack.vertices)
+    v = r["validation"]
+    assert v["all_closed"] and v["all_manifold"] and v["problems"] == []
+    assert v["volume_relative_error"] < 1e-6
+    assert v["max_gap_before_fracture"] == 0.0
+    assert 0 < r["mean_strength"]["refined"] <= 1 and 0 < r["mean_strength"]["lowres"] <= 1
+    assert [x for x in seen[::2]] == list(STAGES)
+    assert usd_problems(result.outputs["usd"]) == []
+
+
+def test_same_seed_same_result(scene):
+    anim, _, surface, _ = scene
+    a = refine(anim, surface=surface, settings=small())
+    b = refine(anim, surface=surface, settings=small())
+    assert np.array_equal(a.refined.vertices, b.refined.vertices)
+    assert all(np.array_equal(x.vertices, y.vertices) for x, y in zip(a.fragments, b.fragments))
+
+
+def test_cli_refine_writes_every_format_and_the_report(scene, tmp_path, capsys):
+    _, path, _, mesh = scene
+    out = tmp_path / "shot"
+    out.mkdir()
+    code = main([
+        "refine", str(path), "--surface", str(mesh), "-o", str(out / "a.usdc"),
+        "--obj-seq", str(out / "obj"), "--ply-seq", str(out / "ply"), "--fragments", str(out / "frag"),
+        "--vertex-budget", "2000", "--refine-iterations", "2", "--report", str(out / "report.json"),
+    ])
+    assert code == 0, capsys.readouterr().err
+    report = json.loads((out / "report.json").read_text())
+    for key in ("stages", "total_seconds", "fragments", "output_vertices", "output_faces", "crack_vertices", "validation", "mean_strength"):
+        assert key in report
+    assert set(report["stages"]) == set(STAGES)
+    assert report["validation"]["all_closed"] and report["settings"]["refine"]["vertex_budget"] == 2000
+    assert usd_problems(out / "a.usdc") == []
+    assert len(list((out / "obj").glob("frame_*.obj"))) == 9 and len(list((out / "ply").glob("frame_*.ply"))) == 9
+    assert (out / "frag" / "fragments.json").is_file()
+
+
+def test_config_precedence(scene, tmp_path, capsys):
+    _, path, _, _ = scene
+    cfg = tmp_path / "shot.toml"
+    cfg.write_text('[refine]\nvertex_budget = 1234\nseed = 7\n[strength]\npreset = "wood"\n')
+    assert main(["refine", "--config", str(cfg), "--vertex-budget", "999", "--dump-config"]) == 0
+    text = capsys.readouterr().out
+    assert "vertex_budget = 999" in text and "seed = 7" in text and 'preset = "wood"' in text
+    assert main(["refine", "--dump-config"]) == 0
+    assert "vertex_budget = 100000" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["{missing}"], "no such file"),
+        (["{anim}", "--surface", "{missing_mesh}"], "no such file"),
+        (["{anim}", "--surface", "{bad_mesh}"], "contains no triangles"),
+        (["{anim}", "--surface", "{far_mesh}"], "does not fit the animation's rest pose"),
+        (["{anim}", "--strength", "granite"], "unknown strength preset 'granite'"),
+        (["{anim}", "--config", "{bad_config}"], "unknown key [refine] budget"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_nothing_written(scene, tmp_path, capsys, args, fragment):
+    _, path, _, _ = scene
+    (tmp_path / "bad.obj").write_text("this is not a mesh\n")
+    far = box([10, 10, 10], [11, 11, 11], name="far")
+    (tmp_path / "far.obj").write_text("".join(f"v {x} {y} {z}\n" for x, y, z in far.vertices) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in far.faces))
+    (tmp_path / "bad.toml").write_text("[refine]\nbudget = 3\n")
+    names = {
+        "missing": tmp_path / "none.lowres.npz", "anim": path, "missing_mesh": tmp_path / "none.obj",
+        "bad_mesh": tmp_path / "bad.obj", "far_mesh": tmp_path / "far.obj", "bad_config": tmp_path / "bad.toml",
+    }
+    argv = ["refine"] + [a.format(**names) for a in args] + ["-o", str(tmp_path / "out.usda")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert fragment in err and err.count("\n") == 0 and "Traceback" not in err
+    assert not (tmp_path / "out.usda").exists()
+
+
+def test_default_surface_is_the_tet_boundary(scene):
+    anim, _, _, _ = scene
+    cage = cage_surface(anim).validate()
+    assert cage.volume() == pytest.approx(4.0)
+
+
+def test_demo_end_to_end(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code = main(["demo", "-o", str(out), "--scene", "clay", "--tets", "400", "--vertex-budget", "3000",
+                 "--duration", "0.5", "--fps", "12", "--no-preview"])
+    assert code == 0, capsys.readouterr().err
+    report = json.loads((out / "report.json").read_text())
+    v = report["validation"]
+    assert v["all_closed"] and v["all_manifold"] and v["volume_relative_error"] < 1e-6
+    assert v["max_gap_before_fracture"] == 0.0
+    assert usd_problems(out / "clay.usdc") == []
+    assert len(list((out / "obj").glob("frame_*.obj"))) == report["lowres"]["frames"]
+    printed = capsys.readouterr().out
+    assert str(out) in printed and "clay.usdc" in printed

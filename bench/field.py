@@ -1,68 +1,147 @@
-"""Stage ② from Python: narrow-band build time and ψ + ∇ψ samples per second through ``Field.sample``.
+"""Stage ② from Python: narrow-band build, fill and memory, and ψ + ∇ψ samples per second.
 
-    python bench/field.py [--preset rock] [--cells 12] [--points 2000000] [--json out.json]
+    python bench/field.py [--points 4000000] [--tets 3000] [--no-json]
 
-The crack is that of ``fracref.lowres.split_block`` (cells³ Kuhn cubes, 6 tets each) broken
-into four pieces by two wavy surfaces — a stand-in for a bunny drop until the simulator lands.
-Prints a table (machine: the CPU count seen by rayon; build: the installed wheel, release).
+The case is the crack of a bunny drop, as the pipeline builds it: ``fracref.sim.simulate`` of
+``bunny_watertight_quartet.obj`` (about 3,000 tets), ``extract_crack``, the rock preset at a
+scale of 1/8 of the bounding-box diagonal, and ψ with the exterior surface E (the cage of the
+low-res mesh). Without the mesh (see ``bench/common.py``: ``FRACREF_MESHES``) it falls back to a
+procedural block (``split_block``, 12³ Kuhn cubes broken by two wavy surfaces).
+
+Sample points: crack vertices jittered by up to ±w/2 (the band the refined crack lives in), in
+random order and sorted into 0.02-unit cells (a mesh's vertex order is spatially coherent). For
+each voxel, the band is built lazily and sampled (the first pass fills the blocks it touches),
+then filled up front as an eager build would. Writes ``bench/results/field.json``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
-from rich.console import Console
-from rich.table import Table
 
-from fracref.field import preset, separation_field
-from fracref.lowres import extract_crack, split_block
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import MESHES, machine, print_table, write_json  # noqa: E402
+
+from fracref.field import mean_edge_length, preset, separation_field  # noqa: E402
+from fracref.lowres import extract_crack, split_block  # noqa: E402
+from fracref.pipeline import cage_surface  # noqa: E402
+
+BUNNY = MESHES / "bunny_watertight_quartet.obj"
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--preset", default="rock")
-    ap.add_argument("--cells", type=int, default=12)
-    ap.add_argument("--points", type=int, default=2_000_000)
-    ap.add_argument("--json", help="also write the numbers here")
-    args = ap.parse_args()
-    n = args.cells
-    h = 2.0 / n
+def bunny_case(tets: int):  # noqa: ANN201
+    from fracref.sim import simulate
+
+    anim = simulate(str(BUNNY), scenario="drop", tets=tets, seed=0)
+    return "bunny drop", anim
+
+
+def block_case():  # noqa: ANN201
+    n = 12
 
     def label(c: np.ndarray) -> np.ndarray:
         a = c[:, 0] > 1.0 + 0.15 * np.sin(3.0 * c[:, 1])
         b = c[:, 2] > 1.0 + 0.15 * np.cos(2.0 * c[:, 0])
         return a.astype(int) + 2 * b.astype(int)
 
-    anim = split_block((n, n, n), spacing=h, label=label, frames=2)
+    return "procedural block", split_block((n, n, n), spacing=2.0 / n, label=label, frames=2)
+
+
+def rate(psi, pts: np.ndarray) -> float:  # noqa: ANN001
+    t = time.perf_counter()
+    values, _ = psi.sample(pts)
+    secs = time.perf_counter() - t
+    assert values.min() > 0
+    return len(pts) / secs
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--points", type=int, default=4_000_000)
+    ap.add_argument("--tets", type=int, default=3000, help="lattice tets of the bunny drop")
+    ap.add_argument("--no-json", action="store_true", help="print only")
+    args = ap.parse_args()
+    t = time.perf_counter()
+    name, anim = bunny_case(args.tets) if BUNNY.exists() else block_case()
+    sim_s = time.perf_counter() - t
     crack = extract_crack(anim)
-    strength = preset(args.preset)
-    rows = []
+    E = str(BUNNY) if BUNNY.exists() else cage_surface(anim).validate()
+    lo, hi = anim.rest_positions.min(0), anim.rest_positions.max(0)
+    strength = preset("rock", scale=float(np.linalg.norm(hi - lo)) / 8.0)
+    edge = mean_edge_length(crack)
+    w = 1.5 * edge
     rng = np.random.default_rng(0)
-    for voxel in (None, 0.01):
+    V = crack.vertices[rng.integers(0, len(crack.vertices), args.points)]
+    pts = np.ascontiguousarray(V + rng.uniform(-0.5 * w, 0.5 * w, size=V.shape))
+    order = np.lexsort(tuple(np.floor(pts[:, a] / 0.02).astype(np.int64) for a in (2, 1, 0)))
+    coherent = np.ascontiguousarray(pts[order])
+    direct = separation_field(strength, crack, surface=E, narrow_band=False)
+    direct_rate = rate(direct, pts[:100_000])
+    rows = []
+    for voxel in (None, edge / 8.0, edge / 16.0):
         t = time.perf_counter()
-        psi = separation_field(strength, crack, voxel=voxel)
+        psi = separation_field(strength, crack, surface=E, voxel=voxel)
         build = time.perf_counter() - t
-        V = crack.vertices[rng.integers(0, len(crack.vertices), args.points)]
-        pts = np.ascontiguousarray(V + rng.uniform(-0.15, 0.15, size=V.shape))
-        psi.sample(pts[:100_000])
         t = time.perf_counter()
-        values, _ = psi.sample(pts)
-        rate = len(pts) / (time.perf_counter() - t)
-        assert values.min() > 0
-        rows.append({"voxel": voxel, "field": repr(psi), "build_s": build, "samples_per_s": rate})
-    table = Table(title=f"fracref field bench: {anim.tet_count} tets, {len(crack.faces)} crack faces, {os.cpu_count()} CPUs, release wheel")
-    for col in ("voxel", "band", "build (s)", "ψ+∇ψ samples/s"):
-        table.add_column(col)
-    for r in rows:
-        table.add_row("default" if r["voxel"] is None else f"{r['voxel']}", r["field"].split("narrow band")[-1].rstrip(")"), f"{r['build_s']:.2f}", f"{r['samples_per_s'] / 1e6:.1f} M")
-    Console().print(table)
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"tets": anim.tet_count, "crack_faces": len(crack.faces), "cpus": os.cpu_count(), "rows": rows}, fh, indent=2)
+        psi.sample(pts)
+        first = time.perf_counter() - t
+        touched = psi.band_info()
+        random_rate = rate(psi, pts)
+        coherent_rate = rate(psi, coherent)
+        t = time.perf_counter()
+        psi.fill_band()
+        fill_rest = time.perf_counter() - t
+        info = psi.band_info()
+        t = time.perf_counter()
+        eager = separation_field(strength, crack, surface=E, voxel=voxel, eager=True)
+        eager_s = time.perf_counter() - t
+        check = rng.integers(0, len(pts), 10_000)
+        assert np.array_equal(eager.sample(pts[check])[0], psi.sample(pts[check])[0])
+        rows.append({
+            "voxel": info["voxel"],
+            "voxel_rule": "default" if voxel is None else ("ℓ/8" if voxel == edge / 8.0 else "ℓ/16"),
+            "blocks": info["blocks"],
+            "nodes": info["blocks"] * 729,
+            "build_lazy_s": build,
+            "first_pass_s": first,
+            "blocks_touched": touched["filled"],
+            "memory_touched_mib": touched["bytes"] / 2**20,
+            "memory_filled_mib": info["bytes"] / 2**20,
+            "fill_rest_s": fill_rest,
+            "build_eager_s": eager_s,
+            "samples_per_s_random": random_rate,
+            "samples_per_s_coherent": coherent_rate,
+        })
+    print_table(
+        f"fracref field bench: {name}, {anim.tet_count} tets, {len(crack.faces)} crack faces, ℓ = {edge:.4f}, "
+        f"w = {w:.4f}; {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}; release wheel",
+        ["voxel", "rule", "blocks", "lazy build s", "1st pass s", "touched", "MiB touched", "MiB all",
+         "eager build s", "M/s random", "M/s coherent"],
+        [[r["voxel"], r["voxel_rule"], r["blocks"], r["build_lazy_s"], r["first_pass_s"], r["blocks_touched"],
+          r["memory_touched_mib"], r["memory_filled_mib"], r["build_eager_s"], r["samples_per_s_random"] / 1e6,
+          r["samples_per_s_coherent"] / 1e6] for r in rows],
+    )
+    print(f"direct evaluation (no band): {direct_rate / 1e6:.2f} M samples/s; {args.points} points, first pass includes the lazy fill")
+    if not args.no_json:
+        m = machine()
+        path = write_json("field", {
+            "case": name,
+            "simulate_s": sim_s,
+            "tets": anim.tet_count,
+            "crack_faces": len(crack.faces),
+            "mean_crack_edge": edge,
+            "width": w,
+            "points": args.points,
+            "load_average": os.getloadavg()[0],
+            "direct_samples_per_s": direct_rate,
+            "rows": rows,
+        })
+        print(f"wrote {path} ({m['cores']} cores)")
 
 
 if __name__ == "__main__":

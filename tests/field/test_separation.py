@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fracref import InputError
-from fracref.field import combine, default_width, preset, separation_field
+from fracref.field import combine, default_width, mean_edge_length, preset, separation_field
 from fracref.lowres import extract_crack
 from fieldcases import assert_gradient_matches_fd, cube
 
@@ -49,6 +49,33 @@ def test_band_is_close_to_the_direct_field(two_pieces):
     assert err.max() < 0.05 and err.mean() < 0.01
     far = np.array([[1.0, 0.5, 9.0]])
     assert band.sample(far)[0][0] == direct.sample(far)[0][0]
+
+
+def test_band_fills_lazily_with_the_values_of_an_eager_fill(two_pieces):
+    s = preset("rock", seed=4)
+    lazy = separation_field(s, two_pieces, voxel=0.03)
+    eager = separation_field(s, two_pieces, voxel=0.03, eager=True)
+    info = lazy.band_info()
+    assert info["filled"] == 0 and info["blocks"] == eager.band_info()["filled"] > 1
+    assert info["bytes"] < info["bytes_filled"] == eager.band_info()["bytes"]
+    pts = np.random.default_rng(5).uniform([0.9, 0.0, 0.0], [1.1, 0.2, 0.2], size=(3000, 3))
+    a = lazy.sample(pts)
+    touched = lazy.band_info()["filled"]
+    assert 0 < touched < info["blocks"]
+    assert all(np.array_equal(x, y) for x, y in zip(a, eager.sample(pts)))
+    assert all(np.array_equal(x, y) for x, y in zip(a, lazy.sample(pts)))
+    assert lazy.band_info()["filled"] == touched
+    lazy.fill_band()
+    assert lazy.band_info()["filled"] == info["blocks"]
+    assert separation_field(s, two_pieces, narrow_band=False).band_info() is None
+
+
+def test_default_voxel_is_the_refinement_target_edge_for_fine_features(two_pieces):
+    edge = mean_edge_length(extract_crack(two_pieces))
+    fine = separation_field(preset("rock", scale=1e-3), two_pieces).band_info()
+    assert fine["voxel"] == pytest.approx(edge / 8, rel=1e-12)
+    flat = separation_field(preset("uniform"), two_pieces).band_info()
+    assert flat["voxel"] == pytest.approx(1.5 * edge / 4, rel=1e-12)
 
 
 def test_psi_is_positive_and_lowest_on_the_crack(two_pieces):

@@ -60,6 +60,7 @@ fn table(c: &mut Criterion) {
         let options = BandOptions {
             voxel,
             radius: None,
+            ..Default::default()
         };
         let t = Instant::now();
         let band = NarrowBand::build(direct.clone(), &options).unwrap();

@@ -604,6 +604,7 @@ fn narrow_band_gradient_is_that_of_its_interpolant() {
         &BandOptions {
             voxel: Some(voxel),
             radius: Some(0.3),
+            ..Default::default()
         },
     )
     .unwrap();
@@ -621,6 +622,7 @@ fn narrow_band_gradient_is_that_of_its_interpolant() {
             &BandOptions {
                 voxel: Some(voxel),
                 radius: Some(0.3),
+                ..Default::default()
             },
         )
         .unwrap();
@@ -660,6 +662,7 @@ fn narrow_band_matches_the_field_at_its_nodes_and_memory_follows_area() {
     let opts = BandOptions {
         voxel: Some(0.02),
         radius: Some(0.2),
+        ..Default::default()
     };
     let band = NarrowBand::build(direct.clone(), &opts).unwrap();
     // Near the plane ψ = 1 + ((x − 1)/w)², whose trilinear interpolation error is at most
@@ -668,6 +671,11 @@ fn narrow_band_matches_the_field_at_its_nodes_and_memory_follows_area() {
     let (v, _) = band.sample(node);
     let exact = direct.sample(node).0;
     assert!((v - exact).abs() < 2e-4, "{v} vs {exact}");
+    // Lazy: only the sampled point's block is filled; filling all holds the whole cover.
+    assert_eq!(band.filled_count(), 1);
+    assert!(band.memory_bytes() < 729 * 4 * band.block_count());
+    band.fill_all();
+    assert_eq!(band.filled_count(), band.block_count());
     assert!(band.memory_bytes() >= 729 * 4 * band.block_count());
     // Half the crack area (a slit of half the plane) → about half the blocks.
     let anim = slit(3);
@@ -700,8 +708,138 @@ fn narrow_band_matches_the_field_at_its_nodes_and_memory_follows_area() {
         direct,
         &BandOptions {
             voxel: Some(-1.0),
-            radius: None
+            radius: None,
+            ..Default::default()
         }
     )
     .is_err());
+}
+
+/// The two-piece crack with the rock preset, for the lazy-band tests.
+fn rock_direct() -> Arc<StressField> {
+    Arc::new(
+        StressField::from_crack(
+            preset_field("rock", 7),
+            &two_piece_crack(),
+            &StressOptions::default(),
+        )
+        .unwrap(),
+    )
+}
+
+fn band_with(direct: &Arc<StressField>, eager: bool) -> NarrowBand {
+    NarrowBand::build(
+        direct.clone(),
+        &BandOptions {
+            voxel: Some(0.04),
+            radius: Some(0.2),
+            eager,
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn lazy_blocks_are_filled_once_with_the_values_of_an_eager_fill() {
+    let direct = rock_direct();
+    let lazy = band_with(&direct, false);
+    let eager = band_with(&direct, true);
+    assert_eq!(lazy.filled_count(), 0);
+    assert_eq!(eager.filled_count(), eager.block_count());
+    assert_eq!(lazy.block_count(), eager.block_count());
+    let pts: Vec<Vec3> = points(5_000, [0.8, 0.0, 0.0], [1.2, 0.4, 0.4], 11)
+        .into_iter()
+        .filter(|&x| lazy.covers(x))
+        .collect();
+    assert!(pts.len() > 500);
+    let first = sample_many(&lazy, &pts);
+    let filled = lazy.filled_count();
+    assert!(filled > 0 && filled < lazy.block_count(), "{filled} blocks");
+    let ptrs: Vec<*const f32> = pts
+        .iter()
+        .map(|&x| lazy.filled_block(x).unwrap().1.as_ptr())
+        .collect();
+    // Sampling again fills nothing new and keeps every block where it was.
+    let second = sample_many(&lazy, &pts);
+    assert_eq!(first, second);
+    assert_eq!(lazy.filled_count(), filled);
+    for (x, p) in pts.iter().zip(&ptrs) {
+        assert_eq!(lazy.filled_block(*x).unwrap().1.as_ptr(), *p);
+    }
+    // Same samples and same stored values as the eager band, and the stored values are the
+    // direct ψ at the nodes (rounded to f32), bit for bit.
+    assert_eq!(first, sample_many(&eager, &pts));
+    for &x in pts.iter().step_by(97) {
+        let (corner, values) = lazy.filled_block(x).unwrap();
+        assert_eq!(values, eager.filled_block(x).unwrap().1);
+        for (n, &v) in values.iter().enumerate().step_by(13) {
+            let (i, j, k) = (n / 81, (n / 9) % 9, n % 9);
+            let node = lazy.node(corner[0] + i, corner[1] + j, corner[2] + k);
+            assert_eq!(v.to_bits(), (direct.sample(node).0 as f32).to_bits());
+        }
+    }
+}
+
+#[test]
+fn lazy_band_is_identical_on_one_and_two_threads() {
+    let direct = rock_direct();
+    let pts = points(20_000, [-0.5; 3], [2.5, 1.5, 1.5], 12);
+    let run = |threads: usize, eager: bool| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let band = band_with(&direct, eager);
+            let (psi, grad) = sample_many(&band, &pts);
+            let bits: Vec<u64> = psi
+                .iter()
+                .chain(grad.iter().flatten())
+                .map(|v| v.to_bits())
+                .collect();
+            (bits, band.filled_count())
+        })
+    };
+    let one = run(1, false);
+    let two = run(2, false);
+    assert_eq!(one, two);
+    assert_eq!(one.0, run(2, true).0);
+}
+
+#[test]
+fn default_voxel_follows_the_refinement_resolution() {
+    let crack = two_piece_crack();
+    let edge = mean_edge_length(&crack.vertices, &crack.faces);
+    let direct = |name: &str, scale: f64| {
+        let s = preset(
+            name,
+            &PresetParams {
+                scale: Some(scale),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        Arc::new(StressField::from_crack(s, &crack, &StressOptions::default()).unwrap())
+    };
+    let voxel = |d: &Arc<StressField>| {
+        NarrowBand::build(d.clone(), &BandOptions::default())
+            .unwrap()
+            .voxel()
+    };
+    // No feature (uniform): a quarter of the stress width w = 1.5 ℓ.
+    let uniform = direct("uniform", 1.0);
+    assert!((voxel(&uniform) - 0.25 * uniform.width()).abs() < 1e-12);
+    // Features far finer than the refinement resolves: the refinement's target edge ℓ / 8.
+    let fine = direct("rock", 1e-3);
+    assert!((voxel(&fine) - edge / 8.0).abs() < 1e-12);
+    assert!(fine.mean_edge() == edge);
+    // In between: half the smallest feature.
+    let mid = direct("rock", 3.0);
+    let half_feature = 0.5 * mid.strength_source().feature_size();
+    assert!(
+        half_feature > edge / 8.0 && half_feature < 0.25 * mid.width(),
+        "edge {edge}, feature {half_feature}"
+    );
+    assert!((voxel(&mid) - half_feature).abs() < 1e-12);
+    assert_eq!(voxel(&mid), band::default_voxel(&mid, mid.width()));
 }

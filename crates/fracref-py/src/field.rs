@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use fracref_core::field::band::BLOCK_NODES;
 use fracref_core::field::{
     preset as core_preset, sample_many, strength_many, BandOptions, Compose, ComposeOp, NarrowBand,
     Outside, PresetParams, SeparationField, StrengthField, StrengthOnly, StressField,
@@ -10,6 +11,7 @@ use fracref_core::field::{
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::convert::{index_rows, points, rows_to_py};
 use crate::errors::input_error;
@@ -187,7 +189,7 @@ impl PyField {
     /// ψ = s · (1 + (d/w)²) for this strength field and a crack (`crack_vertices` (n, 3),
     /// `crack_faces` (m, 3)); precomputed on a sparse narrow band unless `narrow_band=False`.
     /// `surface_*`: the optional closed exterior surface E (s = 1 outside it).
-    #[pyo3(signature = (crack_vertices, crack_faces, *, width=None, narrow_band=true, band_radius=None, voxel=None, surface_vertices=None, surface_faces=None, surface_width=None, surface_voxel=None))]
+    #[pyo3(signature = (crack_vertices, crack_faces, *, width=None, narrow_band=true, band_radius=None, voxel=None, eager_band=false, surface_vertices=None, surface_faces=None, surface_width=None, surface_voxel=None))]
     #[allow(clippy::too_many_arguments)]
     fn with_stress(
         &self,
@@ -198,6 +200,7 @@ impl PyField {
         narrow_band: bool,
         band_radius: Option<f64>,
         voxel: Option<f64>,
+        eager_band: bool,
         surface_vertices: Option<PyReadonlyArray2<'_, f64>>,
         surface_faces: Option<PyReadonlyArray2<'_, i64>>,
         surface_width: Option<f64>,
@@ -237,6 +240,7 @@ impl PyField {
                 &BandOptions {
                     radius: band_radius,
                     voxel,
+                    eager: eager_band,
                 },
             )?;
             Ok(PyField {
@@ -245,6 +249,36 @@ impl PyField {
             })
         });
         built.map_err(|e| input_error(py, &e))
+    }
+
+    /// The narrow band's size when this field is one, else `None`: a dict with `voxel`,
+    /// `radius`, `blocks` (the cover), `filled` (blocks filled so far), `bytes` (held now) and
+    /// `bytes_filled` (held once every block is filled).
+    fn band_info<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(band) = self.inner.narrow_band() else {
+            return Ok(None);
+        };
+        let d = PyDict::new(py);
+        d.set_item("voxel", band.voxel())?;
+        d.set_item("radius", band.radius())?;
+        d.set_item("blocks", band.block_count())?;
+        d.set_item("filled", band.filled_count())?;
+        d.set_item("bytes", band.memory_bytes())?;
+        d.set_item(
+            "bytes_filled",
+            band.memory_bytes() + (band.block_count() - band.filled_count()) * BLOCK_NODES * 4,
+        )?;
+        Ok(Some(d))
+    }
+
+    /// Fill every block of the narrow band now (in parallel); nothing for other fields.
+    fn fill_band(&self, py: Python<'_>) {
+        let field = self.inner.clone();
+        py.detach(|| {
+            if let Some(band) = field.narrow_band() {
+                band.fill_all();
+            }
+        });
     }
 
     /// Whether ψ = s (a pure strength field that can be combined or given a stress proxy).

@@ -3,7 +3,9 @@
 d is the exact distance to the crack triangles; w defaults to 1.5 × the mean crack edge length
 (:func:`default_width`). ψ is precomputed on a sparse narrow band around the crack (blocks of
 8³ cells allocated on demand, so memory follows the crack's area), trilinear with the exact
-gradient of the interpolant; points outside the band are evaluated directly.
+gradient of the interpolant; points outside the band are evaluated directly. Blocks are filled
+lazily, the first time a sample lands in them (the values are the same as an eager fill), and the
+default voxel follows the refinement's resolution (see ``separation_field``).
 """
 
 from __future__ import annotations
@@ -93,6 +95,7 @@ def separation_field(
     narrow_band: bool = True,
     band_radius: float | None = None,
     voxel: float | None = None,
+    eager: bool = False,
 ) -> _core.Field:
     """ψ for ``strength`` and ``crack`` (see :func:`crack_arrays` for the accepted forms).
 
@@ -100,8 +103,11 @@ def separation_field(
     - ``surface``: the closed exterior surface E (path or ``(V, F)``); s = 1 outside it, blended
       over ``surface_width`` (default w / 4). Default none: the strength applies everywhere.
     - ``narrow_band``: precompute on the sparse band of half-thickness ``band_radius`` (default
-      w) and cell ``voxel`` (default min(w/4, half the strength's smallest feature), coarsened
-      so the band stays within about 32 MiB).
+      w) and cell ``voxel``. Default voxel: half the strength's smallest feature, clamped to
+      [ℓ/8, w/4] (ℓ the mean crack edge: the refinement's target edge is about ℓ/8 and resolves
+      nothing finer), coarsened so the whole band stays within about 32 MiB.
+    - ``eager``: fill every block of the band now instead of on first touch (same values; for
+      timing, or to pay the cost up front).
     """
     if not isinstance(strength, _core.Field):
         raise InputError("strength: give a fracref field (fracref.field.preset, load_volume, voxelized, combine)")
@@ -121,6 +127,7 @@ def separation_field(
         narrow_band=bool(narrow_band),
         band_radius=band_radius,
         voxel=voxel,
+        eager_band=bool(eager),
         surface_vertices=sv,
         surface_faces=sf,
         surface_width=surface_width,

@@ -196,6 +196,40 @@ impl TriangleBvh {
         best
     }
 
+    /// Every triangle whose bounding box is within squared distance `max_d2` of the box
+    /// `[lo, hi]` (a superset of the triangles within that distance): `(corners, triangle box
+    /// min, triangle box max, position in leaf order)`, in leaf order.
+    pub fn triangles_near_box(
+        &self,
+        lo: Vec3,
+        hi: Vec3,
+        max_d2: f64,
+    ) -> Vec<([Vec3; 3], Vec3, Vec3, u32)> {
+        let mut out = Vec::new();
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let n = self.nodes[n as usize];
+            if box_box_distance2(lo, hi, n.lo, n.hi) > max_d2 {
+                continue;
+            }
+            if n.count > 0 {
+                for t in n.start..n.start + n.count {
+                    let tri = self.tris[t as usize];
+                    let tlo = [0, 1, 2].map(|a| tri[0][a].min(tri[1][a]).min(tri[2][a]));
+                    let thi = [0, 1, 2].map(|a| tri[0][a].max(tri[1][a]).max(tri[2][a]));
+                    if box_box_distance2(lo, hi, tlo, thi) <= max_d2 {
+                        out.push((tri, tlo, thi, t));
+                    }
+                }
+            } else {
+                stack.push(n.start + 1);
+                stack.push(n.start);
+            }
+        }
+        out.sort_by_key(|t| t.3);
+        out
+    }
+
     /// The bounding box `(min, max)` of every triangle.
     pub fn bounds(&self) -> (Vec3, Vec3) {
         (self.nodes[0].lo, self.nodes[0].hi)
@@ -208,6 +242,17 @@ pub fn box_distance2(x: Vec3, lo: Vec3, hi: Vec3) -> f64 {
     let mut d = 0.0;
     for a in 0..3 {
         let e = (lo[a] - x[a]).max(0.0).max(x[a] - hi[a]);
+        d += e * e;
+    }
+    d
+}
+
+/// Squared distance between the boxes `[alo, ahi]` and `[blo, bhi]` (0 when they overlap).
+#[inline]
+pub fn box_box_distance2(alo: Vec3, ahi: Vec3, blo: Vec3, bhi: Vec3) -> f64 {
+    let mut d = 0.0;
+    for a in 0..3 {
+        let e = (alo[a] - bhi[a]).max(0.0).max(blo[a] - ahi[a]);
         d += e * e;
     }
     d

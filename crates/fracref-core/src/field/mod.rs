@@ -59,6 +59,12 @@ pub trait SeparationField: Send + Sync {
     fn strength_field(&self) -> Option<Arc<dyn StrengthField>> {
         None
     }
+
+    /// The narrow band behind this field when it is one (to report its size or fill it up
+    /// front); `None` otherwise (the default).
+    fn narrow_band(&self) -> Option<&NarrowBand> {
+        None
+    }
 }
 
 /// A constant field: ψ = s everywhere (no stress proxy), zero gradient.

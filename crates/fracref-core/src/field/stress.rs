@@ -54,6 +54,7 @@ pub struct StressField {
     strength: Arc<dyn StrengthField>,
     crack: TriangleBvh,
     area: f64,
+    mean_edge: f64,
     width: f64,
     inv_w2: f64,
     exterior: Option<Exterior>,
@@ -74,9 +75,10 @@ impl StressField {
             faces,
             "ψ needs the low-res crack; without one, use the strength field alone",
         )?;
+        let mean_edge = mean_edge_length(vertices, faces);
         let width = match options.width {
             Some(w) => positive("width", w)?,
-            None => default_width(vertices, faces),
+            None => 1.5 * mean_edge,
         };
         if !(width > 0.0) {
             return Err(FieldError::Parameter {
@@ -108,6 +110,7 @@ impl StressField {
             strength,
             crack: TriangleBvh::build(vertices, faces),
             area,
+            mean_edge,
             width,
             inv_w2: 1.0 / (width * width),
             exterior,
@@ -126,6 +129,11 @@ impl StressField {
     /// The stress band width w in use.
     pub fn width(&self) -> f64 {
         self.width
+    }
+
+    /// The mean length of the crack's distinct edges ([`mean_edge_length`]).
+    pub fn mean_edge(&self) -> f64 {
+        self.mean_edge
     }
 
     /// The total area of the crack triangles.

@@ -4,12 +4,12 @@
 
 The case is the crack of a bunny drop, as the pipeline builds it: ``fracref.sim.simulate`` of
 ``bunny_watertight_quartet.obj`` (about 3,000 tets), ``extract_crack``, the rock preset at a
-scale of 1/8 of the bounding-box diagonal, and ψ with the exterior surface E (the cage of the
-low-res mesh). Without the mesh (see ``bench/common.py``: ``FRACREF_MESHES``) it falls back to a
+scale of 1/8 of the bounding-box diagonal, and ψ with the exterior surface E (the bunny itself;
+the cage of the low-res mesh for the fallback). Without the mesh (see ``bench/common.py``: ``FRACREF_MESHES``) it falls back to a
 procedural block (``split_block``, 12³ Kuhn cubes broken by two wavy surfaces).
 
 Sample points: crack vertices jittered by up to ±w/2 (the band the refined crack lives in), in
-random order and sorted into 0.02-unit cells (a mesh's vertex order is spatially coherent). For
+random order and sorted into cells of side w (a mesh's vertex order is spatially coherent). For
 each voxel, the band is built lazily and sampled (the first pass fills the blocks it touches),
 then filled up front as an eager build would. Writes ``bench/results/field.json``.
 """
@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import MESHES, machine, print_table, write_json  # noqa: E402
 
 from fracref.field import mean_edge_length, preset, separation_field  # noqa: E402
+from fracref.field.mesh import as_surface  # noqa: E402
 from fracref.lowres import extract_crack, split_block  # noqa: E402
 from fracref.pipeline import cage_surface  # noqa: E402
 
@@ -70,7 +71,9 @@ def main() -> None:
     name, anim = bunny_case(args.tets) if BUNNY.exists() else block_case()
     sim_s = time.perf_counter() - t
     crack = extract_crack(anim)
-    E = str(BUNNY) if BUNNY.exists() else cage_surface(anim).validate()
+    t = time.perf_counter()
+    E = as_surface(str(BUNNY), "surface") if BUNNY.exists() else cage_surface(anim).validate()
+    surface_load_s = time.perf_counter() - t
     lo, hi = anim.rest_positions.min(0), anim.rest_positions.max(0)
     strength = preset("rock", scale=float(np.linalg.norm(hi - lo)) / 8.0)
     edge = mean_edge_length(crack)
@@ -78,9 +81,11 @@ def main() -> None:
     rng = np.random.default_rng(0)
     V = crack.vertices[rng.integers(0, len(crack.vertices), args.points)]
     pts = np.ascontiguousarray(V + rng.uniform(-0.5 * w, 0.5 * w, size=V.shape))
-    order = np.lexsort(tuple(np.floor(pts[:, a] / 0.02).astype(np.int64) for a in (2, 1, 0)))
+    order = np.lexsort(tuple(np.floor(pts[:, a] / w).astype(np.int64) for a in (2, 1, 0)))
     coherent = np.ascontiguousarray(pts[order])
+    t = time.perf_counter()
     direct = separation_field(strength, crack, surface=E, narrow_band=False)
+    direct_build_s = time.perf_counter() - t
     direct_rate = rate(direct, pts[:100_000])
     rows = []
     for voxel in (None, edge / 8.0, edge / 16.0):
@@ -126,7 +131,8 @@ def main() -> None:
           r["memory_touched_mib"], r["memory_filled_mib"], r["build_eager_s"], r["samples_per_s_random"] / 1e6,
           r["samples_per_s_coherent"] / 1e6] for r in rows],
     )
-    print(f"direct evaluation (no band): {direct_rate / 1e6:.2f} M samples/s; {args.points} points, first pass includes the lazy fill")
+    print(f"E: {surface_load_s:.2f} s to load and check; ψ without a band (crack BVH + E's distance grid): {direct_build_s:.2f} s, "
+          f"{direct_rate / 1e6:.2f} M samples/s; {args.points} points, the first pass includes the lazy fill")
     if not args.no_json:
         m = machine()
         path = write_json("field", {
@@ -138,6 +144,8 @@ def main() -> None:
             "width": w,
             "points": args.points,
             "load_average": os.getloadavg()[0],
+            "surface_load_s": surface_load_s,
+            "direct_build_s": direct_build_s,
             "direct_samples_per_s": direct_rate,
             "rows": rows,
         })

@@ -843,3 +843,29 @@ fn default_voxel_follows_the_refinement_resolution() {
     assert!((voxel(&mid) - half_feature).abs() < 1e-12);
     assert_eq!(voxel(&mid), band::default_voxel(&mid, mid.width()));
 }
+
+#[test]
+fn tiled_signed_distance_grid_equals_per_node_bvh_queries() {
+    let (v, f) = sphere([0.3, -0.2, 0.1], 0.7, 12);
+    let (voxel, cutoff) = (0.045, 0.12);
+    let grid =
+        voxelized::signed_distance_grid("mesh", &v, &f, voxel, cutoff + voxel, cutoff).unwrap();
+    let bvh = bvh::TriangleBvh::build(&v, &f);
+    let mut near = 0;
+    for i in 0..grid.dims[0] {
+        for j in 0..grid.dims[1] {
+            for k in 0..grid.dims[2] {
+                let x = grid.node(i, j, k);
+                let d = bvh
+                    .closest_within(x, cutoff * cutoff)
+                    .map_or(cutoff, |(d2, _, _)| d2.sqrt());
+                near += usize::from(d < cutoff);
+                assert_eq!(
+                    grid.values[grid.index(i, j, k)].abs().to_bits(),
+                    d.to_bits()
+                );
+            }
+        }
+    }
+    assert!(near > 100, "{near} nodes within the cutoff");
+}

@@ -320,19 +320,32 @@ impl NarrowBand {
     }
 }
 
-impl SeparationField for NarrowBand {
-    #[inline]
-    fn sample(&self, x: Vec3) -> (f64, Vec3) {
+impl NarrowBand {
+    /// ψ and ∇ψ at `x` (see [`SeparationField::sample`]), inlined into the bulk loop.
+    #[inline(always)]
+    fn sample_inline(&self, x: Vec3) -> (f64, Vec3) {
         let Some((slot, c, u)) = self.locate(x) else {
             return self.direct.sample(x);
         };
-        let v = self.block(slot);
+        // The cell's 8 corners lie within 91 values of its first one (one bounds check).
+        const SPAN: usize = NODES * NODES + NODES + 2;
         let base = (c[0] * NODES + c[1]) * NODES + c[2];
-        let (psi, g) = trilinear(
-            |di, dj, dk| v[base + (di * NODES + dj) * NODES + dk] as f64,
-            u,
-        );
+        let v = &self.block(slot)[base..base + SPAN];
+        let (psi, g) = trilinear(|di, dj, dk| v[(di * NODES + dj) * NODES + dk] as f64, u);
         (psi, g.map(|d| d * self.inv_voxel))
+    }
+}
+
+impl SeparationField for NarrowBand {
+    #[inline]
+    fn sample(&self, x: Vec3) -> (f64, Vec3) {
+        self.sample_inline(x)
+    }
+
+    fn sample_slice(&self, points: &[Vec3], psi: &mut [f64], grad: &mut [Vec3]) {
+        for ((x, p), g) in points.iter().zip(psi).zip(grad) {
+            (*p, *g) = self.sample_inline(*x);
+        }
     }
 
     fn strength(&self, x: Vec3) -> f64 {

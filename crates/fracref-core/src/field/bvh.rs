@@ -196,6 +196,31 @@ impl TriangleBvh {
         best
     }
 
+    /// Whether some triangle's bounding box is within squared distance `max_d2` of the box
+    /// `[lo, hi]` (true whenever a triangle is within that distance).
+    pub fn any_near_box(&self, lo: Vec3, hi: Vec3, max_d2: f64) -> bool {
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let n = self.nodes[n as usize];
+            if box_box_distance2(lo, hi, n.lo, n.hi) > max_d2 {
+                continue;
+            }
+            if n.count > 0 {
+                for tri in &self.tris[n.start as usize..(n.start + n.count) as usize] {
+                    let tlo = [0, 1, 2].map(|a| tri[0][a].min(tri[1][a]).min(tri[2][a]));
+                    let thi = [0, 1, 2].map(|a| tri[0][a].max(tri[1][a]).max(tri[2][a]));
+                    if box_box_distance2(lo, hi, tlo, thi) <= max_d2 {
+                        return true;
+                    }
+                }
+            } else {
+                stack.push(n.start + 1);
+                stack.push(n.start);
+            }
+        }
+        false
+    }
+
     /// Every triangle whose bounding box is within squared distance `max_d2` of the box
     /// `[lo, hi]` (a superset of the triangles within that distance): `(corners, triangle box
     /// min, triangle box max, position in leaf order)`, in leaf order.

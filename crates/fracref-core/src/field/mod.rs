@@ -50,6 +50,15 @@ pub trait SeparationField: Send + Sync {
     /// `sample` agree with it.
     fn sample(&self, x: Vec3) -> (f64, Vec3);
 
+    /// [`sample`](Self::sample) at every point of `points` (#P × 3), into `psi` (#P) and `grad`
+    /// (#P × 3), sequentially, with the same values. Fields may override it to avoid a dynamic
+    /// call per point ([`sample_many`] calls it per chunk).
+    fn sample_slice(&self, points: &[Vec3], psi: &mut [f64], grad: &mut [Vec3]) {
+        for ((x, p), g) in points.iter().zip(psi).zip(grad) {
+            (*p, *g) = self.sample(*x);
+        }
+    }
+
     /// The material strength s(x) ∈ [s_min, 1] alone (low = weak = easier to break), used to
     /// report how weak the material along a crack is.
     fn strength(&self, x: Vec3) -> f64;
@@ -251,13 +260,7 @@ pub fn sample_many(field: &dyn SeparationField, points: &[Vec3]) -> (Vec<f64>, V
     psi.par_chunks_mut(CHUNK)
         .zip(grad.par_chunks_mut(CHUNK))
         .zip(points.par_chunks(CHUNK))
-        .for_each(|((p, g), x)| {
-            for i in 0..x.len() {
-                let (v, d) = field.sample(x[i]);
-                p[i] = v;
-                g[i] = d;
-            }
-        });
+        .for_each(|((p, g), x)| field.sample_slice(x, p, g));
     (psi, grad)
 }
 

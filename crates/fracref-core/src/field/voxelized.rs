@@ -110,21 +110,59 @@ pub fn signed_distance_grid(
         .par_iter_mut()
         .for_each(|c| c.sort_unstable_by(f64::total_cmp));
 
+    // Distances by tiles of TILE³ nodes: a tile with no triangle within the cutoff of its box
+    // (most of them, away from the surface) is at the cutoff without a query per node.
+    const TILE: usize = 8;
     let bvh = TriangleBvh::build(vertices, faces);
     let cutoff2 = cutoff * cutoff;
+    let tiles = dims.map(|n| n.div_ceil(TILE));
+    let tile_d2: Vec<Vec<f64>> = (0..tiles[0] * tiles[1] * tiles[2])
+        .into_par_iter()
+        .map(|t| {
+            let (ti, tj, tk) = (
+                t / (tiles[1] * tiles[2]),
+                (t / tiles[2]) % tiles[1],
+                t % tiles[2],
+            );
+            let first = [ti, tj, tk].map(|b| b * TILE);
+            let last = [0, 1, 2].map(|a| (first[a] + TILE).min(dims[a]) - 1);
+            let node = |c: [usize; 3]| [0, 1, 2].map(|a| origin[a] + c[a] as f64 * voxel);
+            let n = (last[0] - first[0] + 1) * (last[1] - first[1] + 1) * (last[2] - first[2] + 1);
+            if !bvh.any_near_box(node(first), node(last), cutoff2) {
+                return vec![f64::INFINITY; n];
+            }
+            let mut out = Vec::with_capacity(n);
+            for i in first[0]..=last[0] {
+                for j in first[1]..=last[1] {
+                    for k in first[2]..=last[2] {
+                        let d2 = bvh.closest_within(node([i, j, k]), cutoff2);
+                        out.push(d2.map_or(f64::INFINITY, |(d2, _, _)| d2));
+                    }
+                }
+            }
+            out
+        })
+        .collect();
     let mut values = vec![0.0; nodes as usize];
     values
         .par_chunks_mut(ny * nz)
         .enumerate()
         .for_each(|(i, slab)| {
             let x = origin[0] + i as f64 * voxel;
+            let ti = i / TILE;
             for j in 0..ny {
                 for k in 0..nz {
                     let row = &crossings[j * nz + k];
                     let inside = row.partition_point(|&c| c < x) % 2 == 1;
-                    let d = bvh
-                        .closest_within([x, row_y(j), row_z(k)], cutoff2)
-                        .map_or(cutoff, |(d2, _, _)| d2.sqrt());
+                    let (tj, tk) = (j / TILE, k / TILE);
+                    let t = (ti * tiles[1] + tj) * tiles[2] + tk;
+                    let ext = [0, 1, 2].map(|a| {
+                        (([ti, tj, tk][a] + 1) * TILE).min(dims[a]) - [ti, tj, tk][a] * TILE
+                    });
+                    let local =
+                        ((i - ti * TILE) * ext[1] + (j - tj * TILE)) * ext[2] + (k - tk * TILE);
+                    let d2 = tile_d2[t][local];
+                    let d = if d2.is_finite() { d2.sqrt() } else { cutoff };
                     slab[j * nz + k] = if inside { -d } else { d };
                 }
             }

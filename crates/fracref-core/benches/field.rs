@@ -57,10 +57,12 @@ fn table(c: &mut Criterion) {
     let mut rows = Vec::new();
     let mut bands = Vec::new();
     for voxel in [None, Some(0.01)] {
+        // Eager, so the build time is that of filling the whole cover (lazy bands fill only
+        // the blocks the samples touch).
         let options = BandOptions {
             voxel,
             radius: None,
-            ..Default::default()
+            eager: true,
         };
         let t = Instant::now();
         let band = NarrowBand::build(direct.clone(), &options).unwrap();

@@ -31,7 +31,7 @@ use std::sync::{Arc, OnceLock};
 
 use rayon::prelude::*;
 
-use super::bvh::{box_distance2, closest_on_triangle};
+use super::bvh::{box_box_distance2, box_distance2, closest_on_triangle};
 use super::grid::trilinear;
 use super::stress::StressField;
 use super::{positive, FieldError, SeparationField};
@@ -205,25 +205,40 @@ impl NarrowBand {
         // Every node is within d(centre) + half-diagonal of the crack, so its closest triangle
         // is within that distance of the block's box (a margin covers rounding).
         let reach = crack.closest(centre).0.sqrt() + half_diagonal;
-        let mut near = crack.triangles_near_box(lo, hi, (reach * (1.0 + 1e-9)).powi(2));
-        near.sort_by(|a, b| {
-            box_distance2(centre, a.1, a.2)
-                .total_cmp(&box_distance2(centre, b.1, b.2))
-                .then(a.3.cmp(&b.3))
-        });
+        let near = crack.triangles_near_box(lo, hi, (reach * (1.0 + 1e-9)).powi(2));
+        // Nearest to the block's box first, with that distance: a lower bound for every node,
+        // so a node's scan stops at the first candidate farther than its best so far.
+        let mut near: Vec<(f64, [Vec3; 3], Vec3, Vec3)> = near
+            .into_iter()
+            .map(|(tri, tlo, thi, _)| (box_box_distance2(lo, hi, tlo, thi), tri, tlo, thi))
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
         let inv_w2 = 1.0 / (self.direct.width() * self.direct.width());
         let mut values = Box::new([0.0f32; BLOCK_NODES]);
+        let mut last = 0;
         for i in 0..NODES {
             for j in 0..NODES {
                 for k in 0..NODES {
                     let x = node(i, j, k);
-                    let mut d2 = f64::INFINITY;
-                    for (tri, tlo, thi, _) in &near {
-                        if box_distance2(x, *tlo, *thi) > d2 {
+                    let dist2 = |t: usize| {
+                        let tri = &near[t].1;
+                        let r = sub(x, closest_on_triangle(x, tri[0], tri[1], tri[2]));
+                        dot(r, r)
+                    };
+                    // Start from the previous node's closest triangle (usually this node's
+                    // too), so the bounds skip most of the others.
+                    let mut d2 = dist2(last);
+                    for (t, (block_d2, _, tlo, thi)) in near.iter().enumerate() {
+                        if *block_d2 > d2 {
+                            break;
+                        }
+                        if t == last || box_distance2(x, *tlo, *thi) > d2 {
                             continue;
                         }
-                        let r = sub(x, closest_on_triangle(x, tri[0], tri[1], tri[2]));
-                        d2 = d2.min(dot(r, r));
+                        let e = dist2(t);
+                        if e < d2 {
+                            (d2, last) = (e, t);
+                        }
                     }
                     let s = self.direct.strength_at(x).0;
                     values[(i * NODES + j) * NODES + k] = (s * (1.0 + d2 * inv_w2)) as f32;

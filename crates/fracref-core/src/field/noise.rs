@@ -108,6 +108,30 @@ pub fn fbm(p: Vec3, octaves: u32, seed: u64) -> (f64, Vec3) {
     (value / total, scale(grad, 1.0 / total))
 }
 
+/// The 27 cells around a point's cell, nearest first (the cell, its faces, edges, corners).
+const NEIGHBOURS: [[i64; 3]; 27] = {
+    let mut out = [[0i64; 3]; 27];
+    let mut n = 0;
+    let mut level = 0;
+    while level <= 3 {
+        let mut i = 0;
+        while i < 27 {
+            let o = [
+                (i % 3) as i64 - 1,
+                ((i / 3) % 3) as i64 - 1,
+                (i / 9) as i64 - 1,
+            ];
+            if o[0].abs() + o[1].abs() + o[2].abs() == level {
+                out[n] = o;
+                n += 1;
+            }
+            i += 1;
+        }
+        level += 1;
+    }
+    out
+};
+
 /// The two nearest feature points of Worley's cellular noise (one jittered point per unit
 /// cell): `(F1, F2, ∇F1, ∇F2)`, the distances to the nearest and second-nearest points and
 /// their gradients. F2 − F1 is zero on the boundaries between cells ("grains").
@@ -117,29 +141,42 @@ pub fn worley(p: Vec3, seed: u64) -> (f64, f64, Vec3, Vec3) {
         p[1].floor() as i64,
         p[2].floor() as i64,
     ];
+    // Squared distance from p to the near and far faces of its cell, per axis.
+    let below = [0, 1, 2].map(|a| (p[a] - cell[a] as f64).powi(2));
+    let above = [0, 1, 2].map(|a| (1.0 - (p[a] - cell[a] as f64)).powi(2));
     let (mut d1, mut d2) = (f64::INFINITY, f64::INFINITY);
     let (mut q1, mut q2) = ([0.0; 3], [0.0; 3]);
-    for dz in -1..=1 {
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                let c = [cell[0] + dx, cell[1] + dy, cell[2] + dz];
-                let h = hash3(c[0], c[1], c[2], seed);
-                let q = [
-                    c[0] as f64 + unit(h),
-                    c[1] as f64 + unit(mix(h ^ 0xA5A5)),
-                    c[2] as f64 + unit(mix(h ^ 0x5A5A)),
-                ];
-                let r = sub(p, q);
-                let d = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
-                if d < d1 {
-                    (d2, q2) = (d1, q1);
-                    (d1, q1) = (d, q);
-                } else if d < d2 {
-                    (d2, q2) = (d, q);
-                }
-            }
+    for off in NEIGHBOURS {
+        // A neighbour cell farther than the second-nearest point so far cannot hold a nearer
+        // feature point: skip hashing it.
+        let gap: f64 = (0..3)
+            .map(|a| match off[a] {
+                -1 => below[a],
+                1 => above[a],
+                _ => 0.0,
+            })
+            .sum();
+        if gap >= d2 {
+            continue;
+        }
+        let c = [cell[0] + off[0], cell[1] + off[1], cell[2] + off[2]];
+        let h = hash3(c[0], c[1], c[2], seed);
+        let q = [
+            c[0] as f64 + unit(h),
+            c[1] as f64 + unit(mix(h ^ 0xA5A5)),
+            c[2] as f64 + unit(mix(h ^ 0x5A5A)),
+        ];
+        let r = sub(p, q);
+        // Squared distances: the square root (monotone) is taken of the two winners only.
+        let d = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+        if d < d1 {
+            (d2, q2) = (d1, q1);
+            (d1, q1) = (d, q);
+        } else if d < d2 {
+            (d2, q2) = (d, q);
         }
     }
+    let (d1, d2) = (d1.sqrt(), d2.sqrt());
     let unit_dir = |q: Vec3, d: f64| {
         if d > 0.0 {
             scale(sub(p, q), 1.0 / d)
@@ -179,6 +216,39 @@ mod tests {
             for k in 0..3 {
                 assert!((g[k] - n[k]).abs() < 1e-6, "{p:?}: {g:?} vs {n:?}");
             }
+        }
+    }
+
+    #[test]
+    fn pruned_worley_equals_the_full_27_cell_search() {
+        for i in 0..2000 {
+            let s = i as f64;
+            let p = [
+                (s * 0.731).sin() * 7.0,
+                (s * 0.193).cos() * 5.0,
+                s * 0.0137 - 9.0,
+            ];
+            let cell = p.map(|c| c.floor() as i64);
+            let mut d: Vec<f64> = (0..27)
+                .map(|n| {
+                    let c = [
+                        cell[0] + n % 3 - 1,
+                        cell[1] + (n / 3) % 3 - 1,
+                        cell[2] + n / 9 - 1,
+                    ];
+                    let h = hash3(c[0], c[1], c[2], 4);
+                    let q = [
+                        c[0] as f64 + unit(h),
+                        c[1] as f64 + unit(mix(h ^ 0xA5A5)),
+                        c[2] as f64 + unit(mix(h ^ 0x5A5A)),
+                    ];
+                    let r = sub(p, q);
+                    (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()
+                })
+                .collect();
+            d.sort_by(f64::total_cmp);
+            let (f1, f2, _, _) = worley(p, 4);
+            assert_eq!((f1, f2), (d[0], d[1]), "at {p:?}");
         }
     }
 

@@ -11,7 +11,8 @@
 //!   triangles through a [`bvh::TriangleBvh`], and ψ = s · (1 + (d/w)²), optionally with s = 1
 //!   outside the exterior surface E.
 //! - Fast sampling ([`band::NarrowBand`]): ψ precomputed on a block-sparse grid around the
-//!   low-res crack, trilinear, with the exact gradient of the interpolant.
+//!   low-res crack (each block filled on first touch), trilinear, with the exact gradient of
+//!   the interpolant.
 //!
 //! Every field is a pure function of its inputs and seed, so bulk sampling ([`sample_many`])
 //! is parallel and bit-for-bit deterministic whatever the thread count.

@@ -70,6 +70,16 @@ def test_band_fills_lazily_with_the_values_of_an_eager_fill(two_pieces):
     assert separation_field(s, two_pieces, narrow_band=False).band_info() is None
 
 
+def test_sampling_reads_any_memory_layout(two_pieces):
+    psi = separation_field(preset("rock", seed=6), two_pieces, voxel=0.05)
+    pts = np.random.default_rng(7).uniform([0.5, 0, 0], [1.5, 1, 1], size=(400, 3))
+    psi_c, grad_c = psi.sample(pts)
+    assert grad_c.shape == (400, 3) and psi_c.shape == (400,)
+    for layout in (np.asfortranarray(pts), np.ascontiguousarray(np.repeat(pts, 2, axis=0))[::2]):
+        v, g = psi.sample(layout)
+        assert np.array_equal(v, psi_c) and np.array_equal(g, grad_c)
+
+
 def test_default_voxel_is_the_refinement_target_edge_for_fine_features(two_pieces):
     edge = mean_edge_length(extract_crack(two_pieces))
     fine = separation_field(preset("rock", scale=1e-3), two_pieces).band_info()

@@ -13,8 +13,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{index_rows, points, rows_to_py};
+use crate::convert::{index_rows, points};
 use crate::errors::input_error;
+use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 
 /// A separation field ψ (and the strength s behind it), sampled in Rust. Other bindings (refine)
 /// take it as an argument and sample it without the GIL.
@@ -292,10 +293,22 @@ impl PyField {
         py: Python<'py>,
         points_in: PyReadonlyArray2<'py, f64>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, numpy::PyArray2<f64>>)> {
-        let x = points("points", &points_in)?;
+        // Contiguous input: one flat pass; the gradients go out without a copy.
+        let x = match points_in.as_slice() {
+            Ok(flat) if points_in.is_c_contiguous() && points_in.shape()[1] == 3 => {
+                flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+            }
+            _ => points("points", &points_in)?,
+        };
         let field = self.inner.clone();
         let (psi, grad) = py.detach(|| sample_many(field.as_ref(), &x));
-        Ok((psi.into_pyarray(py), rows_to_py(py, &grad)))
+        let n = grad.len();
+        let grad = grad
+            .into_flattened()
+            .into_pyarray(py)
+            .reshape([n, 3])
+            .expect("length is rows × 3");
+        Ok((psi.into_pyarray(py), grad))
     }
 
     /// The strength s at `points` (n × 3).

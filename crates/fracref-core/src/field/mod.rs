@@ -11,7 +11,8 @@
 //!   triangles through a [`bvh::TriangleBvh`], and ψ = s · (1 + (d/w)²), optionally with s = 1
 //!   outside the exterior surface E.
 //! - Fast sampling ([`band::NarrowBand`]): ψ precomputed on a block-sparse grid around the
-//!   low-res crack, trilinear, with the exact gradient of the interpolant.
+//!   low-res crack (each block filled on first touch), trilinear, with the exact gradient of
+//!   the interpolant.
 //!
 //! Every field is a pure function of its inputs and seed, so bulk sampling ([`sample_many`])
 //! is parallel and bit-for-bit deterministic whatever the thread count.
@@ -50,6 +51,15 @@ pub trait SeparationField: Send + Sync {
     /// `sample` agree with it.
     fn sample(&self, x: Vec3) -> (f64, Vec3);
 
+    /// [`sample`](Self::sample) at every point of `points` (#P × 3), into `psi` (#P) and `grad`
+    /// (#P × 3), sequentially, with the same values. Fields may override it to avoid a dynamic
+    /// call per point ([`sample_many`] calls it per chunk).
+    fn sample_slice(&self, points: &[Vec3], psi: &mut [f64], grad: &mut [Vec3]) {
+        for ((x, p), g) in points.iter().zip(psi).zip(grad) {
+            (*p, *g) = self.sample(*x);
+        }
+    }
+
     /// The material strength s(x) ∈ [s_min, 1] alone (low = weak = easier to break), used to
     /// report how weak the material along a crack is.
     fn strength(&self, x: Vec3) -> f64;
@@ -57,6 +67,12 @@ pub trait SeparationField: Send + Sync {
     /// The strength field behind ψ when ψ = s (a pure strength field, no stress proxy), so it
     /// can be composed or given a stress proxy; `None` otherwise (the default).
     fn strength_field(&self) -> Option<Arc<dyn StrengthField>> {
+        None
+    }
+
+    /// The narrow band behind this field when it is one (to report its size or fill it up
+    /// front); `None` otherwise (the default).
+    fn narrow_band(&self) -> Option<&NarrowBand> {
         None
     }
 }
@@ -245,13 +261,7 @@ pub fn sample_many(field: &dyn SeparationField, points: &[Vec3]) -> (Vec<f64>, V
     psi.par_chunks_mut(CHUNK)
         .zip(grad.par_chunks_mut(CHUNK))
         .zip(points.par_chunks(CHUNK))
-        .for_each(|((p, g), x)| {
-            for i in 0..x.len() {
-                let (v, d) = field.sample(x[i]);
-                p[i] = v;
-                g[i] = d;
-            }
-        });
+        .for_each(|((p, g), x)| field.sample_slice(x, p, g));
     (psi, grad)
 }
 

@@ -5,10 +5,10 @@ mod common;
 use std::sync::Arc;
 
 use common::*;
-use fracref_core::field::bvh::closest_on_triangle;
 use fracref_core::field::stress::{default_width, mean_edge_length};
 use fracref_core::field::*;
 use fracref_core::lowres::{extract_crack, Crack, ExtractOptions};
+use fracref_core::mesh::tri::closest_point_triangle;
 use fracref_core::mesh::vec3::{distance, dot, sub, Vec3};
 
 /// Deterministic pseudo-random points in the box [lo, hi] (a 64-bit LCG; no dependency).
@@ -537,12 +537,13 @@ fn stress_proxy_is_the_exact_distance_to_the_crack() {
             .faces
             .iter()
             .map(|f| {
-                let c = closest_on_triangle(
+                let c = closest_point_triangle(
                     x,
                     crack.vertices[f[0] as usize],
                     crack.vertices[f[1] as usize],
                     crack.vertices[f[2] as usize],
-                );
+                )
+                .0;
                 distance(x, c)
             })
             .fold(f64::INFINITY, f64::min);

@@ -31,10 +31,11 @@ use std::sync::{Arc, OnceLock};
 
 use rayon::prelude::*;
 
-use super::bvh::{box_box_distance2, box_distance2, closest_on_triangle};
+use super::bvh::{box_box_distance2, box_distance2};
 use super::grid::trilinear;
 use super::stress::StressField;
 use super::{positive, FieldError, SeparationField};
+use crate::mesh::tri::closest_point_triangle;
 use crate::mesh::vec3::{dot, sub};
 use crate::mesh::Vec3;
 
@@ -222,7 +223,7 @@ impl NarrowBand {
                     let x = node(i, j, k);
                     let dist2 = |t: usize| {
                         let tri = &near[t].1;
-                        let r = sub(x, closest_on_triangle(x, tri[0], tri[1], tri[2]));
+                        let r = sub(x, closest_point_triangle(x, tri[0], tri[1], tri[2]).0);
                         dot(r, r)
                     };
                     // Start from the previous node's closest triangle (usually this node's

@@ -5,6 +5,7 @@
 //! and this avoids a heavy dependency for ~100 lines. Queries are read-only and thread-safe.
 
 use super::FieldError;
+use crate::mesh::tri::closest_point_triangle;
 use crate::mesh::vec3::{add, dot, scale, sub, Vec3};
 
 const LEAF: usize = 4;
@@ -174,7 +175,7 @@ impl TriangleBvh {
             if n.count > 0 {
                 for t in n.start..n.start + n.count {
                     let tri = &self.tris[t as usize];
-                    let c = closest_on_triangle(x, tri[0], tri[1], tri[2]);
+                    let c = closest_point_triangle(x, tri[0], tri[1], tri[2]).0;
                     let r = sub(x, c);
                     let d2 = dot(r, r);
                     if d2 <= bound && best.map_or(true, |b| d2 < b.0) {
@@ -283,50 +284,6 @@ pub fn box_box_distance2(alo: Vec3, ahi: Vec3, blo: Vec3, bhi: Vec3) -> f64 {
     d
 }
 
-/// The point of triangle (a, b, c) closest to `p` (Ericson, *Real-Time Collision Detection*
-/// §5.1.5: Voronoi regions of the vertices, edges and face).
-pub fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
-    let ab = sub(b, a);
-    let ac = sub(c, a);
-    let ap = sub(p, a);
-    let d1 = dot(ab, ap);
-    let d2 = dot(ac, ap);
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
-    }
-    let bp = sub(p, b);
-    let d3 = dot(ab, bp);
-    let d4 = dot(ac, bp);
-    if d3 >= 0.0 && d4 <= d3 {
-        return b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        let v = d1 / (d1 - d3);
-        return add(a, scale(ab, v));
-    }
-    let cp = sub(p, c);
-    let d5 = dot(ab, cp);
-    let d6 = dot(ac, cp);
-    if d6 >= 0.0 && d5 <= d6 {
-        return c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        let w = d2 / (d2 - d6);
-        return add(a, scale(ac, w));
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return add(b, scale(sub(c, b), w));
-    }
-    let denom = 1.0 / (va + vb + vc);
-    let v = vb * denom;
-    let w = vc * denom;
-    add(a, add(scale(ab, v), scale(ac, w)))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -356,12 +313,13 @@ mod tests {
             let brute = faces
                 .iter()
                 .map(|f| {
-                    let c = closest_on_triangle(
+                    let c = closest_point_triangle(
                         p,
                         vertices[f[0] as usize],
                         vertices[f[1] as usize],
                         vertices[f[2] as usize],
-                    );
+                    )
+                    .0;
                     dot(sub(p, c), sub(p, c))
                 })
                 .fold(f64::INFINITY, f64::min);

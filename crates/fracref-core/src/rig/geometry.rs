@@ -1,7 +1,8 @@
 //! Point–tet and point–triangle queries for binding: barycentric coordinates (extrapolated
 //! outside the tet) and exact Euclidean distances.
 
-use crate::mesh::vec3::{add, cross, dot, scale, sub, Vec3};
+use crate::mesh::tri::closest_point_triangle;
+use crate::mesh::vec3::{cross, dot, sub, Vec3};
 
 /// Barycentric coordinates at or above `-INSIDE_TOLERANCE` count as inside: a point on a face
 /// shared by two tets is inside both, and the tie is broken by tet index.
@@ -24,48 +25,9 @@ pub fn barycentric(t: [Vec3; 4], p: Vec3) -> Option<[f64; 4]> {
     Some([1.0 - l1 - l2 - l3, l1, l2, l3])
 }
 
-/// Closest point to `p` on the triangle `(a, b, c)` (Ericson, *Real-Time Collision Detection*,
-/// §5.1.5).
-pub fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
-    let ab = sub(b, a);
-    let ac = sub(c, a);
-    let ap = sub(p, a);
-    let d1 = dot(ab, ap);
-    let d2 = dot(ac, ap);
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
-    }
-    let bp = sub(p, b);
-    let d3 = dot(ab, bp);
-    let d4 = dot(ac, bp);
-    if d3 >= 0.0 && d4 <= d3 {
-        return b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        return add(a, scale(ab, d1 / (d1 - d3)));
-    }
-    let cp = sub(p, c);
-    let d5 = dot(ab, cp);
-    let d6 = dot(ac, cp);
-    if d6 >= 0.0 && d5 <= d6 {
-        return c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        return add(a, scale(ac, d2 / (d2 - d6)));
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        return add(b, scale(sub(c, b), (d4 - d3) / ((d4 - d3) + (d5 - d6))));
-    }
-    let denom = 1.0 / (va + vb + vc);
-    add(a, add(scale(ab, vb * denom), scale(ac, vc * denom)))
-}
-
 /// Distance from `p` to the triangle `(a, b, c)`.
 pub fn triangle_distance(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> f64 {
-    let q = closest_on_triangle(p, a, b, c);
+    let q = closest_point_triangle(p, a, b, c).0;
     dot(sub(p, q), sub(p, q)).sqrt()
 }
 
@@ -84,6 +46,7 @@ pub fn tet_distance(t: [Vec3; 4], lambda: [f64; 4], p: Vec3) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::vec3::{add, scale};
 
     const UNIT: [Vec3; 4] = [
         [0.0, 0.0, 0.0],

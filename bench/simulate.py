@@ -1,7 +1,7 @@
 """Benchmark of the built-in simulator: each scenario on a ~3,000-tet mesh, 2 s at 30 fps.
 
 Prints a table (scenario, shape, material, tets, frames, pieces, separated faces, lattice and
-simulation wall time) and writes ``bench/simulate.json``. Target: ≤ 10 s wall per scenario on
+simulation wall time) and writes ``bench/results/simulate.json``. Target: ≤ 10 s wall per scenario on
 the project's 2-core machine. Run from the repository root after ``pip install .`` (release
 build)::
 
@@ -32,7 +32,7 @@ def main() -> None:
     ap.add_argument("--tets", type=int, default=3000)
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--fps", type=float, default=30.0)
-    ap.add_argument("--out", default=str(Path(__file__).with_suffix(".json")))
+    ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "simulate.json"))
     args = ap.parse_args()
     rows = []
     for scenario, shape in CASES:

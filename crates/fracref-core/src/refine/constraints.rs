@@ -7,6 +7,8 @@
 //! lattice meshes fracref builds enclose the exterior surface by construction (`DESIGN.md`
 //! §2.3).
 
+use rayon::prelude::*;
+
 use super::bvh::{Aabb, Bvh};
 use crate::lowres::LowresAnimation;
 use crate::mesh::tet::RestFaces;
@@ -198,6 +200,16 @@ impl Surface {
         crossings % 2 == 1
     }
 
+    /// Whether the closed segment `pq` meets the surface (exact predicates).
+    pub fn meets_segment(&self, p: Vec3, q: Vec3) -> bool {
+        let mut cand = Vec::new();
+        self.bvh.query(&Aabb::of(&[p, q]), &mut cand);
+        cand.into_iter().any(|i| {
+            let t = &self.triangles[i as usize];
+            super::guard::segment_meets_triangle(p, q, t[0], t[1], t[2])
+        })
+    }
+
     /// The diagonal of the surface's bounding box.
     pub fn diagonal(&self) -> f64 {
         let mut b = Aabb::EMPTY;
@@ -210,6 +222,62 @@ impl Surface {
             0.0
         } else {
             crate::mesh::vec3::distance(b.lo, b.hi)
+        }
+    }
+}
+
+/// Keep the cage curves ([`Network::cage_curve_edges`](super::network::Network::cage_curve_edges), `edges`) on the cage and outside the
+/// exterior surface E: a move from `old` to `new` (#V × 3 each) after which such an edge leaves
+/// the cage or meets E is undone for both of its vertices, until no edge that moved does.
+/// Returns the vertices held back.
+///
+/// Cage vertices slide on the cage, but the edge between two of them is a chord: across a fold
+/// of the cage (the staircase of a lattice) it cuts through the material, or dips outside the
+/// cage. The pieces on the two sides of the sheets meeting at a cage curve are told apart only
+/// by what lies beyond it (the outside of the cage); once the curve cuts through the material,
+/// the wedge beyond it holds material, and with it E, where those pieces leak into one region.
+/// An edge is on the cage when its points at 1/4, 1/2 and 3/4 are within 1e-9 × the cage's
+/// diagonal of it. `old` must have every such edge on the cage and outside E (the low-res crack
+/// does: its cage curves are cage edges, and the cage encloses E).
+pub fn keep_cage_curves_outside(
+    edges: &[[u32; 2]],
+    cage: &Surface,
+    exterior: Option<&Surface>,
+    old: &[Vec3],
+    new: &mut [Vec3],
+) -> usize {
+    let tol = 1e-9 * cage.diagonal();
+    let on_cage = |p: Vec3, q: Vec3| {
+        [0.25, 0.5, 0.75].iter().all(|&t| {
+            let x = add(p, scale(sub(q, p), t));
+            match cage.closest(x) {
+                Some((_, d2)) => d2 <= tol * tol,
+                None => true,
+            }
+        })
+    };
+    let mut held = 0;
+    loop {
+        let bad: Vec<[u32; 2]> = edges
+            .par_iter()
+            .filter(|&&[a, b]| {
+                let (a, b) = (a as usize, b as usize);
+                (new[a] != old[a] || new[b] != old[b])
+                    && (!on_cage(new[a], new[b])
+                        || exterior.is_some_and(|e| e.meets_segment(new[a], new[b])))
+            })
+            .copied()
+            .collect();
+        if bad.is_empty() {
+            return held;
+        }
+        for [a, b] in bad {
+            for v in [a as usize, b as usize] {
+                if new[v] != old[v] {
+                    new[v] = old[v];
+                    held += 1;
+                }
+            }
         }
     }
 }

@@ -17,7 +17,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::constraints::{Constraint, Surface};
+use super::constraints::{keep_cage_curves_outside, Constraint, Surface};
 use super::guard::Guard;
 use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
@@ -171,6 +171,7 @@ pub fn flow(
     net: &mut Network,
     field: &dyn SeparationField,
     cage: &Surface,
+    exterior: Option<&Surface>,
     options: &FlowOptions,
     tau: f64,
 ) -> Result<FlowReport, NetworkInvariant> {
@@ -180,6 +181,8 @@ pub fn flow(
     report.energies.push(e0);
     let mut tau = tau;
     let mut guard = Guard::default();
+    // The topology does not change during the flow.
+    let cage_curves = net.cage_curve_edges();
     for _ in 0..options.steps {
         let g = gradient_with(&net.positions, &net.faces, &psi, &grad, |v| {
             net.vertex_faces(v as u32)
@@ -240,6 +243,13 @@ pub fn flow(
                     }
                 })
                 .collect();
+            let held = keep_cage_curves_outside(
+                &cage_curves,
+                cage,
+                exterior,
+                &net.positions,
+                &mut proposed,
+            );
             // Energy first: a step that does not lower it is rejected without the guard.
             let (mut p1, mut g1) = sample(field, &proposed);
             let mut e1 = energy(&proposed, &net.faces, &p1);
@@ -268,7 +278,7 @@ pub fn flow(
                 grad = g1;
                 e0 = e1;
                 report.energies.push(e1);
-                report.refused += checked.refused;
+                report.refused += checked.refused + held;
                 go_on = gain >= options.tolerance;
                 if options.checks {
                     net.validate()?;

@@ -13,7 +13,7 @@
 use rayon::prelude::*;
 
 use super::bvh::{Aabb, Bvh};
-use crate::mesh::vec3::{dot, triangle_normal2, Vec3};
+use crate::mesh::vec3::{dot, scale, sub, triangle_normal2, Vec3};
 
 #[inline]
 fn c3(p: Vec3) -> robust::Coord3D<f64> {
@@ -353,6 +353,50 @@ pub fn intersecting_pairs(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<(u32, u
     pairs
 }
 
+/// Whether two faces sharing an edge passed through each other around it in a move from
+/// (`ot`, `ou`) to (`nt`, `nu`) (positions of faces `ti`, `ui`); false for other pairs.
+///
+/// Faces that share an edge never intersect in a static test, so a move is also checked for
+/// the face swinging through its neighbour: the fourth vertex crosses the other face's plane
+/// (the exact `orient3d` sign changes) on the side where the two faces lie together (their
+/// dihedral angle small, not near π). Left unchecked, a slit or a sheet turns past another
+/// sheet around a junction curve, which changes the cyclic order of the faces there: the wedge
+/// between two faces then holds the wrong piece, and the pieces no longer close in assembly.
+fn swung_through(
+    ti: [u32; 3],
+    ot: [Vec3; 3],
+    nt: [Vec3; 3],
+    ui: [u32; 3],
+    ou: [Vec3; 3],
+    nu: [Vec3; 3],
+) -> bool {
+    let shared: Vec<usize> = (0..3).filter(|&k| ui.contains(&ti[k])).collect();
+    if shared.len() != 2 {
+        return false;
+    }
+    let c = (0..3).find(|k| !shared.contains(k)).expect("third corner");
+    let d = (0..3)
+        .find(|&k| !ti.contains(&ui[k]))
+        .expect("third corner");
+    let (i, j) = (shared[0], shared[1]);
+    let side = |t: [Vec3; 3], u: [Vec3; 3]| orient3d(t[i], t[j], t[c], u[d]);
+    let (s0, s1) = (side(ot, ou), side(nt, nu));
+    if s0 == s1 && s0 != 0 {
+        return false;
+    }
+    // Same half-plane around the edge: the faces lie together (small dihedral angle).
+    let together = |t: [Vec3; 3], u: [Vec3; 3]| {
+        let e = sub(t[j], t[i]);
+        let ee = dot(e, e);
+        let perp = |x: Vec3| {
+            let w = sub(x, t[i]);
+            sub(w, scale(e, dot(w, e) / ee))
+        };
+        dot(perp(t[c]), perp(u[d])) > 0.0
+    };
+    together(ot, ou) || together(nt, nu)
+}
+
 /// What [`guard_step`] did.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct GuardReport {
@@ -452,7 +496,10 @@ fn guard_with(
                     }
                     tested += 1;
                     let fj = faces[j as usize];
-                    if triangles_intersect(fi, pi, fj, face_points(current, fj)) {
+                    let pj = face_points(current, fj);
+                    if triangles_intersect(fi, pi, fj, pj)
+                        || swung_through(fi, face_points(old, fi), pi, fj, face_points(old, fj), pj)
+                    {
                         bad.push(i);
                         bad.push(j);
                     }

@@ -423,7 +423,7 @@ pub fn refine_crack(
         // Keep τ on the scale of the new, finer edges.
         tau *= 0.25;
         let t = Instant::now();
-        let report = flow::flow(&mut net, field, &cage, &flow_options, tau)?;
+        let report = flow::flow(&mut net, field, &cage, exterior, &flow_options, tau)?;
         tau = report.tau;
         stats.guard_seconds += report.guard_seconds;
         stats.flow_seconds += t.elapsed().as_secs_f64() - report.guard_seconds;

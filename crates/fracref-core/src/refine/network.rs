@@ -81,6 +81,14 @@ pub enum NetworkInvariant {
         /// Its face count.
         count: usize,
     },
+    /// A cage edge (an edge of several faces on the cage) that lost its faces.
+    #[error("cage edge {edge:?} has {count} faces, expected 2 or more")]
+    CageEdge {
+        /// The edge.
+        edge: [u32; 2],
+        /// Its face count.
+        count: usize,
+    },
     /// A correspondence or face attribute out of range.
     #[error("{what} {index}: {detail}")]
     Attribute {
@@ -121,6 +129,8 @@ pub struct Network {
     pub face_source: Vec<u32>,
     vertex_faces: Vec<Vec<u32>>,
     tip_edges: HashSet<[u32; 2]>,
+    /// Edges lying on the cage with two or more faces (see [`Network::is_cage_edge`]).
+    cage_edges: HashSet<[u32; 2]>,
     lowres_vertices: Vec<Vec3>,
     lowres_faces: Vec<[u32; 3]>,
     piece_count: usize,
@@ -151,6 +161,14 @@ impl Network {
             .filter(|e| e.kind == CrackEdgeKind::Tip)
             .map(|e| e.vertices)
             .collect();
+        let cage_edges = crack
+            .edges
+            .iter()
+            .filter(|e| {
+                e.on_cage && matches!(e.kind, CrackEdgeKind::Sheet | CrackEdgeKind::Junction)
+            })
+            .map(|e| e.vertices)
+            .collect();
         let mut vertex_faces = vec![Vec::new(); r.vertices.len()];
         for (k, f) in r.faces.iter().enumerate() {
             for &v in f {
@@ -170,6 +188,7 @@ impl Network {
             face_source: r.face_source,
             vertex_faces,
             tip_edges,
+            cage_edges,
             lowres_vertices: crack.vertices.clone(),
             lowres_faces: crack.faces.clone(),
             piece_count: crack.piece_count,
@@ -236,6 +255,33 @@ impl Network {
         self.tip_edges.contains(&key(a, b))
     }
 
+    /// Whether `(a, b)` is an edge of two or more faces lying on the cage surface (a low-res
+    /// crack edge on the tet mesh boundary, or a half of one).
+    ///
+    /// Around such an edge the first and the last wedge between its faces touch the outside of
+    /// the cage, and they usually hold different pieces (two sheets, each ending on the cage,
+    /// meeting there; a junction curve running along the cage). The cage is what separates
+    /// those pieces there, so the edge must stay on it: its vertices slide on the cage like
+    /// those of a sheet boundary, and it is never flipped. Left free, the flow pulls it inside
+    /// the exterior surface E and the two pieces leak into one region of E.
+    pub fn is_cage_edge(&self, a: u32, b: u32) -> bool {
+        self.cage_edges.contains(&key(a, b))
+    }
+
+    /// The edges of the curves where the crack leaves the material through the cage, `[a, b]`
+    /// with `a < b`, ascending: boundary edges (one face, not a tip) and cage edges
+    /// ([`Network::is_cage_edge`]). The pieces on either side of a sheet are told apart only
+    /// beyond these curves, so they must stay outside the exterior surface E.
+    pub fn cage_curve_edges(&self) -> Vec<[u32; 2]> {
+        self.edges()
+            .into_iter()
+            .filter(|&[a, b]| {
+                self.is_cage_edge(a, b)
+                    || (!self.is_tip_edge(a, b) && self.edge_faces(a, b).len() == 1)
+            })
+            .collect()
+    }
+
     /// Every edge once, `[a, b]` with `a < b`, ascending.
     pub fn edges(&self) -> Vec<[u32; 2]> {
         let mut e: Vec<[u32; 2]> = self
@@ -251,7 +297,8 @@ impl Network {
     /// The kind and constraint that follow from the edges around `v`: a junction edge (three or
     /// more faces) makes a junction, a boundary edge (one face, not a tip) a boundary vertex
     /// sliding on the cage, a tip edge a tip vertex (fixed), in that order of precedence for the
-    /// kind; any tip edge fixes the vertex, else any boundary edge puts it on the cage.
+    /// kind; any tip edge fixes the vertex, else any boundary edge or cage edge
+    /// ([`Network::is_cage_edge`]) puts it on the cage.
     fn derived(&self, v: u32) -> (VertexKind, Constraint) {
         let mut kind = VertexKind::Interior;
         let (mut tip, mut boundary) = (false, false);
@@ -269,6 +316,9 @@ impl Network {
                 2 => VertexKind::Interior,
                 _ => VertexKind::Junction,
             };
+            if count >= 2 && self.is_cage_edge(v, u) {
+                boundary = true;
+            }
             if kind_rank(k) > kind_rank(kind) {
                 kind = k;
             }
@@ -414,11 +464,17 @@ impl Network {
         let (pa, pb) = (self.positions[a as usize], self.positions[b as usize]);
         let p = add(pa, scale(sub(pb, pa), 0.5));
         let tip = self.is_tip_edge(a, b);
+        let on_cage = self.is_cage_edge(a, b);
+        let free = if on_cage {
+            Constraint::Cage
+        } else {
+            Constraint::Free
+        };
         let (kind, c) = match around.len() {
             1 if tip => (VertexKind::Tip, Constraint::Fixed),
             1 => (VertexKind::Boundary, Constraint::Cage),
-            2 => (VertexKind::Interior, Constraint::Free),
-            _ => (VertexKind::Junction, Constraint::Free),
+            2 => (VertexKind::Interior, free),
+            _ => (VertexKind::Junction, free),
         };
         let corr = self.correspondence(&[(a, 0.5), (b, 0.5)], &around);
         let m = self.push_vertex(p, kind, c, corr);
@@ -426,6 +482,11 @@ impl Network {
             self.tip_edges.remove(&key(a, b));
             self.tip_edges.insert(key(a, m));
             self.tip_edges.insert(key(m, b));
+        }
+        if on_cage {
+            self.cage_edges.remove(&key(a, b));
+            self.cage_edges.insert(key(a, m));
+            self.cage_edges.insert(key(m, b));
         }
         for f in around {
             let face = self.faces[f as usize];
@@ -449,8 +510,11 @@ impl Network {
     /// The two faces and opposite vertices of edge `(a, b)` if it can be flipped
     /// topologically: exactly two faces, of the same sides, traversing the edge in opposite
     /// directions (one consistently oriented sheet), and the other diagonal not already an
-    /// edge. Junction, boundary and tip edges are never flippable.
+    /// edge. Junction, boundary, tip and cage edges are never flippable.
     pub fn flippable(&self, a: u32, b: u32) -> Option<([u32; 2], [u32; 2])> {
+        if self.is_cage_edge(a, b) {
+            return None;
+        }
         let mut around = [u32::MAX; 2];
         let mut n = 0;
         for &f in &self.vertex_faces[a as usize] {
@@ -604,6 +668,12 @@ impl Network {
             let count = self.edge_faces(e[0], e[1]).len();
             if count != 1 {
                 return Err(NetworkInvariant::TipEdge { edge: *e, count });
+            }
+        }
+        for e in &self.cage_edges {
+            let count = self.edge_faces(e[0], e[1]).len();
+            if count < 2 {
+                return Err(NetworkInvariant::CageEdge { edge: *e, count });
             }
         }
         for [a, b] in self.edges() {

@@ -139,6 +139,13 @@ pub fn split_long_edges(
         for &(m, q) in &moved {
             new[m as usize] = q;
         }
+        super::constraints::keep_cage_curves_outside(
+            &net.cage_curve_edges(),
+            cage,
+            sizing.exterior,
+            &old,
+            &mut new,
+        );
         guard_step(&old, &mut new, &net.faces);
         net.positions = new;
         check(net, checks)?;

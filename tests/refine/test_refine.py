@@ -130,3 +130,42 @@ def test_exterior_surface_is_accepted(two_pieces):
     crack.validate()
     low = crack.vertices[:, 2] < 0.3
     assert low.sum() > 2 * (crack.vertices[:, 2] > 0.7).sum()
+
+
+def voronoi_block(cells, spacing, seeds, seed):  # noqa: ANN001, ANN201
+    """A Kuhn block broken into Voronoi cells of random sites: many sheets, junctions, and
+    sheets of different pieces ending on one cage edge."""
+    from fracref.lowres import split_block
+
+    ext = np.asarray(cells) * spacing
+    sites = np.random.default_rng(seed).uniform(0.0, 1.0, (seeds, 3)) * ext
+    anim = split_block(cells, spacing=spacing, frames=3,
+                       label=lambda c: np.argmin(((c[:, None, :] - sites[None]) ** 2).sum(-1), axis=1))
+    return anim, ext
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_the_refined_crack_of_a_broken_block_still_separates_its_pieces_in_e(seed):
+    # Regression: with E strictly inside the cage, the refined crack used to let pieces leak
+    # into one region of E (AssembleError "the crack does not separate its pieces there"):
+    # edges on the cage where two sheets end were free to move into E, cage curves slid into
+    # chords through the material, and faces swung through each other around junctions.
+    from assemble_cases import box
+
+    from fracref.assemble import assemble, validate_fragments
+    from fracref.field import preset, separation_field
+
+    anim, ext = voronoi_block((6, 4, 4), 0.25, 5, seed)
+    crack = extract_crack(anim)
+    surface = box(lo=np.full(3, 0.03), hi=ext - 0.03)
+    field = separation_field(preset("rock", scale=float(np.linalg.norm(ext)) / 8), crack, surface=surface,
+                             narrow_band=False)
+    refined = refine_crack(anim, field, surface=(surface.vertices, surface.faces), vertex_budget=1500)
+    refined.validate()
+    assert len(refined.vertices) > 2 * len(crack.vertices)
+    assert len(crack_intersections(refined.vertices, refined.faces)) == 0
+    fragments = assemble(surface, refined, anim, crack=crack)
+    report = validate_fragments(fragments, surface)
+    assert report.problems == []
+    assert sum(report.volumes) == pytest.approx(surface.volume(), rel=1e-6)
+    assert sorted({int(f.piece) for f in fragments}) == sorted(set(crack.face_pieces.ravel().tolist()))

@@ -635,3 +635,71 @@ fn guard_refuses_the_moves_that_would_intersect_and_keeps_the_others() {
     assert!(intersecting_pairs_all(&flipped, &faces).is_empty());
     assert!(flipped[4] == old[4] || flipped[5] == old[5]);
 }
+
+#[test]
+fn guard_refuses_a_face_swinging_through_its_neighbour_around_their_edge() {
+    use fracref_core::refine::guard::guard_step;
+    // Two faces on the edge (0, 1) along x, 20° apart; the third face lies across from them.
+    let deg = std::f64::consts::PI / 180.0;
+    let at = |a: f64| [0.5, a.cos(), a.sin()];
+    let old: Vec<Vec3> = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        at(0.0),
+        at(20.0 * deg),
+        at(180.0 * deg),
+    ];
+    let faces = vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]];
+    assert!(intersecting_pairs_all(&old, &faces).is_empty());
+    // Face 1 turns from +20° to −20°, through face 0: no static test sees it (they only share
+    // the edge, before and after), but the cyclic order around the edge changed.
+    let mut new = old.clone();
+    new[3] = at(-20.0 * deg);
+    assert!(intersecting_pairs_all(&new, &faces).is_empty());
+    let report = guard_step(&old, &mut new, &faces);
+    assert_eq!(report.refused, 1);
+    assert_eq!(new[3], old[3]);
+    // Turning the other way, away from face 0 and towards face 2 (still clear of it), is fine.
+    let mut new = old.clone();
+    new[3] = at(90.0 * deg);
+    assert_eq!(guard_step(&old, &mut new, &faces).refused, 0);
+    assert_eq!(new[3], at(90.0 * deg));
+}
+
+#[test]
+fn cage_curves_are_held_on_the_cage_and_outside_the_exterior_surface() {
+    use fracref_core::refine::constraints::keep_cage_curves_outside;
+    // The cage: the boundary of the unit cube block; E: a smaller box inside it.
+    let anim = two_pieces(3);
+    let cage = Surface::cage(&anim);
+    let (bv, bf) = box_surface([0.05, 0.05, 0.05], [1.95, 0.95, 0.95]);
+    let e = Surface::new(&bv, &bf);
+    let edges = [[0u32, 1], [1, 2]];
+    // A curve on the face y = 0 of the cage.
+    let old: Vec<Vec3> = vec![[0.5, 0.0, 0.2], [0.8, 0.0, 0.5], [1.0, 0.0, 0.8]];
+    // Sliding along that face keeps the chords on the cage.
+    let mut new = old.clone();
+    new[1] = [0.9, 0.0, 0.4];
+    assert_eq!(
+        keep_cage_curves_outside(&edges, &cage, Some(&e), &old, &mut new),
+        0
+    );
+    assert_eq!(new[1], [0.9, 0.0, 0.4]);
+    // Sliding over the edge y = 0, z = 0 onto the face z = 0: the chords cut through the
+    // material and the move is undone.
+    let mut new = old.clone();
+    new[0] = [0.5, 0.3, 0.0];
+    assert_eq!(
+        keep_cage_curves_outside(&edges, &cage, Some(&e), &old, &mut new),
+        1
+    );
+    assert_eq!(new, old);
+    // A chord across the block (from the face y = 1 to the face y = 0) meets E too; undoing
+    // its moved end leaves the other chord cutting through, so that is undone as well.
+    let mut new = old.clone();
+    new[0] = [0.5, 1.0, 0.7];
+    new[1] = [0.8, 1.0, 0.5];
+    assert!(e.meets_segment(new[1], new[2]));
+    keep_cage_curves_outside(&edges, &cage, Some(&e), &old, &mut new);
+    assert_eq!(new, old);
+}

@@ -1,7 +1,11 @@
 //! How each crack vertex may move (`DESIGN.md` §4, constraints): free in a sheet or on a
 //! junction curve (with the gradient summed over all its sheets, which is what the full
 //! gradient is there), sliding on the cage surface at a sheet boundary (closest-point
-//! projection after the step), fixed on a partial-crack tip.
+//! projection after the step), fixed on a partial-crack tip. The cage curves (sheet
+//! boundaries, and edges on the cage where several faces meet) stay on the cage and outside
+//! the exterior surface E edge by edge, not only vertex by vertex
+//! ([`keep_cage_curves_outside`]): the pieces on either side of them are separated only by
+//! what lies beyond the cage.
 //!
 //! The cage is the boundary of the low-res tet mesh at rest, taken as it is (not inflated): the
 //! lattice meshes fracref builds enclose the exterior surface by construction (`DESIGN.md`

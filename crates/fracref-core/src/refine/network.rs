@@ -4,7 +4,10 @@
 //! Connectivity is a face list plus, per vertex, the ascending list of faces around it; the
 //! faces around an edge are the faces common to its two vertices, so any number of sheets may
 //! meet at an edge. Edges with one face are partial-crack tips when listed in the tip set,
-//! boundary edges on the cage otherwise; edges with three or more faces are junctions.
+//! boundary edges on the cage otherwise; edges with three or more faces are junctions. Edges
+//! of two or more faces that lie on the cage (two sheets ending on one cage edge, a junction
+//! running along the cage) are kept in a cage set: their vertices slide on the cage and they
+//! are never flipped ([`Network::is_cage_edge`]).
 
 // Index loops over the three coordinates or corners read closest to the formulas.
 #![allow(clippy::needless_range_loop)]

@@ -3,10 +3,11 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use fracref_core::lowres::{extract_crack, ExtractOptions, LowresAnimation};
-use fracref_core::mesh::tet::{duplicate_nodes, signed_volume, RestFaces};
-use fracref_core::mesh::Vec3;
 use fracref_core::rig::{bind, BindPoints, CrackFaces, Embedding, Rig};
 use std::hint::black_box;
+
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 const VERTICES: usize = 174_000;
 const FRAMES: usize = 240;
@@ -14,57 +15,9 @@ const FRAMES: usize = 240;
 /// A 10 × 10 × 6 block of Kuhn-subdivided cubes of side 0.1, split at x = 0.5 into two pieces
 /// that drift apart from t = 1 s; 240 frames at 24 fps.
 fn animation() -> LowresAnimation {
-    let n = [10usize, 10, 6];
-    let h = 0.1;
-    let id = |i: usize, j: usize, k: usize| (i + (n[0] + 1) * (j + (n[1] + 1) * k)) as u32;
-    let mut rest = Vec::new();
-    for k in 0..=n[2] {
-        for j in 0..=n[1] {
-            for i in 0..=n[0] {
-                rest.push([i as f64 * h, j as f64 * h, k as f64 * h]);
-            }
-        }
-    }
-    let perms = [
-        [0, 1, 2],
-        [0, 2, 1],
-        [1, 0, 2],
-        [1, 2, 0],
-        [2, 0, 1],
-        [2, 1, 0],
-    ];
-    let mut tets = Vec::new();
-    for k in 0..n[2] {
-        for j in 0..n[1] {
-            for i in 0..n[0] {
-                for p in perms {
-                    let mut c = [i, j, k];
-                    let mut t = [id(c[0], c[1], c[2]); 4];
-                    for (s, &axis) in p.iter().enumerate() {
-                        c[axis] += 1;
-                        t[s + 1] = id(c[0], c[1], c[2]);
-                    }
-                    let v = t.map(|x| rest[x as usize]);
-                    if signed_volume(v[0], v[1], v[2], v[3]) < 0.0 {
-                        t.swap(2, 3);
-                    }
-                    tets.push(t);
-                }
-            }
-        }
-    }
-    let rv: Vec<u32> = (0..rest.len() as u32).collect();
-    let faces = RestFaces::build(&tets, &rv);
-    let centroid = |t: [u32; 4]| t.iter().map(|&v| rest[v as usize][0]).sum::<f64>() / 4.0;
-    let flags: Vec<bool> = faces
-        .interior
-        .iter()
-        .map(|[a, b]| {
-            (centroid(tets[a.tet as usize]) < 0.5) != (centroid(tets[b.tet as usize]) < 0.5)
-        })
-        .collect();
-    let (tets, origin) = duplicate_nodes(&tets, &rv, &faces, &flags);
-    let rest: Vec<Vec3> = origin.iter().map(|&o| rest[o as usize]).collect();
+    let (rest, tets) = common::kuhn_block([10, 10, 6], 0.1);
+    let (rest, tets, origin) =
+        common::fracture(&rest, &tets, |a, b, _| (a[0] < 0.5) != (b[0] < 0.5));
     let mut right = vec![false; rest.len()];
     for t in &tets {
         if t.iter().map(|&v| rest[v as usize][0]).sum::<f64>() / 4.0 > 0.5 {

@@ -3,69 +3,14 @@
 use fracref_core::mesh::tet::{signed_volume, tet_shape, TetShape};
 use fracref_core::mesh::tri::surface_problems;
 use fracref_core::mesh::vec3::{add, norm, scale, sub, Vec3};
+#[path = "common/shapes.rs"]
+mod shapes;
+
+use shapes::icosphere;
+
 use fracref_core::sim::{
     lattice, simulate, tet_components, Lattice, LatticeSize, Material, Scene, SimError, SimOptions,
 };
-
-/// An icosphere of radius `r` at `c`, subdivided `level` times (20·4^level triangles).
-fn icosphere(level: usize, r: f64, c: Vec3) -> (Vec<Vec3>, Vec<[u32; 3]>) {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut v: Vec<Vec3> = vec![
-        [-1.0, t, 0.0],
-        [1.0, t, 0.0],
-        [-1.0, -t, 0.0],
-        [1.0, -t, 0.0],
-        [0.0, -1.0, t],
-        [0.0, 1.0, t],
-        [0.0, -1.0, -t],
-        [0.0, 1.0, -t],
-        [t, 0.0, -1.0],
-        [t, 0.0, 1.0],
-        [-t, 0.0, -1.0],
-        [-t, 0.0, 1.0],
-    ];
-    let mut f: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..level {
-        let mut mid = std::collections::HashMap::new();
-        let mut nf = Vec::with_capacity(f.len() * 4);
-        let mut m = |a: u32, b: u32, v: &mut Vec<Vec3>| -> u32 {
-            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                v.push(scale(add(v[a as usize], v[b as usize]), 0.5));
-                (v.len() - 1) as u32
-            })
-        };
-        for &[a, b, cc] in &f {
-            let ab = m(a, b, &mut v);
-            let bc = m(b, cc, &mut v);
-            let ca = m(cc, a, &mut v);
-            nf.extend([[a, ab, ca], [b, bc, ab], [cc, ca, bc], [ab, bc, ca]]);
-        }
-        f = nf;
-    }
-    let v = v.iter().map(|p| add(scale(*p, r / norm(*p)), c)).collect();
-    (v, f)
-}
 
 fn ball(tets: usize) -> (Vec<Vec3>, Vec<[u32; 3]>, Lattice) {
     let (v, f) = icosphere(3, 0.1, [0.0, 0.0, 0.0]);

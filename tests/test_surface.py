@@ -35,7 +35,7 @@ def test_defects_are_named():
     F[0] = F[0][::-1]
     with pytest.raises(SurfaceError, match="orientations disagree"):
         Surface.from_arrays(b.vertices, F).validate()
-    with pytest.raises(SurfaceError, match="outside 0..8"):
+    with pytest.raises(SurfaceError, match=r"face 1 \[6, 7, 8\] refers to a vertex outside 0..7"):
         Surface.from_arrays(b.vertices, b.faces + 5)
 
 

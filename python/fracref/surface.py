@@ -60,7 +60,8 @@ class Surface:
             raise SurfaceError(f"{where}vertex {int(np.argwhere(~np.isfinite(V))[0][0])} is not finite")
         F = np.ascontiguousarray(F, dtype=np.int64)
         if len(F) and (F.min() < 0 or F.max() >= len(V)):
-            raise SurfaceError(f"{where}a face refers to a vertex outside 0..{len(V)}")
+            bad = int(np.flatnonzero(((F < 0) | (F >= len(V))).any(axis=1))[0])
+            raise SurfaceError(f"{where}face {bad} {F[bad].tolist()} refers to a vertex outside 0..{len(V) - 1}")
         for arr in (V, F, corner_uv, corner_normals):
             if arr is not None:
                 arr.setflags(write=False)

@@ -10,6 +10,7 @@ import numpy as np
 from .. import _core
 from ..errors import InputError
 from ..lowres.animation import LowresAnimation
+from ..surface import Surface
 from .crack import RefinedCrack
 
 __all__ = ["RefineStats", "refine_crack"]
@@ -39,6 +40,10 @@ class RefineStats:
 
 
 def _surface(surface: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The arrays of E given as a :class:`~fracref.surface.Surface`, a mesh with
+    ``.vertices``/``.faces`` (e.g. trimesh) or a ``(V, F)`` pair, checked by ``Surface``."""
+    if isinstance(surface, Surface):
+        return surface.vertices, surface.faces
     if hasattr(surface, "vertices") and hasattr(surface, "faces"):
         v, f = surface.vertices, surface.faces
     else:
@@ -46,16 +51,8 @@ def _surface(surface: Any) -> tuple[np.ndarray, np.ndarray]:
             v, f = surface
         except (TypeError, ValueError):
             raise InputError("surface: give (vertices (n, 3), faces (m, 3)) or a mesh with .vertices and .faces") from None
-    v = np.ascontiguousarray(v, dtype=np.float64)
-    f = np.ascontiguousarray(f, dtype=np.int64)
-    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
-        raise InputError(f"surface: vertices must be (n, 3) and faces (m, 3), got {v.shape} and {f.shape}")
-    if len(f) and (f.min() < 0 or f.max() >= len(v)):
-        bad = int(np.flatnonzero((f < 0).any(axis=1) | (f >= len(v)).any(axis=1))[0])
-        raise InputError(f"surface: face {bad} {f[bad].tolist()} refers to a vertex outside 0..{len(v) - 1}")
-    if not np.isfinite(v).all():
-        raise InputError("surface: vertices must be finite")
-    return v, f
+    checked = Surface.from_arrays(v, f, name="surface")
+    return checked.vertices, checked.faces
 
 
 def refine_crack(

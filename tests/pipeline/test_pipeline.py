@@ -33,8 +33,6 @@ def scene(tmp_path_factory):
     folder = tmp_path_factory.mktemp("scene")
     path = save_lowres(anim, folder / "three.lowres.npz")
     surface = box([0.1, 0.1, 0.1], [1.9, 1.9, 0.9])
-    from fracref.export.files import write_fragments  # noqa: F401  (the export module imports)
-
     mesh = folder / "inner.obj"
     V, F = surface.vertices, surface.faces
     mesh.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in V) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F))
@@ -65,7 +63,7 @@ def test_refine_report_and_validity(scene, tmp_path):
     assert v["volume_relative_error"] < 1e-6
     assert v["max_gap_before_fracture"] == 0.0
     assert 0 < r["mean_strength"]["refined"] <= 1 and 0 < r["mean_strength"]["lowres"] <= 1
-    assert [x for x in seen[::2]] == list(STAGES)
+    assert seen[::2] == list(STAGES)  # each stage reports its start, then its end
     assert usd_problems(result.outputs["usd"]) == []
 
 

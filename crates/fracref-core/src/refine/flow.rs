@@ -133,6 +133,10 @@ pub struct FlowOptions {
     pub backtracks: usize,
     /// Validate the network after every accepted step (expensive; tests turn it on).
     pub checks: bool,
+    /// No step shortens an edge below this length: both ends of such an edge keep their
+    /// positions for that step. Without it the area term can shrink edges to nothing (there is
+    /// no edge collapse), leaving coincident vertices that assembly cannot cut. Default 0 (off).
+    pub min_edge: f64,
 }
 
 impl Default for FlowOptions {
@@ -143,6 +147,7 @@ impl Default for FlowOptions {
             tolerance: 1e-7,
             backtracks: 8,
             checks: false,
+            min_edge: 0.0,
         }
     }
 }
@@ -224,6 +229,11 @@ pub fn flow(
             ratios.sort_unstable_by(f64::total_cmp);
             tau = ratios[ratios.len() / 2];
         }
+        let edges = if options.min_edge > 0.0 {
+            net.edges()
+        } else {
+            Vec::new()
+        };
         let mut go_on = false;
         for _ in 0..=options.backtracks {
             let mut proposed: Vec<Vec3> = (0..net.vertex_count())
@@ -243,13 +253,14 @@ pub fn flow(
                     }
                 })
                 .collect();
-            let held = keep_cage_curves_outside(
-                &cage_curves,
-                cage,
-                exterior,
-                &net.positions,
-                &mut proposed,
-            );
+            let held =
+                keep_cage_curves_outside(
+                    &cage_curves,
+                    cage,
+                    exterior,
+                    &net.positions,
+                    &mut proposed,
+                ) + hold_short_edges(&edges, options.min_edge, &net.positions, &mut proposed);
             // Energy first: a step that does not lower it is rejected without the guard.
             let (mut p1, mut g1) = sample(field, &proposed);
             let mut e1 = energy(&proposed, &net.faces, &p1);
@@ -295,4 +306,38 @@ pub fn flow(
     }
     report.tau = tau;
     Ok(report)
+}
+
+/// Put back both ends of every edge that the proposed step would make shorter than `min_edge`
+/// (and shorter than it was), until no edge does; returns how many vertices were held. Edges are
+/// visited in their sorted order, so the result does not depend on the thread count.
+fn hold_short_edges(
+    edges: &[[u32; 2]],
+    min_edge: f64,
+    old: &[Vec3],
+    proposed: &mut [Vec3],
+) -> usize {
+    if min_edge <= 0.0 {
+        return 0;
+    }
+    let mut held = 0;
+    loop {
+        let mut changed = false;
+        for &[a, b] in edges {
+            let (a, b) = (a as usize, b as usize);
+            let now = distance(proposed[a], proposed[b]);
+            if now < min_edge && now < distance(old[a], old[b]) {
+                for v in [a, b] {
+                    if proposed[v] != old[v] {
+                        proposed[v] = old[v];
+                        held += 1;
+                        changed = true;
+                    }
+                }
+            }
+        }
+        if !changed {
+            return held;
+        }
+    }
 }

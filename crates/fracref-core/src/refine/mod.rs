@@ -387,6 +387,8 @@ pub fn refine_crack(
     let flow_options = flow::FlowOptions {
         steps: options.flow_steps,
         checks: options.check_invariants,
+        // Flow never squeezes an edge below a quarter of the remeshing's minimum.
+        min_edge: 0.25 * target,
         ..Default::default()
     };
     let budget = options.vertex_budget.max(net.vertex_count());

@@ -10,17 +10,11 @@ use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::convert::{index_rows, indices, points, rows_to_py};
+use crate::convert::{index_rows, indices, points, rows_to_py, triangle_mesh};
 
 /// A `fracref.assemble.AssembleError` with the core message.
 fn assemble_error(py: Python<'_>, e: &AssembleError) -> PyErr {
-    let build = || -> PyResult<PyErr> {
-        let cls = py
-            .import("fracref.assemble.assemble")?
-            .getattr("AssembleError")?;
-        Ok(PyErr::from_value(cls.call1((e.to_string(),))?))
-    };
-    build().unwrap_or_else(|err| err)
+    crate::errors::exception(py, "fracref.assemble.assemble", "AssembleError", e)
 }
 
 fn fragment_dict<'py>(py: Python<'py>, f: &Fragment) -> PyResult<Bound<'py, PyDict>> {
@@ -149,13 +143,7 @@ fn surface_self_intersections<'py>(
     vertices: PyReadonlyArray2<'py, f64>,
     faces: PyReadonlyArray2<'py, i64>,
 ) -> PyResult<Bound<'py, numpy::PyArray2<i64>>> {
-    let v = points("vertices", &vertices)?;
-    let f = index_rows::<3>("faces", &faces)?;
-    if f.iter().flatten().any(|&i| i as usize >= v.len()) {
-        return Err(pyo3::exceptions::PyValueError::new_err(
-            "faces refer to missing vertices",
-        ));
-    }
+    let (v, f) = triangle_mesh(&vertices, &faces)?;
     let pairs = py.detach(|| self_intersections(&v, &f));
     let wide: Vec<[i64; 2]> = pairs.iter().map(|p| p.map(i64::from)).collect();
     Ok(rows_to_py(py, &wide))

@@ -54,6 +54,27 @@ pub fn index_rows<const K: usize>(
     Ok(out)
 }
 
+/// A triangle mesh: `(n, 3)` float64 vertices and `(m, 3)` int64 faces whose ids all name a
+/// vertex; a `ValueError` names the first face that does not.
+pub fn triangle_mesh(
+    vertices: &PyReadonlyArray2<'_, f64>,
+    faces: &PyReadonlyArray2<'_, i64>,
+) -> PyResult<(Vec<[f64; 3]>, Vec<[u32; 3]>)> {
+    let v = points("vertices", vertices)?;
+    let f = index_rows::<3>("faces", faces)?;
+    if let Some((i, t)) = f
+        .iter()
+        .enumerate()
+        .find(|(_, t)| t.iter().any(|&x| x as usize >= v.len()))
+    {
+        return Err(PyValueError::new_err(format!(
+            "faces[{i}] = {t:?} refers to a vertex beyond the {} vertices",
+            v.len()
+        )));
+    }
+    Ok((v, f))
+}
+
 /// `(n,)` int64 → `Vec<u32>`.
 pub fn indices(name: &str, a: &PyReadonlyArray1<'_, i64>) -> PyResult<Vec<u32>> {
     a.as_array()

@@ -4,7 +4,7 @@ use fracref_core::mesh::tri::{signed_volume, surface_problems as core_problems};
 use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
 
-use crate::convert::{index_rows, points};
+use crate::convert::{index_rows, points, triangle_mesh};
 
 /// Every problem of a closed surface (V #V×3, F #F×3) as messages; empty when valid.
 #[pyfunction]
@@ -29,13 +29,7 @@ fn surface_volume(
     vertices: PyReadonlyArray2<'_, f64>,
     faces: PyReadonlyArray2<'_, i64>,
 ) -> PyResult<f64> {
-    let v = points("vertices", &vertices)?;
-    let f = index_rows::<3>("faces", &faces)?;
-    if f.iter().flatten().any(|&i| i as usize >= v.len()) {
-        return Err(pyo3::exceptions::PyValueError::new_err(
-            "faces refer to missing vertices",
-        ));
-    }
+    let (v, f) = triangle_mesh(&vertices, &faces)?;
     Ok(py.detach(|| signed_volume(&v, &f)))
 }
 
@@ -51,14 +45,8 @@ fn surface_contains<'py>(
     use numpy::IntoPyArray;
     use rayon::prelude::*;
 
-    let v = points("vertices", &vertices)?;
-    let f = index_rows::<3>("faces", &faces)?;
+    let (v, f) = triangle_mesh(&vertices, &faces)?;
     let x = points("points", &points_in)?;
-    if f.iter().flatten().any(|&i| i as usize >= v.len()) {
-        return Err(pyo3::exceptions::PyValueError::new_err(
-            "faces refer to missing vertices",
-        ));
-    }
     let inside: Vec<bool> = py.detach(|| {
         let surface = fracref_core::refine::Surface::new(&v, &f);
         x.par_iter().map(|&p| surface.contains(p)).collect()

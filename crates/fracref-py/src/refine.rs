@@ -8,7 +8,7 @@ use numpy::{IntoPyArray, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{index_rows, points, rows_to_py};
+use crate::convert::{index_rows, points, rows_to_py, triangle_mesh};
 use crate::errors::lowres_error;
 use crate::field::PyField;
 use crate::lowres::PyAnimation;
@@ -60,11 +60,7 @@ fn refine_error(py: Python<'_>, e: &RefineError) -> PyErr {
         RefineError::Invariant(_) | RefineError::Intersection(..) => "FracrefError",
         _ => "InputError",
     };
-    let build = || -> PyResult<PyErr> {
-        let cls = py.import("fracref.errors")?.getattr(class)?;
-        Ok(PyErr::from_value(cls.call1((e.to_string(),))?))
-    };
-    build().unwrap_or_else(|err| err)
+    crate::errors::fracref_error(py, class, e)
 }
 
 /// Stage ③: refine the crack of an animation. Returns `(refined crack dict, stats dict)`.
@@ -145,18 +141,7 @@ fn crack_intersections<'py>(
     vertices: PyReadonlyArray2<'py, f64>,
     faces: PyReadonlyArray2<'py, i64>,
 ) -> PyResult<Bound<'py, numpy::PyArray2<i64>>> {
-    let v = points("vertices", &vertices)?;
-    let f = index_rows::<3>("faces", &faces)?;
-    if let Some((i, _)) = f
-        .iter()
-        .enumerate()
-        .find(|(_, t)| t.iter().any(|&x| x as usize >= v.len()))
-    {
-        return Err(pyo3::exceptions::PyValueError::new_err(format!(
-            "faces[{i}] refers to a vertex beyond the {} vertices",
-            v.len()
-        )));
-    }
+    let (v, f) = triangle_mesh(&vertices, &faces)?;
     let pairs = py.detach(|| intersecting_pairs(&v, &f));
     let rows: Vec<[i64; 2]> = pairs.iter().map(|&(a, b)| [a as i64, b as i64]).collect();
     Ok(rows_to_py(py, &rows))

@@ -13,11 +13,7 @@ use pyo3::types::PyDict;
 use crate::convert::{index_rows, indices, points, rows_to_py, scalars};
 
 fn rig_error(e: fracref_core::rig::RigError) -> PyErr {
-    let build = |py: Python<'_>| -> PyResult<PyErr> {
-        let cls = py.import("fracref.errors")?.getattr("InputError")?;
-        Ok(PyErr::from_value(cls.call1((e.to_string(),))?))
-    };
-    Python::attach(|py| build(py).unwrap_or_else(|err| err))
+    Python::attach(|py| crate::errors::input_error(py, &e))
 }
 
 /// Stage ⑤: bind output vertices to the low-res tets; returns the rig as a dict of arrays.

@@ -9,7 +9,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2}
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{index_rows, points, rows_to_py, scalars};
+use crate::convert::{index_rows, points, rows_to_py, scalars, triangle_mesh};
 use crate::errors::input_error;
 
 /// The BCC lattice clipped to a surface: `(vertices, tets, inside_fraction, cell)`.
@@ -28,13 +28,7 @@ fn lattice_tetmesh<'py>(
     Bound<'py, PyArray1<f64>>,
     f64,
 )> {
-    let v = points("vertices", &vertices)?;
-    let f = index_rows::<3>("faces", &faces)?;
-    if f.iter().flatten().any(|&i| i as usize >= v.len()) {
-        return Err(pyo3::exceptions::PyValueError::new_err(
-            "faces refer to missing vertices",
-        ));
-    }
+    let (v, f) = triangle_mesh(&vertices, &faces)?;
     let size = match (tets, cell) {
         (_, Some(h)) => LatticeSize::Cell(h),
         (Some(n), None) => LatticeSize::Tets(n),

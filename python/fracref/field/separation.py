@@ -37,16 +37,12 @@ def crack_arrays(crack: Any) -> tuple[np.ndarray, np.ndarray]:
             V, F = crack
         except (TypeError, ValueError):
             raise InputError("crack: give a Crack, a RefinedCrack, a LowresAnimation or a (V, F) pair") from None
-    V = np.ascontiguousarray(V, dtype=np.float64)
-    F = np.ascontiguousarray(F, dtype=np.int64)
-    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
-        raise InputError(f"crack: vertices must be (n, 3) and faces (m, 3), got {V.shape} and {F.shape}")
-    if len(F) == 0:
+    if len(np.asarray(F)) == 0:
         raise InputError("crack: has no faces (the animation never breaks); ψ needs a crack, use the strength field alone")
-    if F.min() < 0 or F.max() >= len(V):
-        raise InputError(f"crack: face ids must be in 0..{len(V) - 1}")
-    if not np.all(np.isfinite(V)):
-        raise InputError("crack: a vertex is not finite")
+    # Shapes, finiteness and face ids are checked like any triangle mesh (a crack is not closed,
+    # so it is not validated as a surface).
+    checked = Surface.from_arrays(V, F, name="crack")
+    V, F = checked.vertices, checked.faces
     return V, F
 
 

@@ -4,16 +4,21 @@
 //!
 //! `cargo bench -p fracref-core --bench assemble`; the mesh folder is `FRACREF_MESHES` or
 //! `../shared/data/meshes` from the workspace root. Skips (prints why) when the mesh is absent.
+//!
+//! Then the size ladder `assemble_ladder`: icospheres of 5k, 20k and 82k triangles cut by the
+//! same junction network (~12k vertices), procedural, so it runs without the mesh folder.
 
 #[path = "../tests/common/shapes.rs"]
 mod shapes;
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{
+    criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode, Throughput,
+};
 use fracref_core::assemble::{assemble, validate_fragments, AssembleOptions, PieceLookup};
 use fracref_core::mesh::vec3::{bounding_box, distance, Vec3};
-use shapes::{big_tet, CrackBuilder, Mesh};
+use shapes::{big_tet, icosphere, CrackBuilder, Mesh};
 
 fn load_obj(path: &std::path::Path) -> Option<Mesh> {
     let text = std::fs::read_to_string(path).ok()?;
@@ -132,5 +137,47 @@ fn bench(cr: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+/// Subdivision levels of the ladder's icospheres (20 · 4^level triangles).
+const LADDER: [u32; 3] = [4, 5, 6];
+
+fn ladder(c: &mut Criterion) {
+    // Off-centre, so no sphere vertex lies on a sheet.
+    let centre = [0.013, -0.021, 0.017];
+    let crack = junction_network([0.0; 3], 1.5, 64);
+    let (p, t, tp) = big_tet(0);
+    let lookup = PieceLookup {
+        positions: &p,
+        tets: &t,
+        tet_piece: &tp,
+    };
+    let options = AssembleOptions {
+        validate: false,
+        ..AssembleOptions::default()
+    };
+    let mut g = c.benchmark_group("assemble_ladder");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2))
+        .sampling_mode(SamplingMode::Flat);
+    for level in LADDER {
+        let e = icosphere(level, 1.0, centre);
+        // Once with validation, so the timed runs are known to produce valid fragments.
+        let checked = assemble(&e.0, &e.1, &crack, &lookup, &AssembleOptions::default())
+            .expect("the ladder's fragments are valid");
+        println!(
+            "assemble ladder: E {} triangles, crack {} vertices {} faces: {} fragments",
+            e.1.len(),
+            crack.vertices.len(),
+            crack.faces.len(),
+            checked.fragments.len()
+        );
+        g.throughput(Throughput::Elements(e.1.len() as u64));
+        g.bench_with_input(BenchmarkId::new("triangles", e.1.len()), &e, |b, e| {
+            b.iter(|| assemble(&e.0, &e.1, &crack, &lookup, &options).expect("assemble"))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, ladder);
 criterion_main!(benches);

@@ -4,17 +4,20 @@
 //! about the size of a bunny drop's low-res mesh) broken into four pieces by two wavy
 //! surfaces: the built-in simulator is not available to this stage yet. Run with
 //! `cargo bench -p fracref-core --bench field`; it prints a table and writes
-//! `target/bench-field.json`.
+//! `target/bench-field.json`. Then the size ladders `field_composed` (a composition of two
+//! presets, sampled directly) and `field_band` (the narrow band of the rock preset): 10k, 100k
+//! and 1M points, in random and in sorted order (`... -- ladder` runs them alone).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
-use criterion::{criterion_group, Criterion, Throughput};
+use criterion::{criterion_group, BenchmarkId, Criterion, SamplingMode, Throughput};
 use fracref_core::field::{
-    preset, sample_many, BandOptions, NarrowBand, PresetParams, StressField, StressOptions,
+    preset, sample_many, BandOptions, Compose, ComposeOp, NarrowBand, PresetParams,
+    SeparationField, StrengthOnly, StressField, StressOptions,
 };
 use fracref_core::lowres::{extract_crack, Crack, ExtractOptions};
 use fracref_core::mesh::Vec3;
@@ -72,11 +75,7 @@ fn table(c: &mut Criterion) {
     }
     let pts = band_points(&crack, direct.width(), 4_000_000);
     let covered = pts.iter().filter(|&&x| bands[0].covers(x)).count() as f64 / pts.len() as f64;
-    // The same points in a spatially coherent order (sorted by 0.1-unit cells), as a mesh's
-    // vertices usually are: fewer cache misses than the random order.
-    let mut sorted = pts.clone();
-    let key = |p: &Vec3| p.map(|c| (c * 10.0).floor() as i64);
-    sorted.sort_by_key(key);
+    let sorted = coherent(&pts);
     let rate = |band: &NarrowBand, pts: &[Vec3]| {
         let _ = sample_many(band, &pts[..100_000]);
         let t = Instant::now();
@@ -143,7 +142,56 @@ fn table(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, table);
+/// The same points in a spatially coherent order (sorted by 0.1-unit cells), as a mesh's
+/// vertices usually are: fewer cache misses than the random order.
+fn coherent(pts: &[Vec3]) -> Vec<Vec3> {
+    let mut sorted = pts.to_vec();
+    sorted.sort_by_key(|p: &Vec3| p.map(|c| (c * 10.0).floor() as i64));
+    sorted
+}
+
+/// Point counts of the sampling ladder.
+const LADDER: [usize; 3] = [10_000, 100_000, 1_000_000];
+
+fn ladder(c: &mut Criterion) {
+    let crack = crack();
+    let rock = preset("rock", &PresetParams::default()).unwrap();
+    let wood = preset("wood", &PresetParams::default()).unwrap();
+    let composed = StrengthOnly(Arc::new(
+        Compose::new(vec![rock.clone(), wood], ComposeOp::Min).unwrap(),
+    ));
+    let direct = StressField::from_crack(rock, &crack, &StressOptions::default()).unwrap();
+    let w = direct.width();
+    let options = BandOptions {
+        eager: true,
+        ..BandOptions::default()
+    };
+    let band = NarrowBand::build(Arc::new(direct), &options).unwrap();
+    let pts = band_points(&crack, w, LADDER[LADDER.len() - 1]);
+    let fields: [(&str, &dyn SeparationField); 2] =
+        [("field_composed", &composed), ("field_band", &band)];
+    for (name, field) in fields {
+        let mut g = c.benchmark_group(name);
+        g.sample_size(10)
+            .warm_up_time(Duration::from_millis(500))
+            .measurement_time(Duration::from_secs(2))
+            .sampling_mode(SamplingMode::Flat);
+        for n in LADDER {
+            let random = &pts[..n];
+            let sorted = coherent(random);
+            g.throughput(Throughput::Elements(n as u64));
+            g.bench_with_input(BenchmarkId::new("random", n), random, |b, p| {
+                b.iter(|| sample_many(field, p))
+            });
+            g.bench_with_input(BenchmarkId::new("sorted", n), &sorted[..], |b, p| {
+                b.iter(|| sample_many(field, p))
+            });
+        }
+        g.finish();
+    }
+}
+
+criterion_group!(benches, table, ladder);
 
 fn main() {
     benches();

@@ -3,18 +3,35 @@
 //! 100,000 crack vertices under a rock-like field. Prints the time per phase and the counts,
 //! and writes them to `target/refine-bench.json`.
 //!
-//! `cargo bench -p fracref-core --bench refine`
+//! Then the size ladders of refinement's kernels (`flow_step`, `remesh_split`, `remesh_insert`,
+//! `remesh_flip`, `guard_step`, `guard_refit`, `intersecting_pairs`): each on the same crack
+//! refined to three edge lengths (about 3k, 12k and 49k vertices) under the narrow band of a rock
+//! preset, so a regression shows at the kernel and the size where it happens.
+//!
+//! `cargo bench -p fracref-core --bench refine` (the ladders alone: `... -- ladder`; one kernel:
+//! `... -- flow_step`).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use std::time::Instant;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
-use criterion::{criterion_group, criterion_main, Criterion};
-use fracref_core::field::SeparationField;
+use criterion::{
+    criterion_group, criterion_main, BatchSize, BenchmarkGroup, BenchmarkId, Criterion,
+    SamplingMode, Throughput,
+};
+use fracref_core::field::{
+    preset, BandOptions, NarrowBand, PresetParams, SeparationField, StressField, StressOptions,
+};
 use fracref_core::lowres::{extract_crack, ExtractOptions, LowresAnimation};
-use fracref_core::mesh::vec3::{add, dot, scale, sub, Vec3};
-use fracref_core::refine::{refine_crack, RefineOptions, Surface};
+use fracref_core::mesh::vec3::{add, dot, norm, scale, sub, Vec3};
+use fracref_core::refine::flow::{flow, gradient_of, vertex_areas, FlowOptions};
+use fracref_core::refine::guard::{guard_step, intersecting_pairs, Guard};
+use fracref_core::refine::remesh::{
+    flip_edges, insert_candidates, split_long_edges, Lengths, Sizing,
+};
+use fracref_core::refine::{refine_crack, Constraint, Network, RefineOptions, Surface};
 
 /// Three pieces of an 8³ block of side-0.5 cubes: x ≥ 2, else y ≥ 2, else the rest.
 fn block() -> LowresAnimation {
@@ -139,5 +156,297 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+/// Maximum edge lengths of the ladder's rungs, coarse to fine: the block's crack (24 units²)
+/// has about 3k, 12k and 49k vertices at these.
+const LADDER: [f64; 3] = [0.16, 0.08, 0.04];
+
+/// One rung: the crack refined to `edge` (split, then flowed), and the same at twice the edge.
+struct Rung {
+    edge: f64,
+    coarser: Network,
+    net: Network,
+    /// The flow's step size after the refining flow, to start the benchmarked step from.
+    tau: f64,
+}
+
+/// Fine everywhere (no E), as the block has no render mesh.
+fn sizing(edge: f64) -> Sizing<'static> {
+    Sizing {
+        exterior: None,
+        near: 2.0 * edge,
+        coarse_factor: 4.0,
+    }
+}
+
+/// As in `refine_crack`: the minimum edge is a third of the maximum.
+fn lengths(edge: f64) -> Lengths {
+    Lengths {
+        min_edge: edge / 3.0,
+        max_edge: edge,
+    }
+}
+
+/// As in `refine_crack`: no step squeezes an edge below a quarter of the minimum.
+fn flow_options(edge: f64, steps: usize) -> FlowOptions {
+    FlowOptions {
+        steps,
+        min_edge: 0.25 * lengths(edge).min_edge,
+        ..FlowOptions::default()
+    }
+}
+
+/// `net` split down to `edge`, then three flow steps (so it is no longer flat): a refinement
+/// round of `refine_crack` without candidate insertion. Returns the network and the last τ.
+fn refined(
+    mut net: Network,
+    edge: f64,
+    field: &dyn SeparationField,
+    cage: &Surface,
+) -> (Network, f64) {
+    split_long_edges(
+        &mut net,
+        cage,
+        &sizing(edge),
+        &lengths(edge),
+        usize::MAX,
+        false,
+    )
+    .expect("split");
+    let report = flow(&mut net, field, cage, None, &flow_options(edge, 3), 0.0).expect("flow");
+    (net, report.tau)
+}
+
+/// A proposed move for the guard, as a flow step makes it: every free vertex moves by
+/// −τ ∂E/∂x / A (A its third of the area around it), at most a quarter of the minimum edge.
+fn proposal(net: &Network, field: &dyn SeparationField, edge: f64, tau: f64) -> Vec<Vec3> {
+    let g = gradient_of(field, &net.positions, &net.faces);
+    let areas = vertex_areas(net);
+    let cap = 0.25 * lengths(edge).min_edge;
+    (0..net.vertex_count())
+        .map(|v| {
+            let x = net.positions[v];
+            let free = net.constraint[v] == Constraint::Free;
+            let Some(inv_area) = (free && areas[v] > 0.0).then(|| 1.0 / areas[v]) else {
+                return x;
+            };
+            let step = scale(g[v], -tau * inv_area);
+            let len = norm(step);
+            add(
+                x,
+                if len > cap {
+                    scale(step, cap / len)
+                } else {
+                    step
+                },
+            )
+        })
+        .collect()
+}
+
+/// Few short samples: the ladders are many benchmarks on a shared 2-core machine.
+fn quick<'a>(
+    c: &'a mut Criterion,
+    name: &str,
+) -> BenchmarkGroup<'a, criterion::measurement::WallTime> {
+    let mut g = c.benchmark_group(name);
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2))
+        .sampling_mode(SamplingMode::Flat);
+    g
+}
+
+fn ladder(c: &mut Criterion) {
+    let anim = block();
+    let crack = extract_crack(&anim, &ExtractOptions::default()).unwrap();
+    let strength = preset("rock", &PresetParams::default()).unwrap();
+    let direct = StressField::from_crack(strength, &crack, &StressOptions::default()).unwrap();
+    let options = BandOptions {
+        eager: true,
+        ..BandOptions::default()
+    };
+    let field = NarrowBand::build(Arc::new(direct), &options).unwrap();
+    let cage = Surface::cage(&anim);
+    let t = Instant::now();
+    let mut rungs = Vec::new();
+    let (mut coarser, _) = refined(Network::from_crack(&crack), 2.0 * LADDER[0], &field, &cage);
+    for edge in LADDER {
+        let (net, tau) = refined(coarser.clone(), edge, &field, &cage);
+        rungs.push(Rung {
+            edge,
+            coarser,
+            net: net.clone(),
+            tau,
+        });
+        coarser = net;
+    }
+    println!(
+        "refine ladder: {} tets, narrow band of the rock preset (voxel {:.4}); rungs {} vertices, built in {:.1} s",
+        anim.tets.len(),
+        field.voxel(),
+        rungs
+            .iter()
+            .map(|r| format!("{} (edge {})", r.net.vertex_count(), r.edge))
+            .collect::<Vec<_>>()
+            .join(", "),
+        t.elapsed().as_secs_f64()
+    );
+    let vertices = |r: &Rung| r.net.vertex_count();
+    let faces = |r: &Rung| r.net.face_count();
+
+    for r in &rungs {
+        let report = flow(
+            &mut r.net.clone(),
+            &field,
+            &cage,
+            None,
+            &flow_options(r.edge, 1),
+            r.tau,
+        )
+        .unwrap();
+        println!(
+            "flow step on {} vertices: {} accepted, {} tries rejected, {} moves refused, {:.3} s in the guard",
+            r.net.vertex_count(),
+            report.energies.len() - 1,
+            report.rejected,
+            report.refused,
+            report.guard_seconds
+        );
+    }
+    let mut g = quick(c, "flow_step");
+    for r in &rungs {
+        let one = flow_options(r.edge, 1);
+        g.throughput(Throughput::Elements(vertices(r) as u64));
+        g.bench_with_input(BenchmarkId::new("vertices", vertices(r)), r, |b, r| {
+            b.iter_batched(
+                || r.net.clone(),
+                |mut net| flow(&mut net, &field, &cage, None, &one, r.tau).unwrap(),
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+
+    // Splitting the rung below (twice the edge) down to this rung's edge.
+    let mut g = quick(c, "remesh_split");
+    for r in &rungs {
+        g.throughput(Throughput::Elements(vertices(r) as u64));
+        g.bench_with_input(BenchmarkId::new("vertices", vertices(r)), r, |b, r| {
+            b.iter_batched(
+                || r.coarser.clone(),
+                |mut net| {
+                    split_long_edges(
+                        &mut net,
+                        &cage,
+                        &sizing(r.edge),
+                        &lengths(r.edge),
+                        usize::MAX,
+                        false,
+                    )
+                    .unwrap()
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+
+    // Four candidates per face, up to an eighth of the vertices inserted (as a middle round of
+    // `refine_crack` with the default options).
+    let mut g = quick(c, "remesh_insert");
+    for r in &rungs {
+        g.throughput(Throughput::Elements(vertices(r) as u64));
+        g.bench_with_input(BenchmarkId::new("vertices", vertices(r)), r, |b, r| {
+            b.iter_batched(
+                || r.net.clone(),
+                |mut net| {
+                    let quota = net.vertex_count() / 8;
+                    insert_candidates(
+                        &mut net,
+                        &field,
+                        &sizing(r.edge),
+                        &lengths(r.edge),
+                        4,
+                        1e-3,
+                        0,
+                        0,
+                        quota,
+                        false,
+                    )
+                    .unwrap()
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+
+    let mut g = quick(c, "remesh_flip");
+    for r in &rungs {
+        g.throughput(Throughput::Elements(vertices(r) as u64));
+        g.bench_with_input(BenchmarkId::new("vertices", vertices(r)), r, |b, r| {
+            b.iter_batched(
+                || r.net.clone(),
+                |mut net| flip_edges(&mut net, &field, &lengths(r.edge), false).unwrap(),
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+
+    let proposals: Vec<Vec<Vec3>> = rungs
+        .iter()
+        .map(|r| proposal(&r.net, &field, r.edge, r.tau))
+        .collect();
+    for (r, p) in rungs.iter().zip(&proposals) {
+        let mut q = p.clone();
+        let report = guard_step(&r.net.positions, &mut q, &r.net.faces);
+        println!(
+            "guard on {} faces (a flow step's move): {} pairs tested, {} of {} moves refused",
+            faces(r),
+            report.pairs_tested,
+            report.refused,
+            (0..q.len()).filter(|&v| p[v] != r.net.positions[v]).count()
+        );
+    }
+    // A fresh guard builds its BVH; the flow keeps one per phase and refits it (`guard_refit`).
+    let mut g = quick(c, "guard_step");
+    for (r, p) in rungs.iter().zip(&proposals) {
+        g.throughput(Throughput::Elements(faces(r) as u64));
+        g.bench_with_input(BenchmarkId::new("faces", faces(r)), r, |b, r| {
+            b.iter_batched(
+                || p.clone(),
+                |mut new| guard_step(&r.net.positions, &mut new, &r.net.faces),
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+
+    let mut g = quick(c, "guard_refit");
+    for (r, p) in rungs.iter().zip(&proposals) {
+        let mut guard = Guard::default();
+        guard.step(&r.net.positions, &mut p.clone(), &r.net.faces);
+        g.throughput(Throughput::Elements(faces(r) as u64));
+        g.bench_with_input(BenchmarkId::new("faces", faces(r)), r, |b, r| {
+            b.iter_batched(
+                || p.clone(),
+                |mut new| guard.step(&r.net.positions, &mut new, &r.net.faces),
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+
+    let mut g = quick(c, "intersecting_pairs");
+    for r in &rungs {
+        g.throughput(Throughput::Elements(faces(r) as u64));
+        g.bench_with_input(BenchmarkId::new("faces", faces(r)), r, |b, r| {
+            b.iter(|| intersecting_pairs(&r.net.positions, &r.net.faces))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, ladder);
 criterion_main!(benches);

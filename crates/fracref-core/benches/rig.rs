@@ -1,7 +1,12 @@
 //! Frame evaluation (stage ⑥): 174,000 output vertices bound to a fractured block, one frame and
-//! 240 streamed frames. `cargo bench -p fracref-core --bench rig`.
+//! 240 streamed frames; then the size ladder `rig_evaluate` (one frame of 10k, 40k and 160k
+//! vertices). `cargo bench -p fracref-core --bench rig`.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use std::time::Duration;
+
+use criterion::{
+    criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode, Throughput,
+};
 use fracref_core::lowres::{extract_crack, ExtractOptions, LowresAnimation};
 use fracref_core::rig::{bind, BindPoints, CrackFaces, Embedding, Rig};
 use std::hint::black_box;
@@ -47,8 +52,8 @@ fn animation() -> LowresAnimation {
     }
 }
 
-/// 174,000 points on a deterministic lattice through the block, each in the piece of its side.
-fn rig(anim: &LowresAnimation) -> Rig {
+/// `count` points on a deterministic lattice through the block, each in the piece of its side.
+fn rig(anim: &LowresAnimation, count: usize) -> Rig {
     let crack = extract_crack(anim, &ExtractOptions::default()).expect("a valid animation");
     let left = crack.tet_piece[0];
     let right = crack
@@ -57,9 +62,9 @@ fn rig(anim: &LowresAnimation) -> Rig {
         .copied()
         .find(|&p| p != left)
         .unwrap_or(left);
-    let mut positions = Vec::with_capacity(VERTICES);
-    let mut piece = Vec::with_capacity(VERTICES);
-    for i in 0..VERTICES {
+    let mut positions = Vec::with_capacity(count);
+    let mut piece = Vec::with_capacity(count);
+    for i in 0..count {
         // A low-discrepancy (additive recurrence) sequence: deterministic, evenly spread.
         let f = |a: f64| (0.5 + a * i as f64).fract();
         let x = [
@@ -70,7 +75,7 @@ fn rig(anim: &LowresAnimation) -> Rig {
         piece.push(if x[0] < 0.5 { left } else { right });
         positions.push(x);
     }
-    let none = vec![None; VERTICES];
+    let none = vec![None; count];
     bind(
         Embedding {
             rest_positions: &anim.rest_positions,
@@ -89,7 +94,7 @@ fn rig(anim: &LowresAnimation) -> Rig {
 
 fn bench(c: &mut Criterion) {
     let anim = animation();
-    let rig = rig(&anim);
+    let rig = rig(&anim, VERTICES);
     let n = anim.rest_positions.len();
     let mut out = vec![[0.0; 3]; rig.len()];
     let mut g = c.benchmark_group("rig");
@@ -112,5 +117,31 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// Vertex counts of the evaluation ladder.
+const LADDER: [usize; 3] = [10_000, 40_000, 160_000];
+
+fn ladder(c: &mut Criterion) {
+    let anim = animation();
+    let n = anim.rest_positions.len();
+    let frame = &anim.frames[100 * n..101 * n];
+    let mut g = c.benchmark_group("rig_evaluate");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2))
+        .sampling_mode(SamplingMode::Flat);
+    for count in LADDER {
+        let rig = rig(&anim, count);
+        let mut out = vec![[0.0; 3]; count];
+        g.throughput(Throughput::Elements(count as u64));
+        g.bench_function(BenchmarkId::new("vertices", count), |b| {
+            b.iter(|| {
+                rig.evaluate_into(frame, anim.times[100], &mut out).unwrap();
+                black_box(&out);
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, ladder);
 criterion_main!(benches);

@@ -141,7 +141,7 @@ fn bench(cr: &mut Criterion) {
 const LADDER: [u32; 3] = [4, 5, 6];
 
 fn ladder(c: &mut Criterion) {
-    // Off-centre, so no sphere vertex lies on a sheet.
+    // Off the sheets' axis, so the sphere's symmetric vertices do not land on the junction.
     let centre = [0.013, -0.021, 0.017];
     let crack = junction_network([0.0; 3], 1.5, 64);
     let (p, t, tp) = big_tet(0);

@@ -6,7 +6,8 @@
 //! `cargo bench -p fracref-core --bench field`; it prints a table and writes
 //! `target/bench-field.json`. Then the size ladders `field_composed` (a composition of two
 //! presets, sampled directly) and `field_band` (the narrow band of the rock preset): 10k, 100k
-//! and 1M points, in random and in sorted order (`... -- ladder` runs them alone).
+//! and 1M points, in random and in sorted order (`... -- '^field_'` runs them alone, after the
+//! table).
 
 #[path = "../tests/common/mod.rs"]
 mod common;

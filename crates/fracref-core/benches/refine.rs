@@ -8,8 +8,8 @@
 //! refined to three edge lengths (about 3k, 12k and 49k vertices) under the narrow band of a rock
 //! preset, so a regression shows at the kernel and the size where it happens.
 //!
-//! `cargo bench -p fracref-core --bench refine` (the ladders alone: `... -- ladder`; one kernel:
-//! `... -- flow_step`).
+//! `cargo bench -p fracref-core --bench refine` (one kernel's ladder alone: `... -- '^flow_step/'`;
+//! the one-off refinement above still runs first; `python bench/kernels.py --run` tabulates).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -351,8 +351,7 @@ fn ladder(c: &mut Criterion) {
     }
     g.finish();
 
-    // Four candidates per face, up to an eighth of the vertices inserted (as a middle round of
-    // `refine_crack` with the default options).
+    // Four candidates per face (the default), up to an eighth of the vertices inserted.
     let mut g = quick(c, "remesh_insert");
     for r in &rungs {
         g.throughput(Throughput::Elements(vertices(r) as u64));

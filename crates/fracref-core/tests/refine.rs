@@ -703,3 +703,107 @@ fn cage_curves_are_held_on_the_cage_and_outside_the_exterior_surface() {
     keep_cage_curves_outside(&edges, &cage, Some(&e), &old, &mut new);
     assert_eq!(new, old);
 }
+
+/// The smallest angle of any face, in degrees.
+fn smallest_angle(c: &RefinedCrack) -> f64 {
+    c.faces
+        .iter()
+        .flat_map(|f| {
+            let p = f.map(|v| c.vertices[v as usize]);
+            (0..3).map(move |i| {
+                let (u, w) = (sub(p[(i + 1) % 3], p[i]), sub(p[(i + 2) % 3], p[i]));
+                (dot(u, w) / (norm(u) * norm(w))).clamp(-1.0, 1.0).acos()
+            })
+        })
+        .fold(f64::INFINITY, f64::min)
+        .to_degrees()
+}
+
+#[test]
+fn remeshing_keeps_angles_bounded_and_vertices_apart() {
+    // Many coarse-to-fine rounds under a field with detail everywhere: splits of sides that
+    // are not the longest, and insertions next to an edge, used to flatten faces into needles
+    // whose apexes nearly coincide with the vertices across their long edge.
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let target = 0.04;
+    let o = RefineOptions {
+        target_edge: target,
+        iterations: 6,
+        flow_steps: 0,
+        vertex_budget: 100_000,
+        ..options()
+    };
+    let r = run(&anim, &field, &o);
+    assert!(
+        r.stats.insertions > 100 && r.stats.splits > 100,
+        "{:?}",
+        r.stats
+    );
+    let angle = smallest_angle(&r.crack);
+    assert!(angle > 1.0, "a face has an angle of {angle}°");
+    let adjacent: std::collections::HashSet<[u32; 2]> = edges(&r.crack).into_iter().collect();
+    let v = &r.crack.vertices;
+    for a in 0..v.len() {
+        for b in a + 1..v.len() {
+            let d = distance(v[a], v[b]);
+            assert!(
+                d >= 0.25 * target || adjacent.contains(&[a as u32, b as u32]),
+                "vertices {a} and {b} are {d} apart but not joined by an edge"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_flat_sheet_does_not_slide_in_a_field_that_varies_only_along_it() {
+    // ψ varies within the plane x = 1 of the sheet only. The surface cannot lower ∫ψ by moving
+    // (every normal move makes it larger), but sliding vertices over the sheet can, by
+    // shrinking the faces where ψ is high: the flow must not do that.
+    struct InPlane;
+    impl SeparationField for InPlane {
+        fn sample(&self, x: Vec3) -> (f64, Vec3) {
+            let (s, c) = ((4.0 * x[1]).sin(), (4.0 * x[2]).cos());
+            (
+                1.5 + s * c,
+                [
+                    0.0,
+                    4.0 * (4.0 * x[1]).cos() * c,
+                    -4.0 * s * (4.0 * x[2]).sin(),
+                ],
+            )
+        }
+        fn strength(&self, x: Vec3) -> f64 {
+            self.sample(x).0
+        }
+    }
+    let anim = two_pieces(3);
+    let crack = extract(&anim);
+    let mut net = fracref_core::refine::Network::from_crack(&crack);
+    // Uneven triangles, so the in-plane gradient is not zero by symmetry.
+    for f in 0..net.face_count() as u32 {
+        net.split_face(f, [0.2, 0.3, 0.5]);
+    }
+    let before = net.positions.clone();
+    let options = flow::FlowOptions {
+        steps: 20,
+        checks: true,
+        ..Default::default()
+    };
+    flow::flow(
+        &mut net,
+        &InPlane,
+        &Surface::cage(&anim),
+        None,
+        &options,
+        0.0,
+    )
+    .expect("valid network");
+    for (v, (p, q)) in before.iter().zip(&net.positions).enumerate() {
+        assert!(
+            distance(*p, *q) <= 1e-12,
+            "vertex {v} slid from {p:?} to {q:?}"
+        );
+    }
+}

@@ -21,7 +21,7 @@ use super::constraints::{keep_cage_curves_outside, Constraint, Surface};
 use super::guard::Guard;
 use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
-use crate::mesh::vec3::{add, cross, distance, norm, scale, sub, triangle_normal2, Vec3};
+use crate::mesh::vec3::{add, cross, distance, dot, norm, scale, sub, triangle_normal2, Vec3};
 
 /// ψ and ∇ψ at every point (#P), in parallel, in input order.
 pub fn sample(field: &dyn SeparationField, points: &[Vec3]) -> (Vec<f64>, Vec<Vec3>) {
@@ -188,6 +188,7 @@ pub fn flow(
     let mut guard = Guard::default();
     // The topology does not change during the flow.
     let cage_curves = net.cage_curve_edges();
+    let slide = Slide::of(net);
     for _ in 0..options.steps {
         let g = gradient_with(&net.positions, &net.faces, &psi, &grad, |v| {
             net.vertex_faces(v as u32)
@@ -213,7 +214,7 @@ pub fn flow(
         let dir: Vec<Vec3> = (0..net.vertex_count())
             .map(|v| match net.constraint[v] {
                 Constraint::Fixed => [0.0; 3],
-                _ if areas[v] > 0.0 => scale(g[v], -1.0 / areas[v]),
+                _ if areas[v] > 0.0 => slide.restrict(v, scale(g[v], -1.0 / areas[v])),
                 _ => [0.0; 3],
             })
             .collect();
@@ -306,6 +307,88 @@ pub fn flow(
     }
     report.tau = tau;
     Ok(report)
+}
+
+/// Which way each vertex may move: the descent direction without its tangential part.
+///
+/// The area term of the gradient has an in-plane component wherever ψ differs between the
+/// faces around a vertex: sliding the vertex over the sheet shrinks the faces where ψ is high.
+/// That lowers the energy without moving the surface, and the faces it shrinks become needles
+/// (edges kept long by `min_edge`, area going to zero) whose vertices nearly coincide with
+/// others across them. The surface itself moves only normally, so the flow keeps only that:
+/// a sheet interior vertex moves along its normal, a vertex of a curve (junction, sheet
+/// boundary, cage curve) across the curve but not along it. Still a descent direction: the
+/// step is the gradient projected onto a subspace.
+enum Axis {
+    /// Along this unit normal only.
+    Normal(Vec3),
+    /// Anything but this unit curve tangent.
+    NotAlong(Vec3),
+    /// Unrestricted (a vertex where several curves meet, or a degenerate neighbourhood).
+    Free,
+}
+
+struct Slide(Vec<Axis>);
+
+impl Slide {
+    fn of(net: &Network) -> Slide {
+        let axes = (0..net.vertex_count() as u32)
+            .into_par_iter()
+            .map(|v| {
+                let nb = net.neighbours(v);
+                let curve: Vec<u32> = nb
+                    .iter()
+                    .copied()
+                    .filter(|&u| net.edge_faces(v, u).len() != 2 || net.is_cage_edge(v, u))
+                    .collect();
+                match curve.len() {
+                    0 => {
+                        // Normals made to agree with the first (slit sheets may be oriented
+                        // either way); their sum is the area-weighted vertex normal.
+                        let normals: Vec<Vec3> = net
+                            .vertex_faces(v)
+                            .iter()
+                            .map(|&f| {
+                                let p = net.faces[f as usize].map(|u| net.positions[u as usize]);
+                                triangle_normal2(p[0], p[1], p[2])
+                            })
+                            .collect();
+                        let n = normals.iter().fold([0.0; 3], |acc, &m| {
+                            if dot(m, normals[0]) < 0.0 {
+                                sub(acc, m)
+                            } else {
+                                add(acc, m)
+                            }
+                        });
+                        unit(n).map_or(Axis::Free, Axis::Normal)
+                    }
+                    2 => {
+                        // The curve's tangent: the chord through the two curve neighbours.
+                        let (a, b) = (
+                            net.positions[curve[0] as usize],
+                            net.positions[curve[1] as usize],
+                        );
+                        unit(sub(b, a)).map_or(Axis::Free, Axis::NotAlong)
+                    }
+                    _ => Axis::Free,
+                }
+            })
+            .collect();
+        Slide(axes)
+    }
+
+    fn restrict(&self, v: usize, d: Vec3) -> Vec3 {
+        match self.0[v] {
+            Axis::Normal(n) => scale(n, dot(d, n)),
+            Axis::NotAlong(t) => sub(d, scale(t, dot(d, t))),
+            Axis::Free => d,
+        }
+    }
+}
+
+fn unit(v: Vec3) -> Option<Vec3> {
+    let n = norm(v);
+    (n > 0.0 && n.is_finite()).then(|| scale(v, 1.0 / n))
 }
 
 /// Put back both ends of every edge that the proposed step would make shorter than `min_edge`

@@ -64,8 +64,9 @@ fn check(net: &Network, on: bool) -> Result<(), NetworkInvariant> {
     }
 }
 
-/// Split every edge longer than the maximum (longest first, repeatedly), unless a new edge
-/// would be shorter than the minimum or the vertex budget is reached. New boundary vertices are
+/// Split every edge longer than the maximum (longest first, repeatedly) that is the longest edge
+/// of the faces around it, unless a new edge would be shorter than the minimum or the vertex
+/// budget is reached. New boundary vertices are
 /// projected onto the cage (through the collision guard). Returns the number of splits.
 pub fn split_long_edges(
     net: &mut Network,
@@ -108,12 +109,21 @@ pub fn split_long_edges(
             let (pa, pb) = (net.positions[a as usize], net.positions[b as usize]);
             let mid = add(pa, scale(sub(pb, pa), 0.5));
             let min = lengths.min_edge;
+            let len = distance(pa, pb);
             let short = around.iter().any(|&f| {
                 net.faces[f as usize]
                     .iter()
                     .any(|&c| c != a && c != b && distance(net.positions[c as usize], mid) < min)
             });
-            if short || distance(pa, pb) < 2.0 * min {
+            // Longest-edge bisection: an edge is split only where it is the longest edge of
+            // every face around it, which bounds the angles from below. Splitting a shorter
+            // side instead moves the face's apex halfway to its longest edge, and repeated
+            // while that edge cannot be split, flattens the face into a needle.
+            let not_longest = around.iter().any(|&f| {
+                let p = net.faces[f as usize].map(|v| net.positions[v as usize]);
+                (0..3).any(|i| distance(p[i], p[(i + 1) % 3]) > len * (1.0 + 1e-9))
+            });
+            if short || not_longest || len < 2.0 * min {
                 continue;
             }
             let m = net.split_edge(a, b);
@@ -168,10 +178,14 @@ fn unit(rng: &mut Pcg64) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
+/// The smallest barycentric coordinate of an inserted point.
+const MIN_BARY: f64 = 0.15;
+
 /// Insert up to `quota` vertices where the mesh resolves ψ worst: `candidates` seeded random
 /// points per face, scored by |ψ(c) − ψ interpolated at c| × A / min_edge²; the best point of
-/// each face is kept when its score exceeds `tolerance` and it is at least the minimum edge
-/// length from the face's corners; the best faces are split there. Returns the insertions.
+/// each face is kept when its score exceeds `tolerance`, it is at least the minimum edge length
+/// from the face's corners, and [`MIN_BARY`] of the face's heights and a quarter of the minimum
+/// from its edges; the best faces are split there. Returns the insertions.
 #[allow(clippy::too_many_arguments)]
 pub fn insert_candidates(
     net: &mut Network,
@@ -201,6 +215,12 @@ pub fn insert_candidates(
             let f = net.faces[k];
             let p = f.map(|v| net.positions[v as usize]);
             let area = 0.5 * norm(triangle_normal2(p[0], p[1], p[2]));
+            // Length of the edge opposite each corner (the distance to it is w × 2A / length).
+            let edge = [
+                distance(p[1], p[2]),
+                distance(p[2], p[0]),
+                distance(p[0], p[1]),
+            ];
             let min = if fine[k] {
                 lengths.min_edge
             } else {
@@ -218,7 +238,14 @@ pub fn insert_candidates(
                     p[0],
                     add(scale(sub(p[1], p[0]), u), scale(sub(p[2], p[0]), v)),
                 );
-                if !(w.iter().all(|&x| x > 1e-6)) || p.iter().any(|&q| distance(q, c) < min) {
+                // Far from the corners and from the edges: a point near an edge makes needles
+                // (the flips cannot always mend them), and the face across that edge may insert
+                // one at the same place, leaving two vertices that nearly coincide on either
+                // side of the edge. Both relative to the face (each child keeps at least
+                // `MIN_BARY` of its parent's height) and absolute (a quarter of `min`).
+                let near_edge =
+                    (0..3).any(|i| w[i] < MIN_BARY || w[i] * 2.0 * area < 0.25 * min * edge[i]);
+                if near_edge || p.iter().any(|&q| distance(q, c) < min) {
                     continue;
                 }
                 let interp = w[0] * psi[f[0] as usize]
@@ -256,6 +283,10 @@ fn angle_at(p: Vec3, a: Vec3, b: Vec3) -> f64 {
     let (u, v) = (sub(a, p), sub(b, p));
     (dot(u, v) / (norm(u) * norm(v))).clamp(-1.0, 1.0).acos()
 }
+
+/// Triangles with a smaller angle (radians, 5°) are needles: a Delaunay flip that at least
+/// doubles their smallest angle is taken whatever it does to the energy.
+const NEEDLE: f64 = 5.0 * std::f64::consts::PI / 180.0;
 
 /// One pass of edge flips over every sheet edge in ascending order. An edge is flipped when
 /// the flip lowers the energy without worsening the smallest angle, or when it restores the
@@ -339,7 +370,8 @@ pub fn flip_edges(
             let delaunay =
                 angle_at(pc, pa, pb) + angle_at(pd, pa, pb) > std::f64::consts::PI + 1e-9;
             let want = (e_new < e_old && q_new >= q_old)
-                || (delaunay && q_new > q_old && e_new <= e_old * (1.0 + 1e-4));
+                || (delaunay && q_new > q_old && e_new <= e_old * (1.0 + 1e-4))
+                || (delaunay && q_old < NEEDLE && q_new > 2.0 * q_old);
             if !want {
                 continue;
             }

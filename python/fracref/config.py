@@ -53,7 +53,11 @@ class RefineSettings:
     vertex_budget: int = 100_000
     """The most crack vertices refinement may create."""
     iterations: int = 0
-    """Flow/remesh rounds; 0 chooses from the budget."""
+    """Flow/remesh rounds; 0 chooses from the budget (6, plus one per halving of the target edge
+    below 1/8 of the low-res edge, so the first rounds always flow on the coarse crack)."""
+    candidates: int = 0
+    """Random candidate points per face per round, inserted where ψ is resolved worst; 0 refines
+    by edge splits alone, which lets the flow travel farther into the weak material."""
     seed: int = 0
     """Seed of the random candidate points (same seed, same result)."""
 

@@ -130,6 +130,36 @@ def mean_strength(strength, surface: Surface, vertices: np.ndarray, faces: np.nd
     return float((s * w).sum() / w.sum())
 
 
+def _schedule(crack: Crack, surface: Surface, settings: Settings) -> tuple[float, int]:
+    """The target edge and the number of rounds refinement uses (resolved from 0 = automatic).
+
+    Refinement splits edges coarse to fine (round r down to 3 × target × 2^(rounds − 1 − r)), and
+    the flow travels far only on the coarse rounds: each step moves a vertex at most a quarter
+    of its shortest edge. The target edge (automatic: 1/8 of the mean low-res edge ℓ) is made
+    fine enough for the splits to reach the vertex budget, from the crack's area (faces outside
+    E count at the coarse factor's resolution); every halving below ℓ/8 adds a round, so the
+    first three rounds still flow on the low-res crack whatever the budget.
+    """
+    from .field.separation import mean_edge_length
+
+    r = settings.refine
+    ell = mean_edge_length(crack)
+    target = r.target_edge
+    if target <= 0.0:
+        p = crack.vertices[crack.faces]
+        area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+        inside = _crack_inside(surface, crack.vertices, crack.faces)
+        effective = float(area[inside].sum() + area[~inside].sum() / 16.0)
+        # Split edges end between 1.5 and 3 targets (about 2.2 on average), and a triangle mesh
+        # of edge m has about 1.15 area / m² vertices; aim 20 % finer so the budget is reached.
+        needed = 0.8 * np.sqrt(1.15 * effective / max(r.vertex_budget, 1)) / 2.2
+        target = min(ell / 8.0, needed) if needed > 0 else ell / 8.0
+    rounds = r.iterations
+    if rounds <= 0:
+        rounds = 6 + max(0, int(np.ceil(np.log2(ell / 8.0 / target) - 1e-9)))
+    return target, rounds
+
+
 def _copies(fragments: Fragments) -> tuple[np.ndarray, np.ndarray]:
     """Pairs (i, j) of output vertices (global rows) at the same material position in different
     fragments: the two copies of a crack vertex."""
@@ -199,13 +229,15 @@ def refine(
         note["summary"] = f"{settings.strength.preset} strength, stress proxy"
     with stage("refine") as note:
         r = settings.refine
+        target_edge, rounds = _schedule(crack, E, settings)
         refined, refine_stats = refine_crack(
             anim,
             psi,
             surface=E,
-            target_edge=r.target_edge,
+            target_edge=target_edge,
             vertex_budget=r.vertex_budget,
-            iterations=r.iterations or 6,
+            iterations=rounds,
+            candidates=r.candidates,
             seed=r.seed,
             return_stats=True,
         )
@@ -250,6 +282,7 @@ def refine(
             "remesh_seconds": refine_stats.remesh_seconds,
             "guard_seconds": refine_stats.guard_seconds,
             "target_edge": refine_stats.target_edge,
+            "rounds": rounds,
         },
         "validation": {
             "all_closed": not any("open" in p or "boundary" in p for p in check.problems),

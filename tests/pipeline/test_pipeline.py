@@ -153,3 +153,49 @@ def test_demo_end_to_end(tmp_path, capsys):
     assert len(list((out / "obj").glob("frame_*.obj"))) == report["lowres"]["frames"]
     printed = capsys.readouterr().out
     assert str(out) in printed and "clay.usdc" in printed
+
+
+def _noise_baseline_strength(result, settings: Settings, surface: Surface) -> float:
+    """Mean strength of today's industry crack (bench/baseline_noise.py): the low-res crack
+    subdivided to our vertex count and displaced along its normals by fractal noise of our
+    crack's RMS deviation, measured like ours."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    try:
+        from baseline_noise import deviation, subdivide, vertex_normals
+    finally:
+        sys.path.pop(0)
+    from fracref.field import preset
+    from fracref.pipeline import _strength_field, mean_strength
+    from fracref.refine import RefinedCrack
+
+    amplitude = deviation(result.refined, result.crack)
+    sub = subdivide(RefinedCrack.unrefined(result.anim), len(result.refined.vertices))
+    lo, hi = surface.bounds()
+    noise = np.asarray(preset("clay", scale=float(np.linalg.norm(hi - lo)) / 16, seed=1).strength(np.ascontiguousarray(sub.vertices)))
+    noise = (noise - noise.mean()) / noise.std()
+    displaced = sub.vertices + (amplitude * noise)[:, None] * vertex_normals(sub.vertices, sub.faces)
+    return mean_strength(_strength_field(settings, surface), surface, displaced, sub.faces)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_refined_crack_finds_the_weak_rock_within_the_stress_band(scene, seed):
+    anim, _, surface, _ = scene
+    s = Settings()
+    s.strength.preset = "rock"
+    s.strength.seed = seed
+    s.refine.vertex_budget = 3000
+    result = refine(anim, surface=surface, settings=s)
+    m = result.report["mean_strength"]
+    # Clearly weaker than the low-res crack and than noise of the same amplitude on it.
+    assert m["refined"] < m["lowres"] - 0.05
+    assert m["refined"] < _noise_baseline_strength(result, s, surface) - 0.05
+    # Within the stress band: no vertex farther than w from its point on the low-res crack.
+    from fracref.field.separation import default_width
+
+    refined, crack = result.refined, result.crack
+    corr = np.einsum("vk,vkd->vd", refined.vertex_source_bary, crack.vertices[crack.faces[refined.vertex_source_face]])
+    assert np.linalg.norm(refined.vertices - corr, axis=1).max() < default_width(crack)
+    assert result.report["validation"]["problems"] == []

@@ -851,7 +851,7 @@ fn tiled_signed_distance_grid_equals_per_node_bvh_queries() {
     let (voxel, cutoff) = (0.045, 0.12);
     let grid =
         voxelized::signed_distance_grid("mesh", &v, &f, voxel, cutoff + voxel, cutoff).unwrap();
-    let bvh = bvh::TriangleBvh::build(&v, &f);
+    let bvh = fracref_core::mesh::bvh::TriangleBvh::build(&v, &f);
     let mut near = 0;
     for i in 0..grid.dims[0] {
         for j in 0..grid.dims[1] {

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
 use super::IdMap;
-use crate::mesh::bvh::{triangle_box, Bvh};
+use crate::mesh::bvh::{Aabb, Bvh};
 use crate::mesh::vec3::{add, bounding_box, scale, sub, triangle_normal2, Vec3};
 
 /// A configuration that is not in general position (or that rounding made inconsistent).
@@ -202,7 +202,7 @@ pub(crate) fn corefine(
     let near: Vec<u32> = (0..cf_all.len() as u32)
         .into_par_iter()
         .filter(|&c| {
-            let (lo, hi) = triangle_box(cf_all[c as usize].map(|i| cv[i as usize]), 0.0);
+            let Aabb { lo, hi } = Aabb::of(&cf_all[c as usize].map(|i| cv[i as usize]));
             (0..3).all(|k| !(lo[k] > ehi[k]) && !(elo[k] > hi[k]))
         })
         .collect();
@@ -211,11 +211,8 @@ pub(crate) fn corefine(
     let e_edges = Edges::new(ef);
     let c_edges = Edges::new(cf);
     let tri = |v: &[Vec3], f: [u32; 3]| f.map(|i| v[i as usize]);
-    let bvh = Bvh::new(
-        cf.par_iter()
-            .map(|&f| triangle_box(tri(cv, f), 0.0))
-            .collect(),
-    );
+    let boxes: Vec<Aabb> = cf.par_iter().map(|&f| Aabb::of(&tri(cv, f))).collect();
+    let bvh = Bvh::build(&boxes);
     // Every intersecting pair, in E face order (the order fixes the ids, whatever the threads).
     let per_face: Vec<Vec<(u32, [Key; 2])>> = ef
         .par_iter()
@@ -223,7 +220,7 @@ pub(crate) fn corefine(
         .map(|(t, &f)| {
             let tp = tri(ev, f);
             let mut cand = Vec::new();
-            bvh.query(&triangle_box(tp, 0.0), &mut cand);
+            bvh.query_exact(&Aabb::of(&tp), &boxes, &mut cand);
             let mut out = Vec::new();
             for c in cand {
                 let cfc = cf[c as usize];

@@ -31,10 +31,10 @@ use std::sync::{Arc, OnceLock};
 
 use rayon::prelude::*;
 
-use super::bvh::{box_box_distance2, box_distance2};
 use super::grid::trilinear;
 use super::stress::StressField;
 use super::{positive, FieldError, SeparationField};
+use crate::mesh::bvh::Aabb;
 use crate::mesh::tri::closest_point_triangle;
 use crate::mesh::vec3::{dot, sub};
 use crate::mesh::Vec3;
@@ -110,7 +110,7 @@ impl NarrowBand {
             Some(v) => positive("voxel", v)?,
             None => default_voxel(&direct, radius),
         };
-        let (lo, hi) = direct.crack().bounds();
+        let Aabb { lo, hi } = direct.crack().bounds();
         let origin = lo.map(|c| c - radius);
         let side = BLOCK as f64 * voxel;
         let top_dims =
@@ -198,20 +198,26 @@ impl NarrowBand {
                 self.origin[2] + (c[2] + k) as f64 * self.voxel,
             ]
         };
-        let lo = node(0, 0, 0);
-        let hi = node(BLOCK, BLOCK, BLOCK);
-        let centre = [0, 1, 2].map(|a| 0.5 * (lo[a] + hi[a]));
+        let block = Aabb {
+            lo: node(0, 0, 0),
+            hi: node(BLOCK, BLOCK, BLOCK),
+        };
+        let centre = [0, 1, 2].map(|a| 0.5 * (block.lo[a] + block.hi[a]));
         let half_diagonal = 0.5 * BLOCK as f64 * self.voxel * 3f64.sqrt();
         let crack = self.direct.crack();
         // Every node is within d(centre) + half-diagonal of the crack, so its closest triangle
         // is within that distance of the block's box (a margin covers rounding).
         let reach = crack.closest(centre).0.sqrt() + half_diagonal;
-        let near = crack.triangles_near_box(lo, hi, (reach * (1.0 + 1e-9)).powi(2));
-        // Nearest to the block's box first, with that distance: a lower bound for every node,
-        // so a node's scan stops at the first candidate farther than its best so far.
-        let mut near: Vec<(f64, [Vec3; 3], Vec3, Vec3)> = near
+        let near = crack.triangles_near_box(&block, (reach * (1.0 + 1e-9)).powi(2));
+        // Nearest to the block's box first (ties by face), with that distance: a lower bound
+        // for every node, so a node's scan stops at the first candidate farther than its best
+        // so far.
+        let mut near: Vec<(f64, [Vec3; 3], Aabb)> = near
             .into_iter()
-            .map(|(tri, tlo, thi, _)| (box_box_distance2(lo, hi, tlo, thi), tri, tlo, thi))
+            .map(|f| {
+                let tb = crack.triangle_box(f);
+                (block.box_distance2(&tb), crack.triangle(f), tb)
+            })
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0));
         let inv_w2 = 1.0 / (self.direct.width() * self.direct.width());
@@ -229,11 +235,11 @@ impl NarrowBand {
                     // Start from the previous node's closest triangle (usually this node's
                     // too), so the bounds skip most of the others.
                     let mut d2 = dist2(last);
-                    for (t, (block_d2, _, tlo, thi)) in near.iter().enumerate() {
+                    for (t, (block_d2, _, tb)) in near.iter().enumerate() {
                         if *block_d2 > d2 {
                             break;
                         }
-                        if t == last || box_distance2(x, *tlo, *thi) > d2 {
+                        if t == last || tb.distance2(x) > d2 {
                             continue;
                         }
                         let e = dist2(t);

@@ -8,7 +8,7 @@
 //!   scan), [`voxelized::Voxelized`] (weak or strong inside a closed mesh), and
 //!   [`compose::Compose`] (min, max, product, weighted blend of strength fields).
 //! - The stress proxy ([`stress::StressField`]): d(x), the exact distance to the low-res crack
-//!   triangles through a [`bvh::TriangleBvh`], and ψ = s · (1 + (d/w)²), optionally with s = 1
+//!   triangles through a [`TriangleBvh`](crate::mesh::bvh::TriangleBvh), and ψ = s · (1 + (d/w)²), optionally with s = 1
 //!   outside the exterior surface E.
 //! - Fast sampling ([`band::NarrowBand`]): ψ precomputed on a block-sparse grid around the
 //!   low-res crack (each block filled on first touch), trilinear, with the exact gradient of
@@ -18,7 +18,6 @@
 //! is parallel and bit-for-bit deterministic whatever the thread count.
 
 pub mod band;
-pub mod bvh;
 pub mod compose;
 pub mod grid;
 pub mod noise;
@@ -40,6 +39,47 @@ pub use preset::{preset, PresetParams, PRESETS};
 pub use stress::{StressField, StressOptions};
 pub use volume::{Outside, Volume, VolumeOptions};
 pub use voxelized::Voxelized;
+
+/// Check a triangle mesh: finite vertices, face ids in range, at least one face.
+///
+/// `vertices`: #V × 3; `faces`: #F × 3. `what` names the mesh in the error.
+pub fn check_mesh(
+    what: &'static str,
+    vertices: &[Vec3],
+    faces: &[[u32; 3]],
+    fix_empty: &'static str,
+) -> Result<(), FieldError> {
+    if faces.is_empty() {
+        return Err(FieldError::Empty {
+            what,
+            fix: fix_empty,
+        });
+    }
+    if let Some(i) = vertices
+        .iter()
+        .position(|v| v.iter().any(|x| !x.is_finite()))
+    {
+        return Err(FieldError::NotFinite {
+            what: if what == "crack" {
+                "crack vertices"
+            } else {
+                "mesh vertices"
+            },
+            index: i,
+        });
+    }
+    for (k, f) in faces.iter().enumerate() {
+        if let Some(&v) = f.iter().find(|&&v| v as usize >= vertices.len()) {
+            return Err(FieldError::FaceIndex {
+                what,
+                face: k,
+                vertex: v,
+                count: vertices.len(),
+            });
+        }
+    }
+    Ok(())
+}
 
 /// A separation field ψ > 0 over material space, with its gradient and the strength behind it.
 ///

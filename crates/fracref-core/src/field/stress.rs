@@ -11,10 +11,10 @@
 use std::collections::BTreeSet;
 use std::sync::Arc;
 
-use super::bvh::{check_mesh, TriangleBvh};
 use super::voxelized::Exterior;
-use super::{positive, FieldError, SeparationField, StrengthField};
+use super::{check_mesh, positive, FieldError, SeparationField, StrengthField};
 use crate::lowres::Crack;
+use crate::mesh::bvh::TriangleBvh;
 use crate::mesh::vec3::{distance, norm, sub, triangle_normal2, Vec3};
 
 /// Options of [`StressField`].

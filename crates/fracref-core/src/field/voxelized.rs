@@ -13,9 +13,9 @@
 
 use rayon::prelude::*;
 
-use super::bvh::{check_mesh, TriangleBvh};
 use super::grid::Grid;
-use super::{check_s_min, positive, smoothstep, FieldError, StrengthField};
+use super::{check_mesh, check_s_min, positive, smoothstep, FieldError, StrengthField};
+use crate::mesh::bvh::{Aabb, TriangleBvh};
 use crate::mesh::vec3::{bounding_box, Vec3};
 
 /// Largest signed-distance grid built by default (nodes); a finer `voxel` may be asked for.
@@ -128,7 +128,11 @@ pub fn signed_distance_grid(
             let last = [0, 1, 2].map(|a| (first[a] + TILE).min(dims[a]) - 1);
             let node = |c: [usize; 3]| [0, 1, 2].map(|a| origin[a] + c[a] as f64 * voxel);
             let n = (last[0] - first[0] + 1) * (last[1] - first[1] + 1) * (last[2] - first[2] + 1);
-            if !bvh.any_near_box(node(first), node(last), cutoff2) {
+            let tile = Aabb {
+                lo: node(first),
+                hi: node(last),
+            };
+            if !bvh.any_near_box(&tile, cutoff2) {
                 return vec![f64::INFINITY; n];
             }
             let mut out = Vec::with_capacity(n);

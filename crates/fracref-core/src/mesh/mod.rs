@@ -3,7 +3,7 @@
 //! Connectivity is kept apart from positions: a [`tet::RestFaces`] table is built once from
 //! the tets and the rest-vertex identification, and then serves every frame of an animation.
 
-pub(crate) mod bvh;
+pub mod bvh;
 pub mod tet;
 pub mod tri;
 pub mod vec3;

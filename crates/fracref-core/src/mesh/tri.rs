@@ -214,19 +214,18 @@ pub fn unit_normal(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
 /// intersect other than along the edge or vertex they share: the surface intersects itself.
 /// Exact: every decision is an `orient3d`/`orient2d` sign, touching counts as intersecting.
 pub fn self_intersections(vertices: &[Vec3], faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
-    use super::bvh::{triangle_box, Bvh};
+    use super::bvh::{Aabb, Bvh};
     use rayon::prelude::*;
-    let tri = |f: usize| faces[f].map(|v| vertices[v as usize]);
-    let bvh = Bvh::new(
-        (0..faces.len())
-            .map(|f| triangle_box(tri(f), 0.0))
-            .collect(),
-    );
+    let boxes: Vec<Aabb> = faces
+        .iter()
+        .map(|f| Aabb::of(&f.map(|v| vertices[v as usize])))
+        .collect();
+    let bvh = Bvh::build(&boxes);
     let per: Vec<Vec<[u32; 2]>> = (0..faces.len())
         .into_par_iter()
         .map(|f| {
             let mut cand = Vec::new();
-            bvh.query(&triangle_box(tri(f), 0.0), &mut cand);
+            bvh.query_exact(&boxes[f], &boxes, &mut cand);
             cand.into_iter()
                 .filter(|&g| {
                     g as usize > f && faces_intersect(vertices, faces[f], faces[g as usize])

@@ -13,8 +13,8 @@
 
 use rayon::prelude::*;
 
-use super::bvh::{Aabb, Bvh};
 use crate::lowres::LowresAnimation;
+use crate::mesh::bvh::{Aabb, Bvh};
 use crate::mesh::tet::RestFaces;
 use crate::mesh::vec3::{add, dot, scale, sub, Vec3};
 

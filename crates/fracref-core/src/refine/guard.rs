@@ -12,7 +12,7 @@
 
 use rayon::prelude::*;
 
-use super::bvh::{Aabb, Bvh};
+use crate::mesh::bvh::{Aabb, Bvh};
 use crate::mesh::vec3::{dot, scale, sub, triangle_normal2, Vec3};
 
 #[inline]

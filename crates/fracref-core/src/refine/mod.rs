@@ -8,8 +8,9 @@
 //! - [`flow`]: the energy, its gradient and the stable explicit flow;
 //! - [`constraints`]: how each vertex may move, and the cage surface;
 //! - [`guard`]: exact intersection tests and the collision guard;
-//! - [`remesh`]: edge splits, candidate insertion, flips;
-//! - [`bvh`]: the bounding-volume hierarchy they share.
+//! - [`remesh`]: edge splits, candidate insertion, flips.
+//!
+//! They share the core's bounding-volume hierarchy, [`crate::mesh::bvh`].
 
 use std::time::Instant;
 
@@ -19,7 +20,6 @@ use crate::field::SeparationField;
 use crate::lowres::{Crack, LowresAnimation};
 use crate::mesh::Vec3;
 
-pub mod bvh;
 pub mod constraints;
 pub mod flow;
 pub mod guard;

@@ -10,11 +10,11 @@ use rand_core::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
-use super::bvh::{Aabb, Bvh};
 use super::constraints::{Constraint, Surface};
 use super::guard::{guard_step, triangles_intersect};
 use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
+use crate::mesh::bvh::{Aabb, Bvh};
 use crate::mesh::vec3::{add, distance, dot, norm, scale, sub, triangle_normal2, Vec3};
 
 /// Where the mesh must be fine: inside E or within `near` of its surface (everywhere without E).

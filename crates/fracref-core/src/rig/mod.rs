@@ -26,16 +26,15 @@
 //! vertex (same position, one in each fragment) get the same before tet and coincide exactly
 //! until their face separates.
 
-mod bvh;
 mod geometry;
 
-pub use bvh::Bvh;
 pub use geometry::{barycentric, tet_distance, triangle_distance, INSIDE_TOLERANCE};
 
 use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::lowres::LowresAnimation;
+use crate::mesh::bvh::{Aabb, Bvh};
 use crate::mesh::Vec3;
 
 /// Why binding, evaluating or rebuilding a rig failed; each message says how to fix the input.
@@ -369,28 +368,34 @@ fn parting_time(
             f64::INFINITY
         }
     };
+    // The face with the smallest (distance, index) and its distance. Squaring keeps the order
+    // of distances (it is strictly increasing on them), and the winner's distance is recomputed.
+    let closest = |accept: &dyn Fn([u32; 2]) -> bool| {
+        tree.closest(x, |k| {
+            let d = dist(k, accept);
+            d * d
+        })
+        .map(|(k, _)| (k, dist(k, accept)))
+        .filter(|&(_, d)| d.is_finite())
+    };
     let between = |[a, b]: [u32; 2]| (a == p && b == q) || (a == q && b == p);
     let bounding = |[a, b]: [u32; 2]| a != b && (a == p || b == p || a == q || b == q);
-    let Some((_, near)) = tree
-        .closest(x, |k| dist(k, &bounding))
-        .filter(|&(_, d)| d.is_finite())
-    else {
+    let Some((_, near)) = closest(&bounding) else {
         return f64::NEG_INFINITY;
     };
-    if let Some((k, d)) = tree
-        .closest(x, |k| dist(k, &between))
-        .filter(|&(_, d)| d.is_finite())
-    {
+    if let Some((k, d)) = closest(&between) {
         if d <= near + tolerance {
             return crack.face_times[k as usize];
         }
     }
     let mut earliest = f64::INFINITY;
-    tree.for_each_near(x, near + tolerance, |k| {
+    let mut cand = Vec::new();
+    tree.query_near(x, near + tolerance, &mut cand);
+    for k in cand {
         if dist(k, &bounding) <= near + tolerance {
             earliest = earliest.min(crack.face_times[k as usize]);
         }
-    });
+    }
     earliest
 }
 
@@ -405,7 +410,8 @@ fn nearest_tet(
     let (local, _) = bvh
         .closest(x, |i| {
             let t = ids[i as usize];
-            tet_distance(corners[t as usize], bary(t, x), x)
+            let d = tet_distance(corners[t as usize], bary(t, x), x);
+            d * d
         })
         .expect("a tree over a non-empty piece");
     let t = ids[local as usize];
@@ -415,10 +421,9 @@ fn nearest_tet(
 /// The box of a tet, grown by 1e-8 of its diagonal: a point within `INSIDE_TOLERANCE` (in
 /// barycentric terms) outside the tet counts as inside it (distance 0), so its box must
 /// contain the point too, or the tree could prune it.
-fn tet_box(c: &[Vec3; 4]) -> (Vec3, Vec3) {
-    let (lo, hi) = crate::mesh::vec3::bounding_box(c).expect("four corners");
-    let pad = 1e-8 * crate::mesh::vec3::distance(lo, hi);
-    (lo.map(|x| x - pad), hi.map(|x| x + pad))
+fn tet_box(c: &[Vec3; 4]) -> Aabb {
+    let b = Aabb::of(c);
+    b.inflated(1e-8 * crate::mesh::vec3::distance(b.lo, b.hi))
 }
 
 /// Stage ⑤: bind `points` to the low-res `mesh` (see the module documentation for the rules).
@@ -533,12 +538,7 @@ pub fn bind(
         .iter()
         .map(|f| f.map(|v| crack.vertices[v as usize]))
         .collect();
-    let face_tree = Bvh::build(
-        &face_corners
-            .iter()
-            .map(|c| crate::mesh::vec3::bounding_box(c).expect("three corners"))
-            .collect::<Vec<_>>(),
-    );
+    let face_tree = Bvh::build(&face_corners.iter().map(|c| Aabb::of(c)).collect::<Vec<_>>());
     let bary =
         |t: u32, x: Vec3| barycentric(corners[t as usize], x).expect("checked non-degenerate");
     // Faces this much farther than the nearest still count as nearest (a junction).

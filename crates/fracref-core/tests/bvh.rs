@@ -2,7 +2,7 @@
 //! items with index ties, refits, and the triangle wrapper's closest points and near-box
 //! queries. Random boxes from a fixed seed; the tree must not depend on the thread count.
 
-use fracref_core::mesh::bvh::{Aabb, Bvh, TriangleBvh};
+use fracref_core::mesh::bvh::{Aabb, Bvh, TriangleBvh, CLOSEST_LEAF};
 use fracref_core::mesh::tri::closest_point_triangle;
 use fracref_core::mesh::vec3::{dot, sub, Vec3};
 use rand_core::{Rng, SeedableRng};
@@ -72,9 +72,9 @@ fn assert_superset(cand: &[u32], exact: &[u32], what: &str) {
 
 #[test]
 fn box_queries_match_brute_force() {
-    for (seed, n) in [(1, 0), (2, 1), (3, 7), (4, 300), (5, 5000)] {
+    for (seed, n, leaf) in [(1, 0, 8), (2, 1, 8), (3, 7, 1), (4, 300, 4), (5, 5000, 8)] {
         let b = boxes(seed, n, 0.2);
-        let bvh = Bvh::build(&b);
+        let bvh = Bvh::build_with_leaf(&b, leaf);
         assert_eq!(bvh.len(), n);
         assert_eq!(bvh.is_empty(), n == 0);
         assert_eq!(
@@ -134,7 +134,7 @@ fn ray_and_radius_queries_match_brute_force() {
 #[test]
 fn closest_is_the_smallest_distance_then_id() {
     let b = boxes(8, 3000, 0.05);
-    let bvh = Bvh::build(&b);
+    let bvh = Bvh::build_with_leaf(&b, CLOSEST_LEAF);
     let mut rng = Pcg64::seed_from_u64(9);
     for k in 0..300 {
         let p = point(&mut rng, 1.3);

@@ -157,21 +157,32 @@ pub struct Bvh {
     leaf_of: Vec<u32>,
 }
 
-/// Items per leaf (at most).
-const LEAF: usize = 8;
+/// Items per leaf (at most), by default.
+pub const LEAF: usize = 8;
+
+/// Items per leaf for trees mostly asked for closest items ([`TriangleBvh`], binding): an
+/// exact distance costs more than a box test, so leaves are smaller.
+pub const CLOSEST_LEAF: usize = 4;
 
 /// Subtrees over more items than this are built in parallel (into the same tree).
 const PARALLEL: usize = 4096;
 
 impl Bvh {
-    /// Build over `boxes` (#items). Deterministic: the tree does not depend on the thread
-    /// count.
+    /// Build over `boxes` (#items) with leaves of up to [`LEAF`] items. Deterministic: the
+    /// tree does not depend on the thread count.
     pub fn build(boxes: &[Aabb]) -> Bvh {
+        Bvh::build_with_leaf(boxes, LEAF)
+    }
+
+    /// [`build`](Self::build) with leaves of up to `leaf` items (≥ 1): smaller leaves suit
+    /// costly per-item distances (closest queries), larger ones cheap exact tests.
+    pub fn build_with_leaf(boxes: &[Aabb], leaf: usize) -> Bvh {
+        let leaf = leaf.max(1);
         let mut items: Vec<u32> = (0..boxes.len() as u32).collect();
         let nodes = if boxes.is_empty() {
             Vec::new()
         } else {
-            subtree(boxes, &mut items, 0)
+            subtree(boxes, &mut items, 0, leaf)
         };
         let mut parent = vec![u32::MAX; nodes.len()];
         let mut leaf_of = vec![u32::MAX; boxes.len()];
@@ -334,8 +345,13 @@ impl Bvh {
             return None;
         }
         let mut best: Option<(u32, f64)> = None;
-        let mut stack = vec![(0u32, self.nodes[0].bb.distance2(p))];
-        while let Some((n, d)) = stack.pop() {
+        // At most one pending sibling per level (see `visit`).
+        let mut stack = [(0u32, 0.0f64); 80];
+        stack[0] = (0, self.nodes[0].bb.distance2(p));
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let (n, d) = stack[top];
             if d > best.map_or(max_d2, |b| b.1) {
                 continue;
             }
@@ -356,12 +372,13 @@ impl Bvh {
                 let dr = self.nodes[node.right as usize].bb.distance2(p);
                 // Visit the nearer child first (pushed last).
                 if dl <= dr {
-                    stack.push((node.right, dr));
-                    stack.push((node.left, dl));
+                    stack[top] = (node.right, dr);
+                    stack[top + 1] = (node.left, dl);
                 } else {
-                    stack.push((node.left, dl));
-                    stack.push((node.right, dr));
+                    stack[top] = (node.left, dl);
+                    stack[top + 1] = (node.right, dr);
                 }
+                top += 2;
             }
         }
         best
@@ -370,14 +387,14 @@ impl Bvh {
 
 /// The subtree over `items` (whose first element sits at `start` in the full list), in
 /// pre-order with its root first; child indices relative to the returned list.
-fn subtree(boxes: &[Aabb], items: &mut [u32], start: usize) -> Vec<Node> {
-    let mut nodes = Vec::with_capacity(2 * items.len() / LEAF + 1);
+fn subtree(boxes: &[Aabb], items: &mut [u32], start: usize, leaf: usize) -> Vec<Node> {
+    let mut nodes = Vec::with_capacity(2 * items.len() / leaf + 1);
     if items.len() > PARALLEL {
         let (left, right) = split(boxes, items, start, &mut nodes);
         let mid = left.len();
         let (l, r) = rayon::join(
-            || subtree(boxes, left, start),
-            || subtree(boxes, right, start + mid),
+            || subtree(boxes, left, start, leaf),
+            || subtree(boxes, right, start + mid, leaf),
         );
         let shift = |sub: Vec<Node>, by: u32| {
             sub.into_iter().map(move |mut node| {
@@ -395,29 +412,35 @@ fn subtree(boxes: &[Aabb], items: &mut [u32], start: usize) -> Vec<Node> {
         nodes.extend(shift(l, 1));
         nodes.extend(shift(r, 1 + nl));
     } else {
-        serial(boxes, items, start, &mut nodes);
+        serial(boxes, items, start, leaf, &mut nodes);
     }
     nodes
 }
 
 /// Append the subtree over `items` to `nodes` (pre-order); returns its root's index.
-fn serial(boxes: &[Aabb], items: &mut [u32], start: usize, nodes: &mut Vec<Node>) -> u32 {
+fn serial(
+    boxes: &[Aabb],
+    items: &mut [u32],
+    start: usize,
+    leaf: usize,
+    nodes: &mut Vec<Node>,
+) -> u32 {
     let id = nodes.len() as u32;
-    if items.len() <= LEAF {
-        nodes.push(leaf(boxes, items, start));
+    if items.len() <= leaf {
+        nodes.push(node_over(boxes, items, start));
         return id;
     }
     let (left, right) = split(boxes, items, start, nodes);
     let mid = left.len();
-    let l = serial(boxes, left, start, nodes);
-    let r = serial(boxes, right, start + mid, nodes);
+    let l = serial(boxes, left, start, leaf, nodes);
+    let r = serial(boxes, right, start + mid, leaf, nodes);
     nodes[id as usize].left = l;
     nodes[id as usize].right = r;
     id
 }
 
 /// A node over `items` (its box; a leaf until given children).
-fn leaf(boxes: &[Aabb], items: &[u32], start: usize) -> Node {
+fn node_over(boxes: &[Aabb], items: &[u32], start: usize) -> Node {
     Node {
         bb: items
             .iter()
@@ -429,7 +452,7 @@ fn leaf(boxes: &[Aabb], items: &[u32], start: usize) -> Node {
     }
 }
 
-/// Push the inner node over `items` (more than [`LEAF`]) and split them at the median of the
+/// Push the inner node over `items` (more than a leaf holds) and split them at the median of the
 /// box centres along the widest axis of the centres (ties by id): the two halves.
 fn split<'a>(
     boxes: &[Aabb],
@@ -442,7 +465,7 @@ fn split<'a>(
         let b = &boxes[i as usize];
         cb.grow([b.centre(0), b.centre(1), b.centre(2)]);
     }
-    nodes.push(leaf(boxes, items, start));
+    nodes.push(node_over(boxes, items, start));
     let ext = [0, 1, 2].map(|k| cb.hi[k] - cb.lo[k]);
     let axis = (0..3)
         .max_by(|&a, &b| ext[a].total_cmp(&ext[b]))
@@ -477,7 +500,7 @@ impl TriangleBvh {
             .collect();
         let boxes: Vec<Aabb> = triangles.iter().map(|t| Aabb::of(t)).collect();
         TriangleBvh {
-            bvh: Bvh::build(&boxes),
+            bvh: Bvh::build_with_leaf(&boxes, CLOSEST_LEAF),
             triangles,
             boxes,
         }

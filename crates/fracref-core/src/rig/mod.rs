@@ -34,7 +34,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::lowres::LowresAnimation;
-use crate::mesh::bvh::{Aabb, Bvh};
+use crate::mesh::bvh::{Aabb, Bvh, CLOSEST_LEAF};
 use crate::mesh::Vec3;
 
 /// Why binding, evaluating or rebuilding a rig failed; each message says how to fix the input.
@@ -522,14 +522,15 @@ pub fn bind(
 
     let all_ids: Vec<u32> = (0..m as u32).collect();
     let all_boxes: Vec<_> = corners.iter().map(tet_box).collect();
-    let all_tree = Bvh::build(&all_boxes);
+    let all_tree = Bvh::build_with_leaf(&all_boxes, CLOSEST_LEAF);
     let piece_trees: Vec<Bvh> = piece_tets
         .iter()
         .map(|ids| {
-            Bvh::build(
+            Bvh::build_with_leaf(
                 &ids.iter()
                     .map(|&t| all_boxes[t as usize])
                     .collect::<Vec<_>>(),
+                CLOSEST_LEAF,
             )
         })
         .collect();
@@ -538,7 +539,10 @@ pub fn bind(
         .iter()
         .map(|f| f.map(|v| crack.vertices[v as usize]))
         .collect();
-    let face_tree = Bvh::build(&face_corners.iter().map(|c| Aabb::of(c)).collect::<Vec<_>>());
+    let face_tree = Bvh::build_with_leaf(
+        &face_corners.iter().map(|c| Aabb::of(c)).collect::<Vec<_>>(),
+        CLOSEST_LEAF,
+    );
     let bary =
         |t: u32, x: Vec3| barycentric(corners[t as usize], x).expect("checked non-degenerate");
     // Faces this much farther than the nearest still count as nearest (a junction).

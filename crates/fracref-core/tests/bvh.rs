@@ -352,7 +352,7 @@ fn triangles_near_a_box_match_brute_force() {
             })
             .collect();
         found += exact.len();
-        assert_eq!(bvh.triangles_near_box(&bb, max_d2), exact);
+        assert_eq!(sorted(bvh.triangles_near_box(&bb, max_d2)), exact);
         assert_eq!(bvh.any_near_box(&bb, max_d2), !exact.is_empty());
     }
     assert!(found > 100, "{found}: the test should find triangles");

@@ -209,7 +209,7 @@ impl NarrowBand {
         // is within that distance of the block's box (a margin covers rounding).
         let reach = crack.closest(centre).0.sqrt() + half_diagonal;
         let near = crack.triangles_near_box(&block, (reach * (1.0 + 1e-9)).powi(2));
-        // Nearest to the block's box first (ties by face), with that distance: a lower bound
+        // Nearest to the block's box first (ties in leaf order), with that distance: a lower bound
         // for every node, so a node's scan stops at the first candidate farther than its best
         // so far.
         let mut near: Vec<(f64, [Vec3; 3], Aabb)> = near

@@ -577,7 +577,8 @@ impl TriangleBvh {
     }
 
     /// Every triangle whose box is within squared distance `max_d2` of `bb` (a superset of
-    /// the triangles within that distance), in increasing face order.
+    /// the triangles within that distance), in leaf order: spatially coherent, and a function
+    /// of the mesh alone.
     pub fn triangles_near_box(&self, bb: &Aabb, max_d2: f64) -> Vec<u32> {
         let mut out = Vec::new();
         self.bvh.visit(
@@ -591,7 +592,6 @@ impl TriangleBvh {
                 )
             },
         );
-        out.sort_unstable();
         out
     }
 

@@ -13,7 +13,7 @@ use std::time::Instant;
 use criterion::{criterion_group, criterion_main, Criterion};
 use fracref_core::field::SeparationField;
 use fracref_core::lowres::{extract_crack, ExtractOptions, LowresAnimation};
-use fracref_core::mesh::vec3::{add, dot, scale, sub, Vec3};
+use fracref_core::mesh::vec3::{add, dot, norm, scale, sub, triangle_normal2, Vec3};
 use fracref_core::refine::{refine_crack, RefineOptions, Surface};
 
 /// Three pieces of an 8³ block of side-0.5 cubes: x ≥ 2, else y ≥ 2, else the rest.
@@ -71,6 +71,18 @@ impl SeparationField for Rock {
     }
 }
 
+/// Σ A_f strength(centroid_f) / Σ A_f over `faces` (#F × 3) of `vertices` (#V × 3).
+fn area_weighted_strength(vertices: &[Vec3], faces: &[[u32; 3]], field: &Rock) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for f in faces {
+        let p = f.map(|v| vertices[v as usize]);
+        let a = 0.5 * norm(triangle_normal2(p[0], p[1], p[2]));
+        num += a * field.strength(scale(add(add(p[0], p[1]), p[2]), 1.0 / 3.0));
+        den += a;
+    }
+    num / den
+}
+
 fn bench(c: &mut Criterion) {
     let anim = block();
     let crack = extract_crack(&anim, &ExtractOptions::default()).unwrap();
@@ -98,15 +110,30 @@ fn bench(c: &mut Criterion) {
     println!("| phase  | seconds |");
     println!("| flow   | {:.3} |", s.flow_seconds);
     println!("| remesh | {:.3} |", s.remesh_seconds);
+    println!("|  split |  {:.3} |", s.split_seconds);
+    println!("| insert |  {:.3} |", s.insert_seconds);
+    println!("|   flip |  {:.3} |", s.flip_seconds);
     println!("| guard  | {:.3} |", s.guard_seconds);
     println!("| total  | {:.3} |", wall);
+    let energy = s
+        .energies
+        .last()
+        .and_then(|e| e.last())
+        .copied()
+        .unwrap_or(f64::NAN);
+    let strength = area_weighted_strength(&r.crack.vertices, &r.crack.faces, &field);
+    let strength_in = area_weighted_strength(&crack.vertices, &crack.faces, &field);
     println!(
-        "splits {}, insertions {}, flips {}, refused {}, flow steps {}",
+        "final energy {energy:.6}, area-weighted mean strength {strength:.6} (low-res {strength_in:.6})"
+    );
+    println!(
+        "splits {}, insertions {}, flips {}, refused {}, flow steps {} ({} rejected)",
         s.splits,
         s.insertions,
         s.flips,
         s.refused,
-        s.energies.iter().map(|e| e.len() - 1).sum::<usize>()
+        s.energies.iter().map(|e| e.len() - 1).sum::<usize>(),
+        s.rejected
     );
     // The bench field's own cost (a BVH distance query per sample), to tell it apart from
     // refinement's: a sampled narrow-band field is cheaper.
@@ -118,7 +145,7 @@ fn bench(c: &mut Criterion) {
         per_sample * 1e6
     );
     let json = format!(
-        "{{\"machine\": \"2-core\", \"profile\": \"release\", \"tets\": {}, \"vertices_in\": {}, \"vertices_out\": {}, \"faces_out\": {}, \"flow_s\": {}, \"remesh_s\": {}, \"guard_s\": {}, \"total_s\": {}}}\n",
+        "{{\"machine\": \"2-core\", \"profile\": \"release\", \"tets\": {}, \"vertices_in\": {}, \"vertices_out\": {}, \"faces_out\": {}, \"flow_s\": {}, \"remesh_s\": {}, \"guard_s\": {}, \"split_s\": {}, \"insert_s\": {}, \"flip_s\": {}, \"total_s\": {}, \"energy\": {}, \"strength\": {}}}\n",
         anim.tets.len(),
         s.vertices_in,
         s.vertices_out,
@@ -126,7 +153,12 @@ fn bench(c: &mut Criterion) {
         s.flow_seconds,
         s.remesh_seconds,
         s.guard_seconds,
-        wall
+        s.split_seconds,
+        s.insert_seconds,
+        s.flip_seconds,
+        wall,
+        energy,
+        strength
     );
     let out =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/refine-bench.json");

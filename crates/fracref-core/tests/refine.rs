@@ -12,7 +12,8 @@ use fracref_core::refine::guard::{
     intersecting_pairs, intersecting_pairs_all, triangles_intersect,
 };
 use fracref_core::refine::{
-    flow, refine_crack, RefineError, RefineOptions, RefinedCrack, Refinement, Surface, VertexKind,
+    flow, refine_crack, remesh, Network, RefineError, RefineOptions, RefinedCrack, Refinement,
+    Surface, VertexKind,
 };
 
 fn extract(anim: &LowresAnimation) -> Crack {
@@ -702,4 +703,165 @@ fn cage_curves_are_held_on_the_cage_and_outside_the_exterior_surface() {
     assert!(e.meets_segment(new[1], new[2]));
     keep_cage_curves_outside(&edges, &cage, Some(&e), &old, &mut new);
     assert_eq!(new, old);
+}
+
+/// A field that counts its samples (for the sample cache).
+struct Counting<'a> {
+    inner: &'a dyn SeparationField,
+    count: std::sync::atomic::AtomicUsize,
+}
+
+impl SeparationField for Counting<'_> {
+    fn sample(&self, x: Vec3) -> (f64, Vec3) {
+        self.count
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.inner.sample(x)
+    }
+
+    fn strength(&self, x: Vec3) -> f64 {
+        self.inner.strength(x)
+    }
+}
+
+#[test]
+fn samples_are_taken_again_only_where_the_network_changed_and_match_a_full_sampling() {
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let rock = Rock::new(&crack, 1.15);
+    let field = Counting {
+        inner: &rock,
+        count: Default::default(),
+    };
+    let mut net = Network::from_crack(&crack);
+    let mut samples = flow::Samples::default();
+    samples.update(&field, &net.positions);
+    let n0 = net.vertex_count();
+    assert_eq!(field.count.load(std::sync::atomic::Ordering::Relaxed), n0);
+    net.split_face(0, [0.2, 0.3, 0.5]);
+    let [a, b] = net.edges()[3];
+    net.split_edge(a, b);
+    net.positions[1][0] += 1e-3;
+    net.validate().unwrap();
+    samples.update(&field, &net.positions);
+    // Two new vertices and one moved one.
+    assert_eq!(
+        field.count.load(std::sync::atomic::Ordering::Relaxed),
+        n0 + 3
+    );
+    let (psi, grad) = flow::sample(&rock, &net.positions);
+    let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&samples.psi), bits(&psi));
+    assert_eq!(
+        bits(&samples.grad.concat()),
+        bits(&grad.concat()),
+        "gradients differ from a full sampling"
+    );
+}
+
+fn mean_edge(crack: &Crack) -> f64 {
+    let mut sum = 0.0;
+    for f in &crack.faces {
+        for i in 0..3 {
+            sum += distance(
+                crack.vertices[f[i] as usize],
+                crack.vertices[f[(i + 1) % 3] as usize],
+            );
+        }
+    }
+    sum / (3 * crack.faces.len()) as f64
+}
+
+/// Split, insert and flip once on the three-piece crack, validating after every mutation.
+fn remesh_once(anim: &LowresAnimation, field: &dyn SeparationField) -> (Network, usize) {
+    let crack = extract(anim);
+    let cage = Surface::cage(anim);
+    let mut net = Network::from_crack(&crack);
+    let h = mean_edge(&crack) / 8.0;
+    let sizing = remesh::Sizing {
+        exterior: None,
+        near: 0.0,
+        coarse_factor: 4.0,
+    };
+    let lengths = remesh::Lengths {
+        min_edge: h,
+        max_edge: 3.0 * h,
+    };
+    let coarse = remesh::Lengths {
+        max_edge: 6.0 * h,
+        ..lengths
+    };
+    let mut samples = flow::Samples::default();
+    remesh::split_long_edges(&mut net, &cage, &sizing, &coarse, 2000, true).unwrap();
+    remesh::insert_candidates(
+        &mut net,
+        field,
+        &mut samples,
+        &sizing,
+        &lengths,
+        4,
+        1e-4,
+        3,
+        0,
+        300,
+        true,
+    )
+    .unwrap();
+    let flips = remesh::flip_edges(&mut net, field, &mut samples, &lengths, true).unwrap();
+    (net, flips)
+}
+
+#[test]
+fn remeshing_is_the_same_on_one_or_two_threads_and_stays_valid_and_intersection_free() {
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let on = |k: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(k)
+            .build()
+            .unwrap()
+            .install(|| remesh_once(&anim, &field))
+    };
+    let ((a, flips), (b, _)) = (on(1), on(2));
+    assert!(flips > 0, "the fixture makes no flip");
+    let bits = |n: &Network| {
+        n.positions
+            .iter()
+            .flatten()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(bits(&a), bits(&b));
+    assert_eq!(a.faces, b.faces);
+    a.validate().unwrap();
+    assert_eq!(intersecting_pairs(&a.positions, &a.faces), vec![]);
+}
+
+#[test]
+fn edge_lists_match_a_brute_force_enumeration() {
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let (net, _) = remesh_once(&anim, &field);
+    let mut all: Vec<[u32; 2]> = net
+        .faces
+        .iter()
+        .flat_map(|f| (0..3).map(move |i| [f[i].min(f[(i + 1) % 3]), f[i].max(f[(i + 1) % 3])]))
+        .collect();
+    all.sort_unstable();
+    all.dedup();
+    assert_eq!(net.edges(), all);
+    let curves: Vec<[u32; 2]> = all
+        .iter()
+        .copied()
+        .filter(|&[a, b]| {
+            net.is_cage_edge(a, b) || (!net.is_tip_edge(a, b) && net.edge_faces(a, b).len() == 1)
+        })
+        .collect();
+    assert!(!curves.is_empty());
+    assert_eq!(net.cage_curve_edges(), curves);
+    for &[a, b] in &all {
+        assert_eq!(net.edge_face_count(a, b), net.edge_faces(a, b).len());
+        assert!(net.is_edge(a, b) && net.is_edge(b, a));
+    }
 }

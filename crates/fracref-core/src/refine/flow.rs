@@ -21,7 +21,7 @@ use super::constraints::{keep_cage_curves_outside, Constraint, Surface};
 use super::guard::Guard;
 use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
-use crate::mesh::vec3::{add, cross, distance, norm, scale, sub, triangle_normal2, Vec3};
+use crate::mesh::vec3::{add, cross, distance, dot, norm, scale, sub, triangle_normal2, Vec3};
 
 /// ψ and ∇ψ at every point (#P), in parallel, in input order.
 pub fn sample(field: &dyn SeparationField, points: &[Vec3]) -> (Vec<f64>, Vec<Vec3>) {
@@ -165,63 +165,130 @@ pub struct FlowReport {
     pub guard_seconds: f64,
     /// The step τ to start from next time.
     pub tau: f64,
+    /// Whether the phase stopped because the first-order decrease of the next step fell
+    /// short of the tolerance (rather than after its steps or its backtracks).
+    pub stopped_early: bool,
+}
+
+/// ψ and ∇ψ at the vertices of a [`Network`] (#V each), kept across remeshing and flow
+/// phases: [`Samples::update`] resamples only the vertices that are new or moved since (their
+/// positions compared bit for bit), so splits, insertions and flips do not pay for a full
+/// resampling. A sample is a pure function of the position, so the cache changes no result.
+#[derive(Debug, Clone, Default)]
+pub struct Samples {
+    /// #V the position each sample was taken at.
+    at: Vec<Vec3>,
+    /// #V ψ at the vertices.
+    pub psi: Vec<f64>,
+    /// #V ∇ψ at the vertices.
+    pub grad: Vec<Vec3>,
+}
+
+#[inline]
+fn same_bits(p: Vec3, q: Vec3) -> bool {
+    p.iter().zip(&q).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+impl Samples {
+    /// Bring the samples up to date with `positions` (#V × 3): sample the vertices added since
+    /// the last update and those whose position changed, in parallel.
+    pub fn update(&mut self, field: &dyn SeparationField, positions: &[Vec3]) {
+        let n = positions.len();
+        self.at.truncate(n);
+        self.psi.truncate(n);
+        self.grad.truncate(n);
+        let known = self.at.len();
+        let stale: Vec<usize> = (0..known)
+            .into_par_iter()
+            .filter(|&v| !same_bits(self.at[v], positions[v]))
+            .collect();
+        let fresh: Vec<(f64, Vec3)> = stale
+            .par_iter()
+            .copied()
+            .chain((known..n).into_par_iter())
+            .map(|v| field.sample(positions[v]))
+            .collect();
+        let (old, new) = fresh.split_at(stale.len());
+        for (&v, &(p, g)) in stale.iter().zip(old) {
+            self.at[v] = positions[v];
+            self.psi[v] = p;
+            self.grad[v] = g;
+        }
+        self.at.extend_from_slice(&positions[known..]);
+        self.psi.extend(new.iter().map(|s| s.0));
+        self.grad.extend(new.iter().map(|s| s.1));
+    }
+}
+
+/// Per vertex, in one pass over its faces: ∂E/∂x (see the module docs), A_i (one third of the
+/// area around it) and its shortest edge. Faces are summed in list order, so the result does
+/// not depend on threads.
+fn vertex_terms(net: &Network, psi: &[f64], grad: &[Vec3]) -> Vec<(Vec3, f64, f64)> {
+    (0..net.vertex_count())
+        .into_par_iter()
+        .map(|v| {
+            let (mut g, mut area, mut shortest) = ([0.0; 3], 0.0, f64::INFINITY);
+            for &f in net.vertex_faces(v as u32) {
+                let face = net.faces[f as usize];
+                let c = face.iter().position(|&x| x as usize == v).unwrap();
+                g = add(g, corner_gradient(&net.positions, face, c, psi, grad));
+                let p = face.map(|x| net.positions[x as usize]);
+                area += 0.5 * norm(triangle_normal2(p[0], p[1], p[2])) / 3.0;
+                shortest = shortest
+                    .min(distance(p[0], p[1]))
+                    .min(distance(p[1], p[2]))
+                    .min(distance(p[2], p[0]));
+            }
+            (g, area, shortest)
+        })
+        .collect()
 }
 
 /// Run the constrained flow on `net` (see the module docs). Fixed vertices stay; cage vertices
 /// are projected onto `cage` after each move. Every accepted step lowers the energy and leaves
 /// the network intersection-free (given it was) with no face turned over. `tau` is the step to
-/// start from (≤ 0: chosen from the mesh). Fails only when `options.checks` finds a broken
+/// start from (≤ 0: chosen from the mesh). `samples` is brought up to date with the network and
+/// left up to date with its final positions. Fails only when `options.checks` finds a broken
 /// invariant (a bug).
 pub fn flow(
     net: &mut Network,
     field: &dyn SeparationField,
+    samples: &mut Samples,
     cage: &Surface,
     exterior: Option<&Surface>,
     options: &FlowOptions,
     tau: f64,
 ) -> Result<FlowReport, NetworkInvariant> {
     let mut report = FlowReport::default();
-    let (mut psi, mut grad) = sample(field, &net.positions);
-    let mut e0 = energy(&net.positions, &net.faces, &psi);
+    samples.update(field, &net.positions);
+    let mut e0 = energy(&net.positions, &net.faces, &samples.psi);
     report.energies.push(e0);
     let mut tau = tau;
     let mut guard = Guard::default();
     // The topology does not change during the flow.
     let cage_curves = net.cage_curve_edges();
+    let edges = if options.min_edge > 0.0 {
+        net.edges()
+    } else {
+        Vec::new()
+    };
     for _ in 0..options.steps {
-        let g = gradient_with(&net.positions, &net.faces, &psi, &grad, |v| {
-            net.vertex_faces(v as u32)
-        });
-        let areas = vertex_areas(net);
-        let shortest: Vec<f64> = (0..net.vertex_count() as u32)
-            .into_par_iter()
-            .map(|v| {
-                net.vertex_faces(v)
-                    .iter()
-                    .flat_map(|&f| {
-                        let face = net.faces[f as usize];
-                        let p = face.map(|x| net.positions[x as usize]);
-                        [
-                            distance(p[0], p[1]),
-                            distance(p[1], p[2]),
-                            distance(p[2], p[0]),
-                        ]
-                    })
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .collect();
+        let terms = vertex_terms(net, &samples.psi, &samples.grad);
         let dir: Vec<Vec3> = (0..net.vertex_count())
-            .map(|v| match net.constraint[v] {
-                Constraint::Fixed => [0.0; 3],
-                _ if areas[v] > 0.0 => scale(g[v], -1.0 / areas[v]),
-                _ => [0.0; 3],
+            .map(|v| {
+                let (g, area, _) = terms[v];
+                match net.constraint[v] {
+                    Constraint::Fixed => [0.0; 3],
+                    _ if area > 0.0 => scale(g, -1.0 / area),
+                    _ => [0.0; 3],
+                }
             })
             .collect();
         if !(tau > 0.0) {
             // Start where the median vertex moves its full allowance.
             let mut ratios: Vec<f64> = (0..dir.len())
                 .filter(|&v| norm(dir[v]) > 0.0)
-                .map(|v| options.max_move * shortest[v] / norm(dir[v]))
+                .map(|v| options.max_move * terms[v].2 / norm(dir[v]))
                 .collect();
             if ratios.is_empty() {
                 break;
@@ -229,11 +296,6 @@ pub fn flow(
             ratios.sort_unstable_by(f64::total_cmp);
             tau = ratios[ratios.len() / 2];
         }
-        let edges = if options.min_edge > 0.0 {
-            net.edges()
-        } else {
-            Vec::new()
-        };
         let mut go_on = false;
         for _ in 0..=options.backtracks {
             let mut proposed: Vec<Vec3> = (0..net.vertex_count())
@@ -242,7 +304,7 @@ pub fn flow(
                     let x = net.positions[v];
                     let mut step = scale(dir[v], tau);
                     let len = norm(step);
-                    let cap = options.max_move * shortest[v];
+                    let cap = options.max_move * terms[v].2;
                     if len > cap {
                         step = scale(step, cap / len);
                     }
@@ -261,32 +323,41 @@ pub fn flow(
                     &net.positions,
                     &mut proposed,
                 ) + hold_short_edges(&edges, options.min_edge, &net.positions, &mut proposed);
+            // The first-order decrease of this step: when even that falls short of the
+            // tolerance, an accepted step would end the phase anyway, and a rejected one would
+            // only halve τ for less; stop without sampling the field.
+            let predicted: f64 = {
+                let per_vertex: Vec<f64> = (0..net.vertex_count())
+                    .into_par_iter()
+                    .map(|v| dot(terms[v].0, sub(net.positions[v], proposed[v])))
+                    .collect();
+                per_vertex.iter().sum()
+            };
+            if !(predicted >= options.tolerance * e0.abs()) {
+                report.stopped_early = true;
+                break;
+            }
             // Energy first: a step that does not lower it is rejected without the guard.
-            let (mut p1, mut g1) = sample(field, &proposed);
-            let mut e1 = energy(&proposed, &net.faces, &p1);
+            let mut next = samples.clone();
+            next.update(field, &proposed);
+            let mut e1 = energy(&proposed, &net.faces, &next.psi);
             if !(e1 < e0) {
                 report.rejected += 1;
                 tau *= 0.5;
                 continue;
             }
             let t = Instant::now();
-            let before = proposed.clone();
             let checked = guard.step(&net.positions, &mut proposed, &net.faces);
             report.guard_seconds += t.elapsed().as_secs_f64();
             if checked.refused > 0 {
-                // Only the refused vertices changed: resample them alone.
-                for v in 0..proposed.len() {
-                    if proposed[v] != before[v] {
-                        (p1[v], g1[v]) = field.sample(proposed[v]);
-                    }
-                }
-                e1 = energy(&proposed, &net.faces, &p1);
+                // Only the refused vertices changed: they are resampled alone.
+                next.update(field, &proposed);
+                e1 = energy(&proposed, &net.faces, &next.psi);
             }
             if e1 < e0 {
                 let gain = (e0 - e1) / e0.abs().max(f64::MIN_POSITIVE);
                 net.positions = proposed;
-                psi = p1;
-                grad = g1;
+                *samples = next;
                 e0 = e1;
                 report.energies.push(e1);
                 report.refused += checked.refused + held;

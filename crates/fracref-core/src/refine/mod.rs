@@ -226,6 +226,12 @@ pub struct RefineStats {
     pub remesh_seconds: f64,
     /// Seconds in the collision guard.
     pub guard_seconds: f64,
+    /// Of `remesh_seconds`: in splitting long edges (with the guard of the cage projections).
+    pub split_seconds: f64,
+    /// Of `remesh_seconds`: in scoring and inserting candidates.
+    pub insert_seconds: f64,
+    /// Of `remesh_seconds`: in flipping edges.
+    pub flip_seconds: f64,
     /// Seconds in total.
     pub total_seconds: f64,
     /// Vertices of the low-res crack.
@@ -242,6 +248,8 @@ pub struct RefineStats {
     pub flips: usize,
     /// Vertex moves refused by the guard.
     pub refused: usize,
+    /// Flow steps tried and rejected (the energy did not decrease; τ halved).
+    pub rejected: usize,
     /// Per flow phase: the energy before and after each accepted step (strictly decreasing).
     pub energies: Vec<Vec<f64>>,
     /// The options actually used (lengths resolved).
@@ -393,6 +401,8 @@ pub fn refine_crack(
     };
     let budget = options.vertex_budget.max(net.vertex_count());
     let mut tau = 0.0;
+    // ψ at the vertices, resampled only where remeshing or the flow changed something.
+    let mut samples = flow::Samples::default();
     for round in 0..options.iterations {
         // Coarse to fine: round r splits edges down to max_edge × 2^(rounds left − 1), so only
         // the last round flows on the finest mesh.
@@ -404,10 +414,12 @@ pub fn refine_crack(
         let t = Instant::now();
         stats.splits +=
             remesh::split_long_edges(&mut net, &cage, &sizing, &round_lengths, budget, checks)?;
+        let split = t.elapsed().as_secs_f64();
         let quota = (budget - net.vertex_count()) / (options.iterations - round);
         stats.insertions += remesh::insert_candidates(
             &mut net,
             field,
+            &mut samples,
             &sizing,
             &lengths,
             options.candidates,
@@ -417,19 +429,33 @@ pub fn refine_crack(
             quota,
             checks,
         )?;
-        stats.flips += remesh::flip_edges(&mut net, field, &lengths, checks)?;
-        stats.remesh_seconds += t.elapsed().as_secs_f64();
+        let insert = t.elapsed().as_secs_f64();
+        stats.flips += remesh::flip_edges(&mut net, field, &mut samples, &lengths, checks)?;
+        let remesh = t.elapsed().as_secs_f64();
+        stats.split_seconds += split;
+        stats.insert_seconds += insert - split;
+        stats.flip_seconds += remesh - insert;
+        stats.remesh_seconds += remesh;
         if checks {
             check_intersections(&net, "remeshing")?;
         }
         // Keep τ on the scale of the new, finer edges.
         tau *= 0.25;
         let t = Instant::now();
-        let report = flow::flow(&mut net, field, &cage, exterior, &flow_options, tau)?;
+        let report = flow::flow(
+            &mut net,
+            field,
+            &mut samples,
+            &cage,
+            exterior,
+            &flow_options,
+            tau,
+        )?;
         tau = report.tau;
         stats.guard_seconds += report.guard_seconds;
         stats.flow_seconds += t.elapsed().as_secs_f64() - report.guard_seconds;
         stats.refused += report.refused;
+        stats.rejected += report.rejected;
         stats.energies.push(report.energies);
         if checks {
             net.validate()?;

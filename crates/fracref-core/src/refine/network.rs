@@ -14,6 +14,7 @@
 
 use std::collections::HashSet;
 
+use rayon::prelude::*;
 use thiserror::Error;
 
 use super::constraints::{closest_point_triangle, Constraint};
@@ -276,25 +277,42 @@ impl Network {
     /// ([`Network::is_cage_edge`]). The pieces on either side of a sheet are told apart only
     /// beyond these curves, so they must stay outside the exterior surface E.
     pub fn cage_curve_edges(&self) -> Vec<[u32; 2]> {
-        self.edges()
-            .into_iter()
-            .filter(|&[a, b]| {
-                self.is_cage_edge(a, b)
-                    || (!self.is_tip_edge(a, b) && self.edge_faces(a, b).len() == 1)
-            })
-            .collect()
+        self.edges_where(|a, b| {
+            self.is_cage_edge(a, b) || (!self.is_tip_edge(a, b) && self.edge_face_count(a, b) == 1)
+        })
     }
 
     /// Every edge once, `[a, b]` with `a < b`, ascending.
     pub fn edges(&self) -> Vec<[u32; 2]> {
-        let mut e: Vec<[u32; 2]> = self
-            .faces
+        self.edges_where(|_, _| true)
+    }
+
+    /// The edges `[a, b]` (`a < b`, ascending) for which `keep(a, b)` holds: each vertex lists
+    /// its larger neighbours in parallel, so no global sort is needed and the order does not
+    /// depend on the thread count.
+    fn edges_where(&self, keep: impl Fn(u32, u32) -> bool + Sync) -> Vec<[u32; 2]> {
+        (0..self.vertex_count() as u32)
+            .into_par_iter()
+            .flat_map_iter(|a| {
+                let mut n: Vec<u32> = self.vertex_faces[a as usize]
+                    .iter()
+                    .flat_map(|&f| self.faces[f as usize])
+                    .filter(|&b| b > a)
+                    .collect();
+                n.sort_unstable();
+                n.dedup();
+                n.retain(|&b| keep(a, b));
+                n.into_iter().map(move |b| [a, b])
+            })
+            .collect()
+    }
+
+    /// The number of faces around edge `(a, b)` (0 when it is not an edge), without allocating.
+    pub fn edge_face_count(&self, a: u32, b: u32) -> usize {
+        self.vertex_faces[a as usize]
             .iter()
-            .flat_map(|f| (0..3).map(move |i| key(f[i], f[(i + 1) % 3])))
-            .collect();
-        e.sort_unstable();
-        e.dedup();
-        e
+            .filter(|&&f| self.faces[f as usize].contains(&b))
+            .count()
     }
 
     /// The kind and constraint that follow from the edges around `v`: a junction edge (three or
@@ -306,7 +324,7 @@ impl Network {
         let mut kind = VertexKind::Interior;
         let (mut tip, mut boundary) = (false, false);
         for u in self.neighbours(v) {
-            let count = self.edge_faces(v, u).len();
+            let count = self.edge_face_count(v, u);
             let k = match count {
                 1 if self.is_tip_edge(v, u) => {
                     tip = true;
@@ -515,9 +533,18 @@ impl Network {
     /// directions (one consistently oriented sheet), and the other diagonal not already an
     /// edge. Junction, boundary, tip and cage edges are never flippable.
     pub fn flippable(&self, a: u32, b: u32) -> Option<([u32; 2], [u32; 2])> {
-        if self.is_cage_edge(a, b) {
+        let ([f, g], [c, d]) = self.sheet_edge(a, b)?;
+        if c == d || self.is_edge(c, d) {
             return None;
         }
+        Some(([f, g], [c, d]))
+    }
+
+    /// [`Network::flippable`] without its last test (that the other diagonal `(c, d)` is not
+    /// already an edge, see [`Network::is_edge`]): the two faces and opposite vertices of a
+    /// sheet edge that is not a cage edge, its faces of the same sides traversing it in opposite
+    /// directions.
+    pub fn sheet_edge(&self, a: u32, b: u32) -> Option<([u32; 2], [u32; 2])> {
         let mut around = [u32::MAX; 2];
         let mut n = 0;
         for &f in &self.vertex_faces[a as usize] {
@@ -533,27 +560,26 @@ impl Network {
             return None;
         }
         let (f, g) = (around[0], around[1]);
-        if self.face_pieces[f as usize] != self.face_pieces[g as usize] {
-            return None;
-        }
         let dir = |face: [u32; 3]| {
             let i = face.iter().position(|&x| x == a).unwrap();
             face[(i + 1) % 3] == b
         };
         let (ff, gg) = (self.faces[f as usize], self.faces[g as usize]);
-        if dir(ff) == dir(gg) {
-            return None;
-        }
-        let opp = |face: [u32; 3]| *face.iter().find(|&&x| x != a && x != b).unwrap();
-        let (c, d) = (opp(ff), opp(gg));
-        if c == d
-            || self.vertex_faces[c as usize]
-                .iter()
-                .any(|&h| self.faces[h as usize].contains(&d))
+        if dir(ff) == dir(gg)
+            || self.face_pieces[f as usize] != self.face_pieces[g as usize]
+            || self.is_cage_edge(a, b)
         {
             return None;
         }
-        Some(([f, g], [c, d]))
+        let opp = |face: [u32; 3]| *face.iter().find(|&&x| x != a && x != b).unwrap();
+        Some(([f, g], [opp(ff), opp(gg)]))
+    }
+
+    /// Whether `(a, b)` is an edge (of at least one face).
+    pub fn is_edge(&self, a: u32, b: u32) -> bool {
+        self.vertex_faces[a as usize]
+            .iter()
+            .any(|&h| self.faces[h as usize].contains(&b))
     }
 
     /// Flip edge `(a, b)` (see [`Network::flippable`]; returns `false` and changes nothing when

@@ -12,6 +12,7 @@ use rayon::prelude::*;
 
 use super::bvh::{Aabb, Bvh};
 use super::constraints::{Constraint, Surface};
+use super::flow::Samples;
 use super::guard::{guard_step, triangles_intersect};
 use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
@@ -31,19 +32,25 @@ pub struct Sizing<'a> {
 impl Sizing<'_> {
     /// Per face: whether it lies in the fine region (by its centroid).
     pub fn fine_faces(&self, net: &Network) -> Vec<bool> {
-        let Some(e) = self.exterior else {
+        if self.exterior.is_none() {
             return vec![true; net.face_count()];
-        };
-        net.faces
-            .par_iter()
-            .map(|f| {
-                let p = f.map(|v| net.positions[v as usize]);
-                let c = scale(add(add(p[0], p[1]), p[2]), 1.0 / 3.0);
-                e.contains(c)
-                    || e.closest(c)
-                        .is_some_and(|(_, d2)| d2 <= self.near * self.near)
-            })
+        }
+        (0..net.face_count() as u32)
+            .into_par_iter()
+            .map(|k| self.fine_face(net, k))
             .collect()
+    }
+
+    /// Whether face `k` lies in the fine region (by its centroid).
+    pub fn fine_face(&self, net: &Network, k: u32) -> bool {
+        let Some(e) = self.exterior else {
+            return true;
+        };
+        let p = net.faces[k as usize].map(|v| net.positions[v as usize]);
+        let c = scale(add(add(p[0], p[1]), p[2]), 1.0 / 3.0);
+        e.contains(c)
+            || e.closest(c)
+                .is_some_and(|(_, d2)| d2 <= self.near * self.near)
     }
 }
 
@@ -77,14 +84,21 @@ pub fn split_long_edges(
 ) -> Result<usize, NetworkInvariant> {
     let mut splits = 0;
     let mut moved: Vec<(u32, Vec3)> = Vec::new();
+    // Positions do not change between passes, so after the first pass only the faces a split
+    // touched can hold a long edge that was not tried yet (the others were tried and skipped
+    // for the same reasons that still hold).
+    let mut dirty: Vec<u32> = (0..net.face_count() as u32).collect();
     for _pass in 0..16 {
-        let fine = sizing.fine_faces(net);
         // An edge is long when it is longer than the limit of any face around it.
-        let mut long: Vec<(f64, [u32; 2])> = (0..net.face_count())
-            .into_par_iter()
-            .flat_map_iter(|k| {
-                let f = net.faces[k];
-                let factor = if fine[k] { 1.0 } else { sizing.coarse_factor };
+        let mut long: Vec<(f64, [u32; 2])> = dirty
+            .par_iter()
+            .flat_map_iter(|&k| {
+                let f = net.faces[k as usize];
+                let factor = if sizing.fine_face(net, k) {
+                    1.0
+                } else {
+                    sizing.coarse_factor
+                };
                 let limit = lengths.max_edge * factor;
                 let pos = &net.positions;
                 (0..3).filter_map(move |i| {
@@ -96,6 +110,8 @@ pub fn split_long_edges(
             .collect();
         long.sort_unstable_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
         long.dedup_by(|x, y| x.1 == y.1);
+        let first_new = net.face_count() as u32;
+        dirty.clear();
         let mut done = 0;
         for (_, [a, b]) in long {
             if net.vertex_count() >= budget {
@@ -117,6 +133,7 @@ pub fn split_long_edges(
                 continue;
             }
             let m = net.split_edge(a, b);
+            dirty.extend_from_slice(&around);
             if net.constraint[m as usize] == Constraint::Cage {
                 let q = cage.project(mid);
                 if q != mid {
@@ -130,6 +147,9 @@ pub fn split_long_edges(
         if done == 0 {
             break;
         }
+        dirty.extend(first_new..net.face_count() as u32);
+        dirty.sort_unstable();
+        dirty.dedup();
     }
     if !moved.is_empty() {
         // The midpoints lie on the old surface (intersection-free); the projections may bend
@@ -139,13 +159,8 @@ pub fn split_long_edges(
         for &(m, q) in &moved {
             new[m as usize] = q;
         }
-        super::constraints::keep_cage_curves_outside(
-            &net.cage_curve_edges(),
-            cage,
-            sizing.exterior,
-            &old,
-            &mut new,
-        );
+        let cce = net.cage_curve_edges();
+        super::constraints::keep_cage_curves_outside(&cce, cage, sizing.exterior, &old, &mut new);
         guard_step(&old, &mut new, &net.faces);
         net.positions = new;
         check(net, checks)?;
@@ -176,6 +191,7 @@ fn unit(rng: &mut Pcg64) -> f64 {
 pub fn insert_candidates(
     net: &mut Network,
     field: &dyn SeparationField,
+    samples: &mut Samples,
     sizing: &Sizing,
     lengths: &Lengths,
     candidates: usize,
@@ -189,11 +205,8 @@ pub fn insert_candidates(
         return Ok(0);
     }
     let fine = sizing.fine_faces(net);
-    let psi: Vec<f64> = net
-        .positions
-        .par_iter()
-        .map(|&p| field.sample(p).0)
-        .collect();
+    samples.update(field, &net.positions);
+    let psi = &samples.psi;
     let h2 = lengths.min_edge * lengths.min_edge;
     let mut best: Vec<(f64, u32, [f64; 3])> = (0..net.face_count())
         .into_par_iter()
@@ -242,14 +255,15 @@ pub fn insert_candidates(
     Ok(n)
 }
 
-/// The smallest angle of triangle `(a, b, c)`, in radians.
-fn min_angle(p: [Vec3; 3]) -> f64 {
+/// The largest cosine of the angles of triangle `p`: the smallest angle is its `acos` (acos
+/// decreases), so qualities compare without one `acos` per angle.
+fn max_cos(p: [Vec3; 3]) -> f64 {
     (0..3)
         .map(|i| {
             let (u, v) = (sub(p[(i + 1) % 3], p[i]), sub(p[(i + 2) % 3], p[i]));
-            (dot(u, v) / (norm(u) * norm(v))).clamp(-1.0, 1.0).acos()
+            (dot(u, v) / (norm(u) * norm(v))).clamp(-1.0, 1.0)
         })
-        .fold(f64::INFINITY, f64::min)
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 fn angle_at(p: Vec3, a: Vec3, b: Vec3) -> f64 {
@@ -257,113 +271,230 @@ fn angle_at(p: Vec3, a: Vec3, b: Vec3) -> f64 {
     (dot(u, v) / (norm(u) * norm(v))).clamp(-1.0, 1.0).acos()
 }
 
-/// One pass of edge flips over every sheet edge in ascending order. An edge is flipped when
-/// the flip lowers the energy without worsening the smallest angle, or when it restores the
-/// Delaunay condition (opposite angles summing to more than π) at almost no energy cost, and in
-/// both cases only if the new diagonal is at least the minimum edge length, the two new
-/// triangles keep the sheet's orientation, and they intersect nothing (exact test against the
-/// faces a refitted BVH finds). Junction, boundary and tip edges are never flipped. Returns the
-/// number of flips.
+/// A flip worth making (see [`flip_edges`]): the edge `(a, b)`, its two faces `[f, g]`, the new
+/// diagonal `(c, d)`, the new triangles (ids and corners), the box around the old ones, and
+/// whether the new triangles meet another face.
+struct Flip {
+    edge: [u32; 2],
+    faces: [u32; 2],
+    diagonal: [u32; 2],
+    ids: [[u32; 3]; 2],
+    tris: [[Vec3; 3]; 2],
+    region: Aabb,
+    hit: bool,
+}
+
+/// The flip of sheet edge `(a, b)` if it is wanted on the mesh as it is (see [`flip_edges`]),
+/// with `hit` not yet decided. Cheap geometric tests come first, the topological test of the
+/// new diagonal last.
+fn wanted_flip(net: &Network, psi: &[f64], lengths: &Lengths, a: u32, b: u32) -> Option<Flip> {
+    let ([f, g], [c, d]) = net.sheet_edge(a, b)?;
+    let pos = |v: u32| net.positions[v as usize];
+    let (pa, pb, pc, pd) = (pos(a), pos(b), pos(c), pos(d));
+    if c == d || distance(pc, pd) < lengths.min_edge {
+        return None;
+    }
+    // Old faces as (a, b, c) and (b, a, d) in their orientation; new (c, a, d), (d, b, c).
+    let forward = {
+        let face = net.faces[f as usize];
+        let i = face.iter().position(|&x| x == a).unwrap();
+        face[(i + 1) % 3] == b
+    };
+    let (tri_f, tri_g) = if forward {
+        ([pa, pb, pc], [pb, pa, pd])
+    } else {
+        ([pb, pa, pc], [pa, pb, pd])
+    };
+    let (new1, new2) = if forward {
+        ([pc, pa, pd], [pd, pb, pc])
+    } else {
+        ([pc, pb, pd], [pd, pa, pc])
+    };
+    let n_old = add(
+        triangle_normal2(tri_f[0], tri_f[1], tri_f[2]),
+        triangle_normal2(tri_g[0], tri_g[1], tri_g[2]),
+    );
+    let (n1, n2) = (
+        triangle_normal2(new1[0], new1[1], new1[2]),
+        triangle_normal2(new2[0], new2[1], new2[2]),
+    );
+    if !(dot(n1, n_old) > 0.0 && dot(n2, n_old) > 0.0) {
+        return None;
+    }
+    let ids1 = if forward { [c, a, d] } else { [c, b, d] };
+    let ids2 = if forward { [d, b, c] } else { [d, a, c] };
+    let tri_energy = |ids: [u32; 3], t: [Vec3; 3]| {
+        let sum: f64 = ids.iter().map(|&v| psi[v as usize]).sum();
+        0.5 * norm(triangle_normal2(t[0], t[1], t[2])) * sum / 3.0
+    };
+    let e_old = tri_energy([a, b, c], tri_f) + tri_energy([a, b, d], tri_g);
+    let e_new = tri_energy(ids1, new1) + tri_energy(ids2, new2);
+    // Smallest angles before and after.
+    let q_old = max_cos(tri_f).max(max_cos(tri_g)).acos();
+    let q_new = max_cos(new1).max(max_cos(new2)).acos();
+    let want = (e_new < e_old && q_new >= q_old)
+        || (q_new > q_old
+            && e_new <= e_old * (1.0 + 1e-4)
+            && angle_at(pc, pa, pb) + angle_at(pd, pa, pb) > std::f64::consts::PI + 1e-9);
+    if !want || net.is_edge(c, d) {
+        return None;
+    }
+    Some(Flip {
+        edge: [a, b],
+        faces: [f, g],
+        diagonal: [c, d],
+        ids: [ids1, ids2],
+        tris: [new1, new2],
+        region: Aabb::of(&tri_f).union(&Aabb::of(&tri_g)),
+        hit: false,
+    })
+}
+
+/// Whether the new triangles of `flip` meet a face (other than the two they replace) among
+/// `cand` (exact test). `boxes` (#F) holds a box around every face as it is now: a face whose
+/// box misses a new triangle's box cannot meet it, so most candidates (a BVH leaf's items) are
+/// dismissed before their corners are read.
+fn flip_hits(net: &Network, flip: &Flip, cand: &[u32], boxes: &[Aabb]) -> bool {
+    let [f, g] = flip.faces;
+    let tri_boxes = flip.tris.map(|t| Aabb::of(&t));
+    cand.iter().any(|&h| {
+        if h == f || h == g {
+            return false;
+        }
+        let near = tri_boxes.map(|b| boxes[h as usize].overlaps(&b));
+        if !(near[0] || near[1]) {
+            return false;
+        }
+        let hf = net.faces[h as usize];
+        let hp = hf.map(|v| net.positions[v as usize]);
+        (near[0] && triangles_intersect(flip.ids[0], flip.tris[0], hf, hp))
+            || (near[1] && triangles_intersect(flip.ids[1], flip.tris[1], hf, hp))
+    })
+}
+
+/// Passes of [`flip_edges`]: the first over every edge, the others over the edges of the faces
+/// the previous one flipped.
+const FLIP_PASSES: usize = 3;
+
+/// Edge flips over every sheet edge. An edge is flipped when the flip lowers the energy without
+/// worsening the smallest angle, or when it restores the Delaunay condition (opposite angles
+/// summing to more than π) at almost no energy cost, and in both cases only if the new diagonal
+/// is at least the minimum edge length, the two new triangles keep the sheet's orientation, and
+/// they intersect nothing (exact test against the faces a BVH finds). Junction, boundary and tip
+/// edges are never flipped. Returns the number of flips.
+///
+/// A pass finds the flips worth making on the mesh as it is, and whether they would intersect
+/// it, in parallel: the first pass over each edge once (from the face that traverses it from
+/// its smaller to its larger vertex, faces in the leaf order of a BVH over them), the later
+/// passes over the edges of the faces the previous pass flipped, ascending. It then makes them
+/// one by one in that order, each on the mesh as the earlier flips left it: tested again from
+/// scratch when one of its two faces was flipped already, and otherwise for its new diagonal and
+/// against the faces flipped since (positions do not change during the pass, so the other faces
+/// are as they were tested). The result does not depend on the thread count.
 pub fn flip_edges(
     net: &mut Network,
     field: &dyn SeparationField,
+    samples: &mut Samples,
     lengths: &Lengths,
     checks: bool,
 ) -> Result<usize, NetworkInvariant> {
-    let psi: Vec<f64> = net
-        .positions
-        .par_iter()
-        .map(|&p| field.sample(p).0)
-        .collect();
-    let boxes: Vec<Aabb> = net
+    samples.update(field, &net.positions);
+    let psi = &samples.psi;
+    let mut boxes: Vec<Aabb> = net
         .faces
         .par_iter()
         .map(|f| Aabb::of(&f.map(|v| net.positions[v as usize])))
         .collect();
     let mut bvh = Bvh::build(&boxes);
-    let mut flips = 0;
-    let mut cand = Vec::new();
-    // Every edge once, from the smaller of its two faces, in face then corner order (no sort).
-    for k in 0..net.face_count() as u32 {
-        for corner in 0..3 {
+    // Each edge once: a sheet edge that can flip is traversed a → b by one face and b → a by
+    // the other, so a < b picks one of them without looking at the other. In the tree's leaf
+    // order, so neighbouring faces are tested together (cache).
+    let mut edges: Vec<[u32; 2]> = bvh
+        .items_in_order()
+        .par_iter()
+        .flat_map_iter(|&k| {
             let face = net.faces[k as usize];
-            let (a, b) = (face[corner], face[(corner + 1) % 3]);
-            let Some(([f, g], [c, d])) = net.flippable(a, b) else {
-                continue;
-            };
-            if f.min(g) != k {
-                continue;
-            }
-            let pos = |v: u32| net.positions[v as usize];
-            let (pa, pb, pc, pd) = (pos(a), pos(b), pos(c), pos(d));
-            if distance(pc, pd) < lengths.min_edge {
-                continue;
-            }
-            // Old faces as (a, b, c) and (b, a, d) in their orientation; new (c, a, d), (d, b, c).
-            let forward = {
-                let face = net.faces[f as usize];
-                let i = face.iter().position(|&x| x == a).unwrap();
-                face[(i + 1) % 3] == b
-            };
-            let (tri_f, tri_g) = if forward {
-                ([pa, pb, pc], [pb, pa, pd])
+            (0..3)
+                .map(move |i| [face[i], face[(i + 1) % 3]])
+                .filter(|&[a, b]| a < b)
+        })
+        .collect();
+    let mut flips = 0;
+    let mut flipped = vec![false; net.face_count()];
+    let mut cand = Vec::new();
+    for _pass in 0..FLIP_PASSES {
+        let wanted: Vec<Flip> = {
+            let (net, bvh, boxes) = (&*net, &bvh, &boxes[..]);
+            edges
+                .par_iter()
+                .filter_map(|&[a, b]| {
+                    let mut flip = wanted_flip(net, psi, lengths, a, b)?;
+                    let mut cand = Vec::new();
+                    bvh.query(&flip.region, &mut cand);
+                    flip.hit = flip_hits(net, &flip, &cand, boxes);
+                    Some(flip)
+                })
+                .collect()
+        };
+        // Faces changed since `wanted` was found.
+        flipped.iter_mut().for_each(|x| *x = false);
+        let mut changed = Vec::new();
+        for mut flip in wanted {
+            let [a, b] = flip.edge;
+            let [f, g] = flip.faces;
+            if flipped[f as usize] || flipped[g as usize] {
+                let Some(again) = wanted_flip(net, psi, lengths, a, b) else {
+                    continue;
+                };
+                flip = again;
+                cand.clear();
+                bvh.query(&flip.region, &mut cand);
+                flip.hit = flip_hits(net, &flip, &cand, &boxes);
             } else {
-                ([pb, pa, pc], [pa, pb, pd])
-            };
-            let (new1, new2) = if forward {
-                ([pc, pa, pd], [pd, pb, pc])
-            } else {
-                ([pc, pb, pd], [pd, pa, pc])
-            };
-            let n_old = add(
-                triangle_normal2(tri_f[0], tri_f[1], tri_f[2]),
-                triangle_normal2(tri_g[0], tri_g[1], tri_g[2]),
-            );
-            let (n1, n2) = (
-                triangle_normal2(new1[0], new1[1], new1[2]),
-                triangle_normal2(new2[0], new2[1], new2[2]),
-            );
-            if !(dot(n1, n_old) > 0.0 && dot(n2, n_old) > 0.0) {
-                continue;
-            }
-            let ids1 = if forward { [c, a, d] } else { [c, b, d] };
-            let ids2 = if forward { [d, b, c] } else { [d, a, c] };
-            let tri_energy = |ids: [u32; 3], t: [Vec3; 3]| {
-                let sum: f64 = ids.iter().map(|&v| psi[v as usize]).sum();
-                0.5 * norm(triangle_normal2(t[0], t[1], t[2])) * sum / 3.0
-            };
-            let e_old = tri_energy([a, b, c], tri_f) + tri_energy([a, b, d], tri_g);
-            let e_new = tri_energy(ids1, new1) + tri_energy(ids2, new2);
-            let q_old = min_angle(tri_f).min(min_angle(tri_g));
-            let q_new = min_angle(new1).min(min_angle(new2));
-            let delaunay =
-                angle_at(pc, pa, pb) + angle_at(pd, pa, pb) > std::f64::consts::PI + 1e-9;
-            let want = (e_new < e_old && q_new >= q_old)
-                || (delaunay && q_new > q_old && e_new <= e_old * (1.0 + 1e-4));
-            if !want {
-                continue;
-            }
-            let region = Aabb::of(&tri_f).union(&Aabb::of(&tri_g));
-            cand.clear();
-            bvh.query(&region, &mut cand);
-            let hit = cand.iter().any(|&h| {
-                if h == f || h == g {
-                    return false;
+                // Same faces, same corners: only the diagonal may have become an edge, and
+                // only the faces flipped since need testing again (the others are as they
+                // were tested), unless a face that may have changed since was hit.
+                let [c, d] = flip.diagonal;
+                if net.is_edge(c, d) {
+                    continue;
                 }
-                let hf = net.faces[h as usize];
-                let hp = hf.map(|v| net.positions[v as usize]);
-                triangles_intersect(ids1, new1, hf, hp) || triangles_intersect(ids2, new2, hf, hp)
-            });
-            if hit {
+                cand.clear();
+                bvh.query(&flip.region, &mut cand);
+                if flip.hit {
+                    flip.hit = flip_hits(net, &flip, &cand, &boxes);
+                } else {
+                    cand.retain(|&h| flipped[h as usize]);
+                    flip.hit = flip_hits(net, &flip, &cand, &boxes);
+                }
+            }
+            if flip.hit {
                 continue;
             }
             if net.flip_edge(a, b) {
-                bvh.grow_item(f, &region);
-                bvh.grow_item(g, &region);
+                bvh.grow_item(f, &flip.region);
+                bvh.grow_item(g, &flip.region);
+                for h in [f, g] {
+                    boxes[h as usize] = boxes[h as usize].union(&flip.region);
+                    flipped[h as usize] = true;
+                }
+                changed.extend([f, g]);
                 flips += 1;
                 check(net, checks)?;
             }
         }
+        // The next pass looks again at the edges of the faces this one changed.
+        edges = changed
+            .iter()
+            .flat_map(|&k| {
+                let face = net.faces[k as usize];
+                (0..3).map(move |i| {
+                    let (a, b) = (face[i], face[(i + 1) % 3]);
+                    [a.min(b), a.max(b)]
+                })
+            })
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
     }
     Ok(flips)
 }

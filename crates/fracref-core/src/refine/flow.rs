@@ -10,8 +10,9 @@
 //! Stability: the area term is a ψ-weighted mean-curvature flow, whose explicit step must
 //! shrink with the square of the edge length. Instead of a fixed step, every step here is
 //! explicit with (1) each vertex's displacement clamped to a fraction of its shortest edge,
-//! (2) the collision guard, and (3) backtracking on τ: a step is accepted only when the energy
-//! decreases, so the energy is monotone at every resolution.
+//! (2) the collision guard, and (3) backtracking on τ (by quadratic interpolation of the energy
+//! along the step): a step is accepted only when the energy decreases, so the energy is monotone
+//! at every resolution.
 
 use std::time::Instant;
 
@@ -343,7 +344,7 @@ pub fn flow(
             let mut e1 = energy(&proposed, &net.faces, &next.psi);
             if !(e1 < e0) {
                 report.rejected += 1;
-                tau *= 0.5;
+                tau *= backtrack(e0, e1, predicted);
                 continue;
             }
             let t = Instant::now();
@@ -377,6 +378,20 @@ pub fn flow(
     }
     report.tau = tau;
     Ok(report)
+}
+
+/// The factor to shrink τ by after a step of first-order decrease `predicted` took the energy
+/// from `e0` to `e1 ≥ e0`: the minimiser of the quadratic through e0 with slope −`predicted`
+/// and through e1 (quadratic-interpolation backtracking), kept within [0.1, 0.5] so that a poor
+/// model costs at most one halving.
+fn backtrack(e0: f64, e1: f64, predicted: f64) -> f64 {
+    let curvature = e1 - e0 + predicted;
+    let t = 0.5 * predicted / curvature;
+    if t.is_finite() {
+        t.clamp(0.1, 0.5)
+    } else {
+        0.5
+    }
 }
 
 /// Put back both ends of every edge that the proposed step would make shorter than `min_edge`

@@ -374,7 +374,7 @@ fn flip_hits(net: &Network, flip: &Flip, cand: &[u32], boxes: &[Aabb]) -> bool {
 
 /// Passes of [`flip_edges`]: the first over every edge, the others over the edges of the faces
 /// the previous one flipped.
-const FLIP_PASSES: usize = 3;
+const FLIP_PASSES: usize = 2;
 
 /// Edge flips over every sheet edge. An edge is flipped when the flip lowers the energy without
 /// worsening the smallest angle, or when it restores the Delaunay condition (opposite angles
@@ -493,7 +493,7 @@ pub fn flip_edges(
                 })
             })
             .collect();
-        edges.sort_unstable();
+        edges.par_sort_unstable();
         edges.dedup();
     }
     Ok(flips)

@@ -25,8 +25,8 @@ use fracref_core::field::{
     preset, BandOptions, NarrowBand, PresetParams, SeparationField, StressField, StressOptions,
 };
 use fracref_core::lowres::{extract_crack, ExtractOptions, LowresAnimation};
-use fracref_core::mesh::vec3::{add, dot, norm, scale, sub, Vec3};
-use fracref_core::refine::flow::{flow, gradient_of, vertex_areas, FlowOptions};
+use fracref_core::mesh::vec3::{add, dot, norm, scale, sub, triangle_normal2, Vec3};
+use fracref_core::refine::flow::{flow, gradient_of, vertex_areas, FlowOptions, Samples};
 use fracref_core::refine::guard::{guard_step, intersecting_pairs, Guard};
 use fracref_core::refine::remesh::{
     flip_edges, insert_candidates, split_long_edges, Lengths, Sizing,
@@ -88,6 +88,18 @@ impl SeparationField for Rock {
     }
 }
 
+/// Σ A_f strength(centroid_f) / Σ A_f over `faces` (#F × 3) of `vertices` (#V × 3).
+fn area_weighted_strength(vertices: &[Vec3], faces: &[[u32; 3]], field: &Rock) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for f in faces {
+        let p = f.map(|v| vertices[v as usize]);
+        let a = 0.5 * norm(triangle_normal2(p[0], p[1], p[2]));
+        num += a * field.strength(scale(add(add(p[0], p[1]), p[2]), 1.0 / 3.0));
+        den += a;
+    }
+    num / den
+}
+
 fn bench(c: &mut Criterion) {
     let anim = block();
     let crack = extract_crack(&anim, &ExtractOptions::default()).unwrap();
@@ -115,15 +127,30 @@ fn bench(c: &mut Criterion) {
     println!("| phase  | seconds |");
     println!("| flow   | {:.3} |", s.flow_seconds);
     println!("| remesh | {:.3} |", s.remesh_seconds);
+    println!("|  split |  {:.3} |", s.split_seconds);
+    println!("| insert |  {:.3} |", s.insert_seconds);
+    println!("|   flip |  {:.3} |", s.flip_seconds);
     println!("| guard  | {:.3} |", s.guard_seconds);
     println!("| total  | {:.3} |", wall);
+    let energy = s
+        .energies
+        .last()
+        .and_then(|e| e.last())
+        .copied()
+        .unwrap_or(f64::NAN);
+    let strength = area_weighted_strength(&r.crack.vertices, &r.crack.faces, &field);
+    let strength_in = area_weighted_strength(&crack.vertices, &crack.faces, &field);
     println!(
-        "splits {}, insertions {}, flips {}, refused {}, flow steps {}",
+        "final energy {energy:.6}, area-weighted mean strength {strength:.6} (low-res {strength_in:.6})"
+    );
+    println!(
+        "splits {}, insertions {}, flips {}, refused {}, flow steps {} ({} rejected)",
         s.splits,
         s.insertions,
         s.flips,
         s.refused,
-        s.energies.iter().map(|e| e.len() - 1).sum::<usize>()
+        s.energies.iter().map(|e| e.len() - 1).sum::<usize>(),
+        s.rejected
     );
     // The bench field's own cost (a BVH distance query per sample), to tell it apart from
     // refinement's: a sampled narrow-band field is cheaper.
@@ -135,7 +162,7 @@ fn bench(c: &mut Criterion) {
         per_sample * 1e6
     );
     let json = format!(
-        "{{\"machine\": \"2-core\", \"profile\": \"release\", \"tets\": {}, \"vertices_in\": {}, \"vertices_out\": {}, \"faces_out\": {}, \"flow_s\": {}, \"remesh_s\": {}, \"guard_s\": {}, \"total_s\": {}}}\n",
+        "{{\"machine\": \"2-core\", \"profile\": \"release\", \"tets\": {}, \"vertices_in\": {}, \"vertices_out\": {}, \"faces_out\": {}, \"flow_s\": {}, \"remesh_s\": {}, \"guard_s\": {}, \"split_s\": {}, \"insert_s\": {}, \"flip_s\": {}, \"total_s\": {}, \"energy\": {}, \"strength\": {}}}\n",
         anim.tets.len(),
         s.vertices_in,
         s.vertices_out,
@@ -143,7 +170,12 @@ fn bench(c: &mut Criterion) {
         s.flow_seconds,
         s.remesh_seconds,
         s.guard_seconds,
-        wall
+        s.split_seconds,
+        s.insert_seconds,
+        s.flip_seconds,
+        wall,
+        energy,
+        strength
     );
     let out =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/refine-bench.json");
@@ -167,6 +199,8 @@ struct Rung {
     net: Network,
     /// The flow's step size after the refining flow, to start the benchmarked step from.
     tau: f64,
+    /// ψ and ∇ψ at `net`'s vertices, as a refinement carries them from phase to phase.
+    samples: Samples,
 }
 
 /// Fine everywhere (no E), as the block has no render mesh.
@@ -212,7 +246,16 @@ fn refined(
         false,
     )
     .expect("split");
-    let report = flow(&mut net, field, cage, None, &flow_options(edge, 3), 0.0).expect("flow");
+    let report = flow(
+        &mut net,
+        field,
+        &mut Samples::default(),
+        cage,
+        None,
+        &flow_options(edge, 3),
+        0.0,
+    )
+    .expect("flow");
     (net, report.tau)
 }
 
@@ -272,11 +315,14 @@ fn ladder(c: &mut Criterion) {
     let (mut coarser, _) = refined(Network::from_crack(&crack), 2.0 * LADDER[0], &field, &cage);
     for edge in LADDER {
         let (net, tau) = refined(coarser.clone(), edge, &field, &cage);
+        let mut samples = Samples::default();
+        samples.update(&field, &net.positions);
         rungs.push(Rung {
             edge,
             coarser,
             net: net.clone(),
             tau,
+            samples,
         });
         coarser = net;
     }
@@ -298,6 +344,7 @@ fn ladder(c: &mut Criterion) {
         let report = flow(
             &mut r.net.clone(),
             &field,
+            &mut r.samples.clone(),
             &cage,
             None,
             &flow_options(r.edge, 1),
@@ -319,8 +366,10 @@ fn ladder(c: &mut Criterion) {
         g.throughput(Throughput::Elements(vertices(r) as u64));
         g.bench_with_input(BenchmarkId::new("vertices", vertices(r)), r, |b, r| {
             b.iter_batched(
-                || r.net.clone(),
-                |mut net| flow(&mut net, &field, &cage, None, &one, r.tau).unwrap(),
+                || (r.net.clone(), r.samples.clone()),
+                |(mut net, mut samples)| {
+                    flow(&mut net, &field, &mut samples, &cage, None, &one, r.tau).unwrap()
+                },
                 BatchSize::LargeInput,
             )
         });
@@ -357,12 +406,13 @@ fn ladder(c: &mut Criterion) {
         g.throughput(Throughput::Elements(vertices(r) as u64));
         g.bench_with_input(BenchmarkId::new("vertices", vertices(r)), r, |b, r| {
             b.iter_batched(
-                || r.net.clone(),
-                |mut net| {
+                || (r.net.clone(), r.samples.clone()),
+                |(mut net, mut samples)| {
                     let quota = net.vertex_count() / 8;
                     insert_candidates(
                         &mut net,
                         &field,
+                        &mut samples,
                         &sizing(r.edge),
                         &lengths(r.edge),
                         4,
@@ -385,8 +435,10 @@ fn ladder(c: &mut Criterion) {
         g.throughput(Throughput::Elements(vertices(r) as u64));
         g.bench_with_input(BenchmarkId::new("vertices", vertices(r)), r, |b, r| {
             b.iter_batched(
-                || r.net.clone(),
-                |mut net| flip_edges(&mut net, &field, &lengths(r.edge), false).unwrap(),
+                || (r.net.clone(), r.samples.clone()),
+                |(mut net, mut samples)| {
+                    flip_edges(&mut net, &field, &mut samples, &lengths(r.edge), false).unwrap()
+                },
                 BatchSize::LargeInput,
             )
         });

@@ -5,7 +5,9 @@
 //!
 //!   ∂E/∂x_i = Σ_j [ (A_j/3) ∇ψ(x_i) + (1/6)(ψ_i + ψ_a + ψ_b) (n_j × e) ],
 //!
-//! and the flow moves x_i by −τ ∂E/∂x_i / A_i, with A_i one third of the area around i.
+//! and the flow moves x_i by −τ ∂E/∂x_i / A_i, with A_i one third of the area around i,
+//! projected onto the directions that move the surface (`Slide`: a sheet interior vertex
+//! along its normal, a curve vertex across its curve) so that no vertex slides over the sheet.
 //!
 //! Stability: the area term is a ψ-weighted mean-curvature flow, whose explicit step must
 //! shrink with the square of the edge length. Instead of a fixed step, every step here is

@@ -30,10 +30,12 @@ from fracref.surface import load_surface  # noqa: E402
 
 CASES = {
     # name: (surface, scenario, material, strength preset, paper vertices, paper seconds, vertex budget)
-    "bunny": (str(MESHES / "bunny_watertight_quartet.obj"), "drop", "brittle", "rock", 174_000, 11.7, 100_000),
-    "tree": ("builtin:branch", "bend", "wood", "wood", 123_000, 5.1, 70_000),
-    "jello": ("builtin:jello", "tear", "jello", "clay", 32_000, 3.0, 12_000),
-    "clay": ("builtin:clay", "squash", "clay", "clay", 40_000, 3.0, 12_000),
+    # The crack-vertex budgets are the smallest round numbers whose output (E cut into fragments,
+    # each crack vertex twice) reaches the paper's vertex count; the table prints both counts.
+    "bunny": (str(MESHES / "bunny_watertight_quartet.obj"), "drop", "brittle", "rock", 174_000, 11.7, 58_000),
+    "tree": ("builtin:branch", "bend", "wood", "wood", 123_000, 5.1, 52_000),
+    "jello": ("builtin:jello", "tear", "jello", "clay", 32_000, 3.0, 10_000),
+    "clay": ("builtin:clay", "squash", "clay", "clay", 40_000, 3.0, 16_000),
 }
 GENERATION = ("extract", "field", "refine", "assemble", "bind", "animate")
 

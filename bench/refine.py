@@ -1,33 +1,41 @@
-"""Stage ③ benchmark from Python: refine a crack and report the time per phase.
+"""Stage ③ benchmark (issue #5): the crack of a bunny drop refined to about 100,000 vertices.
 
-    python bench/refine.py [ANIM.lowres.npz|.pvd] [--surface MESH] [--budget 100000]
-                           [--target-edge 0.01] [--max-edge 0.028] [--json out.json]
+    python bench/refine.py [--budget 100000] [--repeats 3] [--anim ANIM.lowres.npz --surface MESH]
 
-Without an animation it uses a procedural split_block of 8 × 8 × 8 cubes (3,072 tets) in three
-pieces meeting at a junction. The field is uniform (ψ = 1: area-minimising flow) until the field
-presets land; the Rust bench (`cargo bench -p fracref-core --bench refine`) uses a rock-like
-analytic field. Prints a table (rich) and writes JSON with the machine and build it ran on.
+By default: the hole-filled bunny from ../shared/data/meshes (E), dropped with the built-in
+simulator (brittle, ~3,000 tets, seed 0), its crack refined under the pipeline's rock field
+(strength preset × stress proxy, as ``fracref refine`` builds it) with the pipeline's schedule
+(target edge and rounds from the budget). Without the shared meshes, a procedural 3,072-tet block
+in three pieces with no E. Reports the median over ``--repeats`` runs after a warm-up of each
+phase (flow, remeshing, collision guard), the vertex count, the exact self-intersection check and
+the area-weighted mean strength inside E; writes ``bench/results/refine.json``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
+import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
-from rich.console import Console
-from rich.table import Table
 
-from fracref._core import Field
-from fracref.atomic import atomic_file
-from fracref.lowres import load_animation, split_block
-from fracref.refine import crack_intersections, refine_crack
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import MESHES, print_table, write_json  # noqa: E402
+
+from fracref import pipeline  # noqa: E402
+from fracref.config import Settings  # noqa: E402
+from fracref.field import separation_field  # noqa: E402
+from fracref.lowres import extract_crack, load_animation, split_block  # noqa: E402
+from fracref.refine import crack_intersections, refine_crack  # noqa: E402
+from fracref.sim import simulate  # noqa: E402
+from fracref.surface import load_surface  # noqa: E402
+
+BUNNY = MESHES / "bunny_watertight_quartet.obj"
 
 
-def default_animation():
+def block():  # noqa: ANN201
     def thirds(c: np.ndarray) -> np.ndarray:
         return np.where(c[:, 0] >= 2.0, 2, np.where(c[:, 1] >= 2.0, 1, 0))
 
@@ -36,56 +44,79 @@ def default_animation():
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("anim", nargs="?", help="a .lowres.npz or .pvd (default: a procedural block)")
-    ap.add_argument("--surface", help="the exterior surface E (any format meshio reads)")
     ap.add_argument("--budget", type=int, default=100_000)
-    ap.add_argument("--target-edge", type=float, default=0.01)
-    ap.add_argument("--max-edge", type=float, default=0.028)
-    ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--anim", help="a .lowres.npz or .pvd instead of the bunny drop")
+    ap.add_argument("--surface", help="its exterior surface E (with --anim)")
     args = ap.parse_args()
 
-    anim = load_animation(args.anim) if args.anim else default_animation()
-    surface = None
-    if args.surface:
-        import meshio
+    if args.anim:
+        anim = load_animation(args.anim)
+        surface = load_surface(args.surface) if args.surface else None
+        case = Path(args.anim).name
+    elif BUNNY.exists():
+        surface = load_surface(str(BUNNY))
+        anim = simulate(surface, scenario="drop", material="brittle", tets=3000, duration=2.0, fps=30.0, seed=0)
+        case = "bunny drop"
+    else:
+        anim, surface, case = block(), None, "procedural block (shared meshes absent)"
+    crack = extract_crack(anim)
+    settings = Settings()
+    settings.strength.preset = "rock"
+    settings.refine.vertex_budget = args.budget
+    E = surface if surface is not None else pipeline.cage_surface(anim)
+    strength = pipeline._strength_field(settings, E)
+    psi = separation_field(strength, crack, width=settings.field.band_width or None, surface=surface)
+    target, rounds = pipeline._schedule(crack, E, settings)
 
-        m = meshio.read(args.surface)
-        surface = (m.points[:, :3], m.cells_dict["triangle"])
+    def run():  # noqa: ANN202
+        t = time.perf_counter()
+        out = refine_crack(anim, psi, surface=surface, target_edge=target, vertex_budget=args.budget,
+                           iterations=rounds, candidates=settings.refine.candidates,
+                           seed=settings.refine.seed, return_stats=True)
+        return time.perf_counter() - t, out
+
+    run()  # warm-up (fills the field's lazy band blocks)
+    runs = [run() for _ in range(max(args.repeats, 1))]
+    wall = statistics.median(r[0] for r in runs)
+    crack_out, stats = runs[-1][1]
+    phases = {
+        "flow": statistics.median(r[1][1].flow_seconds for r in runs),
+        "remesh": statistics.median(r[1][1].remesh_seconds for r in runs),
+        "guard": statistics.median(r[1][1].guard_seconds for r in runs),
+    }
     t = time.perf_counter()
-    crack, stats = refine_crack(anim, Field.uniform(1.0), surface=surface, target_edge=args.target_edge,
-                                max_edge=args.max_edge, vertex_budget=args.budget, return_stats=True)
-    wall = time.perf_counter() - t
-    t = time.perf_counter()
-    hits = len(crack_intersections(crack.vertices, crack.faces))
+    hits = len(crack_intersections(crack_out.vertices, crack_out.faces))
     check = time.perf_counter() - t
-    crack.validate()
+    crack_out.validate()
+    s_low = pipeline.mean_strength(strength, E, crack.vertices, crack.faces)
+    s_ref = pipeline.mean_strength(strength, E, crack_out.vertices, crack_out.faces)
 
-    table = Table(title=f"refine: {len(anim.tets)} tets, {stats.vertices_in} -> {stats.vertices_out} crack vertices")
-    table.add_column("phase")
-    table.add_column("seconds", justify="right")
-    for name, value in [("flow", stats.flow_seconds), ("remesh", stats.remesh_seconds),
-                        ("guard", stats.guard_seconds), ("total (wall)", wall),
-                        ("exact intersection check", check)]:
-        table.add_row(name, f"{value:.3f}")
-    Console().print(table)
+    print_table(
+        f"refine: {case}, {len(anim.tets)} tets, {stats.vertices_in} -> {stats.vertices_out} crack vertices "
+        f"(median of {len(runs)} after a warm-up)",
+        ["phase", "seconds"],
+        [[k, f"{v:.3f}"] for k, v in phases.items()] + [["total (wall)", f"{wall:.3f}"],
+                                                         ["exact intersection check", f"{check:.3f}"]],
+    )
     print(f"faces {stats.faces_out}, splits {stats.splits}, insertions {stats.insertions}, flips {stats.flips}, "
-          f"refused {stats.refused}, intersecting pairs {hits}")
-    if args.json:
-        record = {
-            "machine": f"{os.cpu_count()}-core {platform.machine()}",
-            "build": "release (maturin)",
-            "tets": int(len(anim.tets)),
-            "vertices_in": stats.vertices_in,
-            "vertices_out": stats.vertices_out,
-            "faces_out": stats.faces_out,
-            "flow_s": stats.flow_seconds,
-            "remesh_s": stats.remesh_seconds,
-            "guard_s": stats.guard_seconds,
-            "total_s": wall,
-            "intersecting_pairs": hits,
-        }
-        with atomic_file(args.json) as tmp:
-            tmp.write_text(json.dumps(record, indent=2))
+          f"refused {stats.refused}, rounds {rounds}, target edge {target:.4g}, intersecting pairs {hits}, "
+          f"mean strength inside E {s_low:.3f} -> {s_ref:.3f}")
+    write_json("refine", {
+        "case": case,
+        "tets": int(len(anim.tets)),
+        "vertex_budget": args.budget,
+        "vertices_in": stats.vertices_in,
+        "vertices_out": stats.vertices_out,
+        "faces_out": stats.faces_out,
+        "rounds": rounds,
+        "target_edge": target,
+        "seconds": {**phases, "total": wall, "intersection_check": check},
+        "repeats": len(runs),
+        "intersecting_pairs": hits,
+        "mean_strength": {"lowres": s_low, "refined": s_ref},
+        "goal_seconds": 1.0,
+    })
 
 
 if __name__ == "__main__":

@@ -109,7 +109,7 @@ fn bench(c: &mut Criterion) {
     };
     let options = RefineOptions {
         target_edge: 0.01,
-        max_edge: 0.028,
+        max_edge: 0.02,
         vertex_budget: 100_000,
         ..Default::default()
     };

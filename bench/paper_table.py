@@ -100,7 +100,8 @@ def main() -> None:
             r["case"], r["paper_seconds"], r["generation_seconds"], f"{r['ratio_to_paper']:.2f}",
             f"{r['output_vertices']:,} / {r['paper_vertices']:,}", r["fragments"],
             f"{r['simulate_seconds']:.1f} / {r['export_usdc_seconds']:.1f}",
-            f"closed {v['all_closed']} vol.err {v['volume_relative_error']:.1e} gap {v['max_gap_before_fracture']:.1e}",
+            f"closed {v['all_closed']} vol.err {v['volume_relative_error']:.1e} gap {v['max_gap_before_fracture']:.1e} "
+            f"crack ∩ {v['crack_intersecting_pairs']}",
         ])
     print_table(
         "paper table (generation = extract+field+refine+assemble+bind+animate; median of runs)",

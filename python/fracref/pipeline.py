@@ -200,7 +200,7 @@ def refine(
     from .assemble import assemble, validate_fragments
     from .export import write_fragments, write_sequence, write_usd
     from .field import separation_field
-    from .refine import refine_crack
+    from .refine import crack_intersections, refine_crack
     from .rig import bind
 
     settings = settings or Settings()
@@ -290,6 +290,7 @@ def refine(
             "problems": check.problems,
             "volume_relative_error": abs(check.total_volume - check.expected_volume) / abs(check.expected_volume),
             "max_gap_before_fracture": gap,
+            "crack_intersecting_pairs": len(crack_intersections(refined.vertices, refined.faces)),
         },
         "mean_strength": {
             "lowres": mean_strength(strength, E, crack.vertices, crack.faces),

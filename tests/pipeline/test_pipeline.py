@@ -62,6 +62,7 @@ def test_refine_report_and_validity(scene, tmp_path):
     assert v["all_closed"] and v["all_manifold"] and v["problems"] == []
     assert v["volume_relative_error"] < 1e-6
     assert v["max_gap_before_fracture"] == 0.0
+    assert v["crack_intersecting_pairs"] == 0
     assert 0 < r["mean_strength"]["refined"] <= 1 and 0 < r["mean_strength"]["lowres"] <= 1
     assert seen[::2] == list(STAGES)  # each stage reports its start, then its end
     assert usd_problems(result.outputs["usd"]) == []

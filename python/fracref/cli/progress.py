@@ -55,12 +55,13 @@ def print_report(report: dict[str, Any], console: Console | None = None) -> None
     table.add_row("output", f"{report['output_vertices']:,} vertices, {report['output_faces']:,} faces")
     table.add_row("crack", f"{report['crack_vertices']:,} vertices")
     v = report["validation"]
-    ok = v["all_closed"] and v["all_manifold"]
+    ok = v["all_closed"] and v["all_manifold"] and v["crack_intersecting_pairs"] == 0
     mark = "[green]ok[/green]" if ok else "[red]FAILED[/red]"
     table.add_row(
         "validation",
         f"{mark}: closed {v['all_closed']}, manifold {v['all_manifold']}, volume error "
-        f"{v['volume_relative_error']:.2e}, largest gap before fracture {v['max_gap_before_fracture']:.2e}",
+        f"{v['volume_relative_error']:.2e}, largest gap before fracture {v['max_gap_before_fracture']:.2e}, "
+        f"crack self-intersections {v['crack_intersecting_pairs']}",
     )
     ms = report.get("mean_strength") or {}
     if ms.get("lowres") is not None and ms.get("refined") is not None:

@@ -28,7 +28,7 @@ LADDERS = [
     ("refine", "flow_step", "one flow step (`refine::flow::flow`, steps = 1)"),
     ("refine", "remesh_split", "split the network at twice the edge down to the edge"),
     ("refine", "remesh_insert", "candidate insertion (4 per face, quota V/8)"),
-    ("refine", "remesh_flip", "one pass of edge flips"),
+    ("refine", "remesh_flip", "the edge flips of one remeshing round (two passes)"),
     ("refine", "guard_step", "collision guard on a flow step's move, fresh BVH"),
     ("refine", "guard_refit", "the same with the BVH kept from the last step (refit)"),
     ("refine", "intersecting_pairs", "exact self-intersection check of the network"),

@@ -259,8 +259,9 @@ fn refined(
     (net, report.tau)
 }
 
-/// A proposed move for the guard, as a flow step makes it: every free vertex moves by
-/// −τ ∂E/∂x / A (A its third of the area around it), at most a quarter of the minimum edge.
+/// A proposed move for the guard, like a flow step's: every free vertex moves by −τ ∂E/∂x / A
+/// (A its third of the area around it), at most a quarter of the minimum edge. Unlike the flow it
+/// keeps the tangential part (more moves, a harder case for the guard).
 fn proposal(net: &Network, field: &dyn SeparationField, edge: f64, tau: f64) -> Vec<Vec3> {
     let g = gradient_of(field, &net.positions, &net.faces);
     let areas = vertex_areas(net);

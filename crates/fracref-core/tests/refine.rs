@@ -787,6 +787,16 @@ fn a_flat_sheet_does_not_slide_in_a_field_that_varies_only_along_it() {
         net.split_face(f, [0.2, 0.3, 0.5]);
     }
     let before = net.positions.clone();
+    // The premise: the unrestricted gradient does push sheet vertices along the sheet.
+    let g = flow::gradient_of(&InPlane, &net.positions, &net.faces);
+    let sliding = (0..net.vertex_count())
+        .filter(|&v| net.kind[v] == VertexKind::Interior)
+        .map(|v| g[v][1].hypot(g[v][2]))
+        .fold(0.0, f64::max);
+    assert!(
+        sliding > 1e-3,
+        "in-plane gradient {sliding}: the test shows nothing"
+    );
     let options = flow::FlowOptions {
         steps: 20,
         checks: true,

@@ -130,9 +130,11 @@ pub struct FlowOptions {
     pub steps: usize,
     /// A vertex moves at most this fraction of its shortest edge per step. Default 0.25.
     pub max_move: f64,
-    /// Stop when a step lowers the energy by less than this fraction. Default 1e-7.
+    /// Stop when a step lowers the energy by less than this fraction, or when even its
+    /// first-order (predicted) decrease does (then without sampling the field). Default 1e-7.
     pub tolerance: f64,
-    /// Halvings of τ tried before the flow stops. Default 8.
+    /// Shrinkings of τ tried (each by the quadratic backtracking factor, between 0.1 and 0.5)
+    /// before the flow stops. Default 8.
     pub backtracks: usize,
     /// Validate the network after every accepted step (expensive; tests turn it on).
     pub checks: bool,
@@ -283,7 +285,7 @@ pub fn flow(
                 let (g, area, _) = terms[v];
                 match net.constraint[v] {
                     Constraint::Fixed => [0.0; 3],
-                    _ if area > 0.0 => slide.restrict(v, scale(g, -1.0 / area)),
+                    _ if area > 0.0 => slide.restrict(net, v, scale(g, -1.0 / area)),
                     _ => [0.0; 3],
                 }
             })
@@ -384,6 +386,18 @@ pub fn flow(
     Ok(report)
 }
 
+/// How a vertex may move, from the topology around it (fixed during a flow phase).
+enum Axis {
+    /// A sheet interior vertex: along its normal only. The faces around it, each with the sign
+    /// that orients it like the first (slit sheets are oriented either way face by face).
+    Normal(Vec<(u32, f64)>),
+    /// A vertex of a curve (junction, sheet boundary, cage curve) between its two neighbours
+    /// on that curve: anything but along the chord through them.
+    NotAlong(u32, u32),
+    /// Unrestricted: where curves of different kinds meet or end.
+    Free,
+}
+
 /// Which way each vertex may move: the descent direction without its tangential part.
 ///
 /// The area term of the gradient has an in-plane component wherever ψ differs between the
@@ -391,18 +405,9 @@ pub fn flow(
 /// That lowers the energy without moving the surface, and the faces it shrinks become needles
 /// (edges kept long by `min_edge`, area going to zero) whose vertices nearly coincide with
 /// others across them. The surface itself moves only normally, so the flow keeps only that:
-/// a sheet interior vertex moves along its normal, a vertex of a curve (junction, sheet
-/// boundary, cage curve) across the curve but not along it. Still a descent direction: the
-/// step is the gradient projected onto a subspace.
-enum Axis {
-    /// Along this unit normal only.
-    Normal(Vec3),
-    /// Anything but this unit curve tangent.
-    NotAlong(Vec3),
-    /// Unrestricted (a vertex where several curves meet, or a degenerate neighbourhood).
-    Free,
-}
-
+/// a sheet interior vertex moves along its normal, a vertex of a curve across the curve but not
+/// along it. Still a descent direction: each vertex's step is its gradient projected onto a
+/// subspace. The normals and chords are taken from the positions of each step.
 struct Slide(Vec<Axis>);
 
 impl Slide {
@@ -410,41 +415,19 @@ impl Slide {
         let axes = (0..net.vertex_count() as u32)
             .into_par_iter()
             .map(|v| {
-                let nb = net.neighbours(v);
-                let curve: Vec<u32> = nb
-                    .iter()
-                    .copied()
-                    .filter(|&u| net.edge_faces(v, u).len() != 2 || net.is_cage_edge(v, u))
+                // Curve edges by kind: the number of faces (1 boundary, 3+ junction), or cage.
+                let curve: Vec<(u32, usize)> = net
+                    .neighbours(v)
+                    .into_iter()
+                    .filter_map(|u| {
+                        let n = net.edge_face_count(v, u);
+                        let kind = if net.is_cage_edge(v, u) { 0 } else { n };
+                        (kind != 2).then_some((u, kind))
+                    })
                     .collect();
-                match curve.len() {
-                    0 => {
-                        // Normals made to agree with the first (slit sheets may be oriented
-                        // either way); their sum is the area-weighted vertex normal.
-                        let normals: Vec<Vec3> = net
-                            .vertex_faces(v)
-                            .iter()
-                            .map(|&f| {
-                                let p = net.faces[f as usize].map(|u| net.positions[u as usize]);
-                                triangle_normal2(p[0], p[1], p[2])
-                            })
-                            .collect();
-                        let n = normals.iter().fold([0.0; 3], |acc, &m| {
-                            if dot(m, normals[0]) < 0.0 {
-                                sub(acc, m)
-                            } else {
-                                add(acc, m)
-                            }
-                        });
-                        unit(n).map_or(Axis::Free, Axis::Normal)
-                    }
-                    2 => {
-                        // The curve's tangent: the chord through the two curve neighbours.
-                        let (a, b) = (
-                            net.positions[curve[0] as usize],
-                            net.positions[curve[1] as usize],
-                        );
-                        unit(sub(b, a)).map_or(Axis::Free, Axis::NotAlong)
-                    }
+                match curve.as_slice() {
+                    [] => Axis::Normal(fan_orientation(net, v)),
+                    [(a, ka), (b, kb)] if ka == kb => Axis::NotAlong(*a, *b),
                     _ => Axis::Free,
                 }
             })
@@ -452,16 +435,69 @@ impl Slide {
         Slide(axes)
     }
 
-    fn restrict(&self, v: usize, d: Vec3) -> Vec3 {
-        match self.0[v] {
-            Axis::Normal(n) => scale(n, dot(d, n)),
-            Axis::NotAlong(t) => sub(d, scale(t, dot(d, t))),
+    /// `d` restricted for vertex `v` at the current positions.
+    fn restrict(&self, net: &Network, v: usize, d: Vec3) -> Vec3 {
+        match &self.0[v] {
+            Axis::Normal(fan) => {
+                let n = fan.iter().fold([0.0; 3], |acc, &(f, sign)| {
+                    let p = net.faces[f as usize].map(|u| net.positions[u as usize]);
+                    add(acc, scale(triangle_normal2(p[0], p[1], p[2]), sign))
+                });
+                normalized(n).map_or(d, |n| scale(n, dot(d, n)))
+            }
+            Axis::NotAlong(a, b) => {
+                let t = sub(net.positions[*b as usize], net.positions[*a as usize]);
+                normalized(t).map_or(d, |t| sub(d, scale(t, dot(d, t))))
+            }
             Axis::Free => d,
         }
     }
 }
 
-fn unit(v: Vec3) -> Option<Vec3> {
+/// The faces around sheet interior vertex `v` with signs (±1) that orient them alike: walking
+/// around the fan, a face that traverses the edge it shares with the previous one in the same
+/// direction is oriented the other way.
+fn fan_orientation(net: &Network, v: u32) -> Vec<(u32, f64)> {
+    let faces = net.vertex_faces(v);
+    let mut sign = vec![0.0; faces.len()];
+    let mut stack = Vec::new();
+    if !faces.is_empty() {
+        sign[0] = 1.0;
+        stack.push(0);
+    }
+    // The corner after v in face f (the edge v → next is traversed forward in f).
+    let next = |f: u32| {
+        let face = net.faces[f as usize];
+        let i = face.iter().position(|&x| x == v).expect("v is a corner");
+        (face[(i + 1) % 3], face[(i + 2) % 3])
+    };
+    while let Some(i) = stack.pop() {
+        let (fwd, back) = next(faces[i]);
+        for (j, &g) in faces.iter().enumerate() {
+            if sign[j] != 0.0 {
+                continue;
+            }
+            let (gf, gb) = next(g);
+            // Shared edge (v, u): consistent when one face has it forward, the other backward.
+            let flip = if gf == fwd || gb == back {
+                -1.0
+            } else if gb == fwd || gf == back {
+                1.0
+            } else {
+                continue;
+            };
+            sign[j] = sign[i] * flip;
+            stack.push(j);
+        }
+    }
+    faces
+        .iter()
+        .zip(sign)
+        .map(|(&f, s)| (f, if s == 0.0 { 1.0 } else { s }))
+        .collect()
+}
+
+fn normalized(v: Vec3) -> Option<Vec3> {
     let n = norm(v);
     (n > 0.0 && n.is_finite()).then(|| scale(v, 1.0 / n))
 }

@@ -240,7 +240,7 @@ pub struct RefineStats {
     pub vertices_out: usize,
     /// Faces of the refined crack.
     pub faces_out: usize,
-    /// Edge splits, insertions and flips.
+    /// Edge splits.
     pub splits: usize,
     /// Candidate insertions.
     pub insertions: usize,
@@ -248,7 +248,7 @@ pub struct RefineStats {
     pub flips: usize,
     /// Vertex moves refused by the guard.
     pub refused: usize,
-    /// Flow steps tried and rejected (the energy did not decrease; τ halved).
+    /// Flow steps tried and rejected (the energy did not decrease; τ shrunk).
     pub rejected: usize,
     /// Per flow phase: the energy before and after each accepted step (strictly decreasing).
     pub energies: Vec<Vec<f64>>,

@@ -4,7 +4,9 @@
 //!
 //! Splits and insertions leave the geometry unchanged (new vertices lie on the old triangles),
 //! so they cannot create intersections; the one exception, a boundary vertex projected onto
-//! the cage, and every flip that bends the surface, pass the collision guard.
+//! the cage, passes the collision guard, and every flip is tested exactly against the faces
+//! near it. Creases are never flipped, splits bisect longest edges and insertions keep off the
+//! face's edges, so no operation makes needles.
 
 use rand_core::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
@@ -86,8 +88,10 @@ pub fn split_long_edges(
     let mut splits = 0;
     let mut moved: Vec<(u32, Vec3)> = Vec::new();
     // Positions do not change between passes, so after the first pass only the faces a split
-    // touched can hold a long edge that was not tried yet (the others were tried and skipped
-    // for the same reasons that still hold).
+    // touched and their neighbours can hold a long edge worth trying again: an edge skipped
+    // because a face around it had a longer one, or long only by the limit of an untouched fine
+    // face beside a split coarse one (the others were tried and skipped for reasons that still
+    // hold).
     let mut dirty: Vec<u32> = (0..net.face_count() as u32).collect();
     for _pass in 0..16 {
         // An edge is long when it is longer than the limit of any face around it.
@@ -158,6 +162,12 @@ pub fn split_long_edges(
             break;
         }
         dirty.extend(first_new..net.face_count() as u32);
+        let touched = std::mem::take(&mut dirty);
+        dirty = touched
+            .iter()
+            .flat_map(|&k| net.faces[k as usize])
+            .flat_map(|v| net.vertex_faces(v).iter().copied())
+            .collect();
         dirty.sort_unstable();
         dirty.dedup();
     }

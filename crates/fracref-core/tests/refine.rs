@@ -980,3 +980,93 @@ fn edge_lists_match_a_brute_force_enumeration() {
         assert!(net.is_edge(a, b) && net.is_edge(b, a));
     }
 }
+
+#[test]
+fn fast_guard_matches_the_reference_bit_for_bit_on_random_moves_of_a_refined_network() {
+    use fracref_core::refine::guard::{guard_step, guard_step_reference, Guard};
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.15);
+    let (mut net, _) = remesh_once(&anim, &field);
+    // Finer (a few thousand faces), so the tree has depth and leaves of unrelated faces.
+    let h = mean_edge(&crack) / 24.0;
+    let sizing = remesh::Sizing {
+        exterior: None,
+        near: 0.0,
+        coarse_factor: 4.0,
+    };
+    let lengths = remesh::Lengths {
+        min_edge: h,
+        max_edge: 3.0 * h,
+    };
+    remesh::split_long_edges(
+        &mut net,
+        &Surface::cage(&anim),
+        &sizing,
+        &lengths,
+        20_000,
+        false,
+    )
+    .unwrap();
+    assert!(net.faces.len() > 2000, "{} faces", net.faces.len());
+    let mut s = 777u64;
+    let mut rnd = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let bits = |p: &[Vec3]| p.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    // One guard kept over all moves (the flow's refitted tree) and fresh ones.
+    let mut kept = Guard::default();
+    let mut refused_somewhere = false;
+    for (round, amplitude) in [0.05, 0.3, 1.0, 3.0, 0.3, 1.0].into_iter().enumerate() {
+        // Two of three vertices move (a random direction and length up to `amplitude` h);
+        // some moves push faces through others, turn them over or swing them around edges.
+        let mut proposed: Vec<Vec3> = net
+            .positions
+            .iter()
+            .map(|&x| {
+                let step = [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5];
+                if rnd() < 1.0 / 3.0 {
+                    x
+                } else {
+                    add(x, scale(step, 2.0 * amplitude * h))
+                }
+            })
+            .collect();
+        // Some faces collapsed exactly (a corner onto another): degenerate triangles too.
+        for f in net.faces.iter().step_by(37) {
+            proposed[f[2] as usize] = proposed[f[0] as usize];
+        }
+        let mut reference = proposed.clone();
+        let expected = guard_step_reference(&net.positions, &mut reference, &net.faces);
+        let mut fresh = proposed.clone();
+        let got = guard_step(&net.positions, &mut fresh, &net.faces);
+        let mut refit = proposed.clone();
+        let got_refit = kept.step(&net.positions, &mut refit, &net.faces);
+        let mut one = proposed.clone();
+        let got_one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| guard_step(&net.positions, &mut one, &net.faces));
+        for (p, r) in [(&fresh, got), (&refit, got_refit), (&one, got_one)] {
+            assert_eq!(bits(p), bits(&reference), "round {round}");
+            assert_eq!(r.refused, expected.refused, "round {round}");
+        }
+        // The same tree (a fresh build) offers the same candidates; a refitted one others.
+        assert_eq!(got.pairs_tested, expected.pairs_tested, "round {round}");
+        assert_eq!(got_one.pairs_tested, expected.pairs_tested, "round {round}");
+        refused_somewhere |= expected.refused > 0;
+        assert_eq!(
+            intersecting_pairs(&reference, &net.faces),
+            vec![],
+            "round {round}"
+        );
+    }
+    assert!(
+        refused_somewhere,
+        "no move was refused: the test decides nothing"
+    );
+}

@@ -134,8 +134,9 @@ pub fn segment_meets_triangle(p: Vec3, q: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bo
 /// than in the vertices and edges they share. Both must be non-degenerate.
 ///
 /// Floating-point filters with wide margins answer the clear cases (separated by a plane,
-/// fanned apart around a shared vertex, on opposite sides of a shared edge); only what they
-/// cannot decide goes to the exact predicates, so the answer is always the exact one.
+/// fanned apart around a shared vertex, on opposite sides of a shared edge), and around a
+/// shared vertex first two exact plane signs; only what they cannot decide goes to the exact
+/// predicates, so the answer is always the exact one.
 pub fn triangles_intersect(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3]) -> bool {
     intersect(ti, pt, ui, pu, true)
 }
@@ -170,6 +171,9 @@ fn intersect(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3], filters: 
             let (i, j) = shared[0];
             let (t1, t2) = (pt[(i + 1) % 3], pt[(i + 2) % 3]);
             let (u1, u2) = (pu[(j + 1) % 3], pu[(j + 2) % 3]);
+            if filters && filter::one_side_of_the_other(pt, t1, t2, pu, u1, u2) {
+                return false;
+            }
             if filters && filter::fanned_apart(pt[i], t1, t2, u1, u2) {
                 return false;
             }
@@ -290,6 +294,42 @@ mod filter {
             && side(b2, a1) > big(b2, a1)
     }
 
+    /// Triangles `t = (v, t1, t2)` and `u = (v, u1, u2)` sharing only vertex v (in any corner
+    /// order) meet only at v, by exact signs: when u1, u2 lie strictly on one side of the plane
+    /// of t (then t is not degenerate), u meets that plane only at v (a point of u off v has a
+    /// positive weight on u1 or u2), so t1 t2, in that plane but not through v, misses u, and
+    /// u1 u2 misses t. Likewise with t and u swapped. The other triangle must be certainly
+    /// non-degenerate (or the exact far-edge tests, which assume it, might answer otherwise).
+    /// Cheaper than [`fanned_apart`] (square roots) on the near-flat fans of a sheet, which are
+    /// most candidate pairs there.
+    pub fn one_side_of_the_other(
+        t: [Vec3; 3],
+        t1: Vec3,
+        t2: Vec3,
+        u: [Vec3; 3],
+        u1: Vec3,
+        u2: Vec3,
+    ) -> bool {
+        let strictly_one_side = |p: [Vec3; 3], a: Vec3, b: Vec3| {
+            let sa = super::orient3d(p[0], p[1], p[2], a);
+            sa != 0 && sa == super::orient3d(p[0], p[1], p[2], b)
+        };
+        strictly_one_side(t, u1, u2) && clearly_not_degenerate(u)
+            || strictly_one_side(u, t1, t2) && clearly_not_degenerate(t)
+    }
+
+    /// Whether the corners of `p` are certainly not collinear: the floating-point cross product
+    /// of its edges exceeds 1e-10 of the product of their lengths, while a collinear triple
+    /// gives at most a few ulps of it (1e-15) from rounding (magnitudes in the normal range, or
+    /// no answer).
+    #[inline]
+    fn clearly_not_degenerate(p: [Vec3; 3]) -> bool {
+        let (e1, e2) = (sub(p[1], p[0]), sub(p[2], p[0]));
+        let n = cross(e1, e2);
+        let ee = dot(e1, e1) * dot(e2, e2);
+        ee > 1e-200 && ee < 1e200 && dot(n, n) > 1e-20 * ee
+    }
+
     /// Whether `c` and `d` lie clearly on opposite sides of edge `(a, b)` within the plane of
     /// `(a, b, c)` (then triangles `(a, b, c)` and `(a, b, d)` cannot overlap, coplanar or not).
     pub fn opposite_sides(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> bool {
@@ -329,7 +369,19 @@ pub fn intersecting_pairs(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<(u32, u
         .par_iter()
         .map(|&f| Aabb::of(&face_points(positions, f)))
         .collect();
+    // Boxes that certainly hold their triangle (no NaN, which `min`/`max` skip): those that
+    // miss each other hold disjoint triangles, which no test can find meeting.
+    let boxed: Vec<bool> = faces
+        .par_iter()
+        .map(|&f| {
+            face_points(positions, f)
+                .iter()
+                .flatten()
+                .all(|x| !x.is_nan())
+        })
+        .collect();
     let bvh = Bvh::build(&boxes);
+    let (boxes, boxed) = (&boxes, &boxed);
     let mut pairs: Vec<(u32, u32)> = (0..faces.len())
         .into_par_iter()
         .flat_map_iter(|i| {
@@ -339,6 +391,9 @@ pub fn intersecting_pairs(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<(u32, u
             cand.into_iter()
                 .filter(move |&j| {
                     j as usize > i
+                        && !(boxed[i]
+                            && boxed[j as usize]
+                            && !boxes[i].overlaps(&boxes[j as usize]))
                         && triangles_intersect(
                             faces[i],
                             pi,
@@ -384,17 +439,86 @@ fn swung_through(
     if s0 == s1 && s0 != 0 {
         return false;
     }
-    // Same half-plane around the edge: the faces lie together (small dihedral angle).
-    let together = |t: [Vec3; 3], u: [Vec3; 3]| {
-        let e = sub(t[j], t[i]);
-        let ee = dot(e, e);
-        let perp = |x: Vec3| {
-            let w = sub(x, t[i]);
-            sub(w, scale(e, dot(w, e) / ee))
-        };
-        dot(perp(t[c]), perp(u[d])) > 0.0
+    together(ot, ou, i, j, c, d) || together(nt, nu, i, j, c, d)
+}
+
+/// Whether faces `t` and `u` sharing the edge (`t[i]`, `t[j]`), with third corners `t[c]` and
+/// `u[d]`, lie in the same half-plane around it (a small dihedral angle, not near π).
+#[inline]
+fn together(t: [Vec3; 3], u: [Vec3; 3], i: usize, j: usize, c: usize, d: usize) -> bool {
+    let e = sub(t[j], t[i]);
+    let ee = dot(e, e);
+    let perp = |x: Vec3| {
+        let w = sub(x, t[i]);
+        sub(w, scale(e, dot(w, e) / ee))
     };
-    together(ot, ou) || together(nt, nu)
+    dot(perp(t[c]), perp(u[d])) > 0.0
+}
+
+/// `triangles_intersect(ti, nt, ui, nu) || swung_through(ti, ot, nt, ui, ou, nu)`, the same
+/// answer with less work: the shared corners are found once, and for faces sharing an edge the
+/// exact side of the fourth vertex in the new configuration is computed once for both tests
+/// (the static test's `orient3d(a, b, c, d)` is `swung_through`'s new side, same corners in the
+/// same order) and only when needed (no clear opposite sides, or the faces lying together), the
+/// old side only when the faces lie together and moved.
+fn pair_bad(
+    ti: [u32; 3],
+    ot: [Vec3; 3],
+    nt: [Vec3; 3],
+    ui: [u32; 3],
+    ou: [Vec3; 3],
+    nu: [Vec3; 3],
+) -> bool {
+    let distinct = |f: [u32; 3]| f[0] != f[1] && f[1] != f[2] && f[0] != f[2];
+    if !(distinct(ti) && distinct(ui)) {
+        // Not a face of a valid network: the reference path, whatever it means there.
+        return triangles_intersect(ti, nt, ui, nu) || swung_through(ti, ot, nt, ui, ou, nu);
+    }
+    let mut shared = [(0usize, 0usize); 3];
+    let mut ns = 0;
+    for i in 0..3 {
+        for j in 0..3 {
+            if ti[i] == ui[j] {
+                shared[ns] = (i, j);
+                ns += 1;
+            }
+        }
+    }
+    if ns != 2 {
+        // `swung_through` is false unless exactly an edge is shared.
+        return intersect(ti, nt, ui, nu, true);
+    }
+    // As in `intersect` and `swung_through`: shared corners i < j of t, third corners c, d.
+    let (i, j) = (shared[0].0, shared[1].0);
+    let c = 3 - i - j;
+    let d = 3 - shared[0].1 - shared[1].1;
+    // `intersect`'s shared-edge case (its filter first: clear opposite sides need no exact sign).
+    let mut s1 = None;
+    if !filter::opposite_sides(nt[i], nt[j], nt[c], nu[d]) {
+        let s = orient3d(nt[i], nt[j], nt[c], nu[d]);
+        s1 = Some(s);
+        if s == 0 {
+            let k = drop_axis(nt[i], nt[j], nt[c]);
+            let (a2, b2) = (proj(nt[i], k), proj(nt[j], k));
+            if orient2d(a2, b2, proj(nt[c], k)) == orient2d(a2, b2, proj(nu[d], k)) {
+                return true;
+            }
+        }
+    }
+    // `swung_through`: its two conditions in the other order (no side effects), the cheap
+    // half-plane one first, which faces meeting at a wide angle (most of a sheet) fail.
+    if !(together(ot, ou, i, j, c, d) || together(nt, nu, i, j, c, d)) {
+        return false;
+    }
+    let s1 = s1.unwrap_or_else(|| orient3d(nt[i], nt[j], nt[c], nu[d]));
+    // Equal positions have the same exact side (signed zeros included: the sign of a zero
+    // determinant is read as 0 either way).
+    let s0 = if ot == nt && ou == nu {
+        s1
+    } else {
+        orient3d(ot[i], ot[j], ot[c], ou[d])
+    };
+    !(s0 == s1 && s0 != 0)
 }
 
 /// What [`guard_step`] did.
@@ -439,6 +563,167 @@ fn guard_with(
     new: &mut [Vec3],
     faces: &[[u32; 3]],
 ) -> GuardReport {
+    // Per face: moved, its swept box, and whether that box certainly holds the face in every
+    // configuration of the rounds (no NaN coordinate, which `min`/`max` would skip).
+    let (face_moved, (boxes, boxed)): (Vec<bool>, (Vec<Aabb>, Vec<bool>)) = faces
+        .par_iter()
+        .map(|&f| {
+            let (po, pn) = (face_points(old, f), face_points(new, f));
+            let moved = po != pn;
+            let a = Aabb::of(&po);
+            let bb = if moved { a.union(&Aabb::of(&pn)) } else { a };
+            let finite = po.iter().chain(&pn).flatten().all(|x| !x.is_nan());
+            (moved, (bb, finite))
+        })
+        .unzip();
+    match tree {
+        Some(t) if t.len() == boxes.len() => t.refit(&boxes),
+        _ => *tree = Some(Bvh::build(&boxes)),
+    }
+    let bvh = tree.as_ref().expect("built above");
+    // The tree's leaves: their items and boxes (the union of the items' boxes, as the tree's
+    // own leaf boxes: min and max are exact), and the leaf of every item. A face's query visits
+    // exactly the leaves whose box overlaps its own (every ancestor box contains the leaf's),
+    // so one traversal per leaf, with the union of its querying faces' boxes, finds a superset
+    // of every such face's leaves; each face then keeps those overlapping its box: the same
+    // candidates, in another order (which only orders the bad faces, a set).
+    let mut leaf_items: Vec<u32> = Vec::with_capacity(faces.len());
+    let mut leaf_start: Vec<usize> = vec![0];
+    bvh.visit(
+        |_| true,
+        |items| {
+            leaf_items.extend_from_slice(items);
+            leaf_start.push(leaf_items.len());
+        },
+    );
+    let leaves = leaf_start.len() - 1;
+    let leaf = |k: usize| &leaf_items[leaf_start[k]..leaf_start[k + 1]];
+    let mut leaf_of = vec![0u32; faces.len()];
+    for k in 0..leaves {
+        for &i in leaf(k) {
+            leaf_of[i as usize] = k as u32;
+        }
+    }
+    let leaf_box: Vec<Aabb> = (0..leaves)
+        .into_par_iter()
+        .map(|k| {
+            leaf(k)
+                .iter()
+                .fold(Aabb::EMPTY, |b, &i| b.union(&boxes[i as usize]))
+        })
+        .collect();
+    let mut report = GuardReport::default();
+    let mut is_active = face_moved;
+    let mut touched = vec![false; old.len()];
+    loop {
+        let current: &[Vec3] = new;
+        let is_now = &is_active;
+        let results: Vec<(usize, Vec<u32>)> = (0..leaves)
+            .into_par_iter()
+            .map_init(
+                || (Vec::new(), Vec::new()),
+                |(near, querying): &mut (Vec<u32>, Vec<u32>), k| {
+                    let mut bad = Vec::new();
+                    let mut tested = 0;
+                    querying.clear();
+                    let mut region = Aabb::EMPTY;
+                    for &i in leaf(k).iter().filter(|&&i| is_now[i as usize]) {
+                        let fi = faces[i as usize];
+                        let (oi, pi) = (face_points(old, fi), face_points(current, fi));
+                        let n0 = triangle_normal2(oi[0], oi[1], oi[2]);
+                        let n1 = triangle_normal2(pi[0], pi[1], pi[2]);
+                        if !(dot(n0, n1) > 1e-3 * dot(n0, n0)) {
+                            bad.push(i);
+                        } else {
+                            querying.push(i);
+                            region = region.union(&boxes[i as usize]);
+                        }
+                    }
+                    if querying.is_empty() {
+                        return (0, bad);
+                    }
+                    near.clear();
+                    bvh.visit(
+                        |n| n.overlaps(&region),
+                        |items| near.push(leaf_of[items[0] as usize]),
+                    );
+                    for &i in querying.iter() {
+                        let fi = faces[i as usize];
+                        let (oi, pi) = (face_points(old, fi), face_points(current, fi));
+                        let bi = &boxes[i as usize];
+                        for &b in near.iter() {
+                            if !leaf_box[b as usize].overlaps(bi) {
+                                continue;
+                            }
+                            for &j in leaf(b as usize) {
+                                // Each pair once: from its smaller face when both are active.
+                                if j == i || is_now[j as usize] && j < i {
+                                    continue;
+                                }
+                                tested += 1;
+                                // A leaf-mate whose own box misses this one: the faces lie in
+                                // disjoint closed boxes in every configuration of the rounds
+                                // (each vertex is at its old or its new position, both in the
+                                // swept box), so they share no point (no vertex either, hence
+                                // no edge for `swung_through`): no test can say otherwise.
+                                if boxed[i as usize]
+                                    && boxed[j as usize]
+                                    && !bi.overlaps(&boxes[j as usize])
+                                {
+                                    continue;
+                                }
+                                let fj = faces[j as usize];
+                                let pj = face_points(current, fj);
+                                if pair_bad(fi, oi, pi, fj, face_points(old, fj), pj) {
+                                    bad.push(i);
+                                    bad.push(j);
+                                }
+                            }
+                        }
+                    }
+                    (tested, bad)
+                },
+            )
+            .collect();
+        let mut reverted = Vec::new();
+        for (tested, bad) in results {
+            report.pairs_tested += tested;
+            for f in bad {
+                for v in faces[f as usize] {
+                    let v = v as usize;
+                    if new[v] != old[v] {
+                        new[v] = old[v];
+                        reverted.push(v as u32);
+                    }
+                }
+            }
+        }
+        report.refused += reverted.len();
+        if reverted.is_empty() {
+            break;
+        }
+        // Re-test only the faces around what changed.
+        for &v in &reverted {
+            touched[v as usize] = true;
+        }
+        let seen = &touched;
+        is_active
+            .par_iter_mut()
+            .zip(faces)
+            .for_each(|(a, f)| *a = f.iter().any(|&v| seen[v as usize]));
+        for &v in &reverted {
+            touched[v as usize] = false;
+        }
+    }
+    report
+}
+
+/// [`guard_step`] as first written (each candidate pair through [`triangles_intersect`] and
+/// [`swung_through`] in full, every BVH candidate box-tested by the exact predicates): the
+/// reference the fast guard is tested against, bit for bit. Same contract and report.
+pub fn guard_step_reference(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) -> GuardReport {
+    let mut tree: Option<Bvh> = None;
+    let tree = &mut tree;
     let face_moved: Vec<bool> = faces
         .par_iter()
         .map(|f| f.iter().any(|&v| old[v as usize] != new[v as usize]))

@@ -85,6 +85,11 @@ def main() -> None:
         "remesh": statistics.median(r[1][1].remesh_seconds for r in runs),
         "guard": statistics.median(r[1][1].guard_seconds for r in runs),
     }
+    remesh = {
+        "split": statistics.median(r[1][1].split_seconds for r in runs),
+        "insert": statistics.median(r[1][1].insert_seconds for r in runs),
+        "flip": statistics.median(r[1][1].flip_seconds for r in runs),
+    }
     t = time.perf_counter()
     hits = len(crack_intersections(crack_out.vertices, crack_out.faces))
     check = time.perf_counter() - t
@@ -96,11 +101,13 @@ def main() -> None:
         f"refine: {case}, {len(anim.tets)} tets, {stats.vertices_in} -> {stats.vertices_out} crack vertices "
         f"(median of {len(runs)} after a warm-up)",
         ["phase", "seconds"],
-        [[k, f"{v:.3f}"] for k, v in phases.items()] + [["total (wall)", f"{wall:.3f}"],
-                                                         ["exact intersection check", f"{check:.3f}"]],
+        [[k, f"{v:.3f}"] for k, v in phases.items()]
+        + [[f"  of remesh: {k}", f"{v:.3f}"] for k, v in remesh.items()]
+        + [["total (wall)", f"{wall:.3f}"], ["exact intersection check", f"{check:.3f}"]],
     )
     print(f"faces {stats.faces_out}, splits {stats.splits}, insertions {stats.insertions}, flips {stats.flips}, "
-          f"refused {stats.refused}, rounds {rounds}, target edge {target:.4g}, intersecting pairs {hits}, "
+          f"refused {stats.refused}, rejected steps {stats.rejected}, rounds {rounds}, target edge {target:.4g}, "
+          f"intersecting pairs {hits}, "
           f"mean strength inside E {s_low:.3f} -> {s_ref:.3f}")
     write_json("refine", {
         "case": case,
@@ -111,7 +118,7 @@ def main() -> None:
         "faces_out": stats.faces_out,
         "rounds": rounds,
         "target_edge": target,
-        "seconds": {**phases, "total": wall, "intersection_check": check},
+        "seconds": {**phases, "remesh_parts": remesh, "total": wall, "intersection_check": check},
         "repeats": len(runs),
         "intersecting_pairs": hits,
         "mean_strength": {"lowres": s_low, "refined": s_ref},

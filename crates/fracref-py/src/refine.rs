@@ -40,6 +40,9 @@ fn stats_dict<'py>(py: Python<'py>, s: &RefineStats) -> PyResult<Bound<'py, PyDi
     d.set_item("flow_seconds", s.flow_seconds)?;
     d.set_item("remesh_seconds", s.remesh_seconds)?;
     d.set_item("guard_seconds", s.guard_seconds)?;
+    d.set_item("split_seconds", s.split_seconds)?;
+    d.set_item("insert_seconds", s.insert_seconds)?;
+    d.set_item("flip_seconds", s.flip_seconds)?;
     d.set_item("total_seconds", s.total_seconds)?;
     d.set_item("vertices_in", s.vertices_in)?;
     d.set_item("vertices_out", s.vertices_out)?;
@@ -48,6 +51,7 @@ fn stats_dict<'py>(py: Python<'py>, s: &RefineStats) -> PyResult<Bound<'py, PyDi
     d.set_item("insertions", s.insertions)?;
     d.set_item("flips", s.flips)?;
     d.set_item("refused", s.refused)?;
+    d.set_item("rejected", s.rejected)?;
     d.set_item("energies", s.energies.clone())?;
     d.set_item("target_edge", s.target_edge)?;
     d.set_item("max_edge", s.max_edge)?;

@@ -23,6 +23,10 @@ class RefineStats:
     flow_seconds: float
     remesh_seconds: float
     guard_seconds: float
+    split_seconds: float
+    """Of ``remesh_seconds``: splitting long edges, inserting candidates, flipping edges."""
+    insert_seconds: float
+    flip_seconds: float
     total_seconds: float
     vertices_in: int
     vertices_out: int
@@ -32,6 +36,8 @@ class RefineStats:
     flips: int
     refused: int
     """Vertex moves the collision guard refused."""
+    rejected: int
+    """Flow steps tried and rejected (the energy did not decrease)."""
     energies: tuple[tuple[float, ...], ...]
     """Per flow phase, the energy before and after each accepted step (strictly decreasing)."""
     target_edge: float

@@ -871,6 +871,16 @@ fn samples_are_taken_again_only_where_the_network_changed_and_match_a_full_sampl
         bits(&grad.concat()),
         "gradients differ from a full sampling"
     );
+    // Fewer positions (another network): the cache keeps the common prefix and drops the rest.
+    let fewer = &net.positions[..n0 - 2];
+    samples.update(&field, fewer);
+    assert_eq!(samples.psi.len(), n0 - 2);
+    assert_eq!(
+        field.count.load(std::sync::atomic::Ordering::Relaxed),
+        n0 + 3,
+        "nothing to sample again"
+    );
+    assert_eq!(bits(&samples.psi), bits(&psi[..n0 - 2]));
 }
 
 fn mean_edge(crack: &Crack) -> f64 {

@@ -685,20 +685,7 @@ fn guard_with(
                 },
             )
             .collect();
-        let mut reverted = Vec::new();
-        for (tested, bad) in results {
-            report.pairs_tested += tested;
-            for f in bad {
-                for v in faces[f as usize] {
-                    let v = v as usize;
-                    if new[v] != old[v] {
-                        new[v] = old[v];
-                        reverted.push(v as u32);
-                    }
-                }
-            }
-        }
-        report.refused += reverted.len();
+        let reverted = revert(results, faces, old, new, &mut report);
         if reverted.is_empty() {
             break;
         }
@@ -792,20 +779,7 @@ pub fn guard_step_reference(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) 
                 (tested, bad)
             })
             .collect();
-        let mut reverted = Vec::new();
-        for (tested, bad) in results {
-            report.pairs_tested += tested;
-            for f in bad {
-                for v in faces[f as usize] {
-                    let v = v as usize;
-                    if new[v] != old[v] {
-                        new[v] = old[v];
-                        reverted.push(v as u32);
-                    }
-                }
-            }
-        }
-        report.refused += reverted.len();
+        let reverted = revert(results, faces, old, new, &mut report);
         // Re-test only the faces around what changed.
         is_active.iter_mut().for_each(|a| *a = false);
         let mut next = Vec::new();
@@ -825,4 +799,30 @@ pub fn guard_step_reference(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) 
         active = next;
     }
     report
+}
+
+/// Send every vertex of the faces found bad back to `old` (one round of the guard): counts the
+/// pairs tested and the refusals in `report`; returns the reverted vertices in order.
+fn revert(
+    results: Vec<(usize, Vec<u32>)>,
+    faces: &[[u32; 3]],
+    old: &[Vec3],
+    new: &mut [Vec3],
+    report: &mut GuardReport,
+) -> Vec<u32> {
+    let mut reverted = Vec::new();
+    for (tested, bad) in results {
+        report.pairs_tested += tested;
+        for f in bad {
+            for v in faces[f as usize] {
+                let v = v as usize;
+                if new[v] != old[v] {
+                    new[v] = old[v];
+                    reverted.push(v as u32);
+                }
+            }
+        }
+    }
+    report.refused += reverted.len();
+    reverted
 }

@@ -90,7 +90,7 @@ def run_case(name: str, quick: bool) -> dict:
     settings = Settings()
     settings.strength.preset = strength
     settings.refine.vertex_budget = budget
-    s_field = _strength_field(settings, E)
+    s_field = _strength_field(settings, crack)
     ours: dict = {}
     t = time.perf_counter()
     try:

@@ -65,7 +65,7 @@ def main() -> None:
     settings.strength.preset = "rock"
     settings.refine.vertex_budget = args.budget
     E = surface if surface is not None else pipeline.cage_surface(anim)
-    strength = pipeline._strength_field(settings, E)
+    strength = pipeline._strength_field(settings, crack)
     psi = separation_field(strength, crack, width=settings.field.band_width or None, surface=surface)
     target, rounds = pipeline._schedule(crack, E, settings)
 

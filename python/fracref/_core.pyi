@@ -75,6 +75,7 @@ def refine_crack(
     vertex_budget: int = 100_000,
     iterations: int = 6,
     flow_steps: int = 8,
+    travel_sweeps: int = 4,
     candidates: int = 4,
     resolve_tolerance: float = 1e-3,
     cage_margin: float = 0.0,

@@ -27,11 +27,14 @@ class StrengthSettings:
     preset: str = "rock"
     """A preset (uniform, rock, clay, wood, marble, glass) or a volume file (.npy + .json, .nrrd)."""
     scale: float = 0.0
-    """Feature size in scene units; 0 picks 1/8 of the exterior surface's bounding-box diagonal."""
+    """Feature size in scene units (grain size, ring or vein spacing); 0 sizes it to the crack:
+    a preset multiple of the mean low-res crack edge ℓ (rock 2, clay 3, wood 1, marble 2,
+    glass 0.5). Smaller makes the crack rougher, larger makes it follow broader features."""
     contrast: float = 1.0
-    """How much weaker the weak parts are, 0 (uniform) to 1 (the full range down to s_min)."""
-    s_min: float = 0.05
-    """The lowest strength, > 0 (keeps ψ positive)."""
+    """Sharpness of the weak features (> 0; weak-band width ∝ 1/contrast)."""
+    s_min: float = 0.0
+    """The lowest strength, in (0, 1]; 0 takes the preset's own (rock 0.2, clay 0.3, wood 0.15,
+    marble 0.1, glass 0.9; volumes 0.1). Lower makes the weak material pull harder."""
     seed: int = 0
     """Seed of the procedural texture."""
 

@@ -95,17 +95,26 @@ def _fit_check(anim: LowresAnimation, surface: Surface) -> None:
         )
 
 
-def _strength_field(settings: Settings, surface: Surface):  # noqa: ANN202
+FEATURE_SCALE: dict[str, float] = {"rock": 2.0, "clay": 3.0, "wood": 1.0, "marble": 2.0, "glass": 0.5}
+"""A preset's feature size (grain, ring or vein spacing) in mean low-res crack edges ℓ, when
+``[strength] scale`` is 0: features of the order of the crack's resolution are what the refined
+crack can follow (a grain of the object's size leaves the coarse crack as it is)."""
+
+
+def _strength_field(settings: Settings, crack: Crack):  # noqa: ANN202
+    """The strength field of ``settings``; unset values (0) mean the library's defaults: the
+    preset's own s_min, and a feature scale of :data:`FEATURE_SCALE` × ℓ."""
     from . import field as fieldmod
+    from .field.separation import mean_edge_length
 
     s = settings.strength
-    lo, hi = surface.bounds()
-    scale = s.scale or float(np.linalg.norm(hi - lo)) / 8.0
+    s_min = s.s_min if s.s_min > 0 else None
     if Path(s.preset).suffix.lower() in (".npy", ".nrrd", ".nhdr"):
-        return fieldmod.load_volume(s.preset, s_min=s.s_min)
+        return fieldmod.load_volume(s.preset, s_min=s_min)
     if s.preset == "uniform":
         return fieldmod.preset("uniform")
-    return fieldmod.preset(s.preset, scale=scale, s_min=s.s_min, contrast=s.contrast, seed=s.seed)
+    scale = s.scale or (FEATURE_SCALE.get(s.preset, 1.0) * mean_edge_length(crack) if len(crack.faces) else None)
+    return fieldmod.preset(s.preset, scale=scale, s_min=s_min, contrast=s.contrast, seed=s.seed)
 
 
 def _crack_inside(surface: Surface, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -224,7 +233,7 @@ def refine(
         crack = extract_crack(anim)
         note["summary"] = f"{crack.piece_count} pieces, {len(crack.faces)} crack faces"
     with stage("field") as note:
-        strength = _strength_field(settings, E)
+        strength = _strength_field(settings, crack)
         psi = separation_field(strength, crack, width=settings.field.band_width or None, surface=E)
         note["summary"] = f"{settings.strength.preset} strength, stress proxy"
     with stage("refine") as note:

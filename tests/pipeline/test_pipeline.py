@@ -178,7 +178,7 @@ def _noise_baseline_strength(result, settings: Settings, surface: Surface) -> fl
     noise = np.asarray(preset("clay", scale=float(np.linalg.norm(hi - lo)) / 16, seed=1).strength(np.ascontiguousarray(sub.vertices)))
     noise = (noise - noise.mean()) / noise.std()
     displaced = sub.vertices + (amplitude * noise)[:, None] * vertex_normals(sub.vertices, sub.faces)
-    return mean_strength(_strength_field(settings, surface), surface, displaced, sub.faces)
+    return mean_strength(_strength_field(settings, result.crack), surface, displaced, sub.faces)
 
 
 @pytest.mark.parametrize("seed", [1, 2])

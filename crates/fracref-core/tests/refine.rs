@@ -383,6 +383,7 @@ fn minimum_edge_length_and_vertex_budget_are_respected() {
     let o = RefineOptions {
         target_edge: target,
         flow_steps: 0,
+        travel_sweeps: 0,
         vertex_budget: 100_000,
         ..options()
     };
@@ -422,6 +423,7 @@ fn long_edges_are_split_down_to_the_maximum() {
         target_edge: 0.05,
         max_edge: 0.15,
         flow_steps: 0,
+        travel_sweeps: 0,
         vertex_budget: 100_000,
         ..options()
     };
@@ -1079,4 +1081,75 @@ fn fast_guard_matches_the_reference_bit_for_bit_on_random_moves_of_a_refined_net
         refused_somewhere,
         "no move was refused: the test decides nothing"
     );
+}
+
+/// The mean distance of the refined crack's vertices from the plane x = 1 of the low-res crack.
+fn mean_departure(c: &RefinedCrack) -> f64 {
+    c.vertices.iter().map(|p| (p[0] - 1.0).abs()).sum::<f64>() / c.vertices.len() as f64
+}
+
+#[test]
+fn line_searches_let_the_crack_travel_to_a_weak_layer_half_an_element_away() {
+    // The weak layer lies 0.3 (0.6 of a low-res edge) beside the planar crack: the explicit
+    // flow alone, capped at a fraction of the edges per step, stays near the plane; the line
+    // searches reach the layer. Both keep every guarantee (checked after every phase).
+    let anim = two_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.3);
+    let stay = RefineOptions {
+        travel_sweeps: 0,
+        ..options()
+    };
+    let go = options();
+    let (a, b) = (run(&anim, &field, &stay), run(&anim, &field, &go));
+    let (da, db) = (mean_departure(&a.crack), mean_departure(&b.crack));
+    assert!(db > 0.15, "travelled only {db} (flow alone {da})");
+    assert!(db > 2.0 * da, "line searches {db} vs flow alone {da}");
+    assert!(b.stats.travel_moves > 0 && b.stats.travel_distance > 0.0);
+    let (sa, sb) = (
+        area_weighted_strength(&a.crack, &field),
+        area_weighted_strength(&b.crack, &field),
+    );
+    assert!(sb < sa, "mean strength with line searches {sb}, without {sa}");
+    // Intersection-free (the checks already ran after every phase; once more on the output).
+    assert!(fracref_core::refine::guard::intersecting_pairs(&b.crack.vertices, &b.crack.faces).is_empty());
+}
+
+#[test]
+fn travel_lowers_the_energy_at_every_sweep_and_keeps_the_network_valid() {
+    use fracref_core::refine::travel::{travel, TravelOptions};
+    let anim = three_pieces(3);
+    let crack = extract(&anim);
+    let field = Rock::new(&crack, 1.2);
+    let (mut net, _) = remesh_once(&anim, &field);
+    let cage = Surface::cage(&anim);
+    let mut samples = flow::Samples::default();
+    let before = net.positions.clone();
+    let report = travel(
+        &mut net,
+        &field,
+        &mut samples,
+        &cage,
+        None,
+        &TravelOptions {
+            checks: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(report.moved > 0);
+    for w in report.energies.windows(2) {
+        assert!(w[1] < w[0], "energy rose over a sweep: {:?}", report.energies);
+    }
+    // The energy reported is the network's.
+    let e = flow::energy_of(&field, &net.positions, &net.faces);
+    assert!((e - report.energies.last().unwrap()).abs() <= 1e-12 * e);
+    net.validate().unwrap();
+    assert!(fracref_core::refine::guard::intersecting_pairs(&net.positions, &net.faces).is_empty());
+    // Fixed vertices stayed.
+    for v in 0..before.len() {
+        if net.constraint[v] == fracref_core::refine::Constraint::Fixed {
+            assert_eq!(net.positions[v], before[v]);
+        }
+    }
 }

@@ -40,6 +40,9 @@ fn stats_dict<'py>(py: Python<'py>, s: &RefineStats) -> PyResult<Bound<'py, PyDi
     d.set_item("flow_seconds", s.flow_seconds)?;
     d.set_item("remesh_seconds", s.remesh_seconds)?;
     d.set_item("guard_seconds", s.guard_seconds)?;
+    d.set_item("travel_seconds", s.travel_seconds)?;
+    d.set_item("travel_moves", s.travel_moves)?;
+    d.set_item("travel_distance", s.travel_distance)?;
     d.set_item("split_seconds", s.split_seconds)?;
     d.set_item("insert_seconds", s.insert_seconds)?;
     d.set_item("flip_seconds", s.flip_seconds)?;
@@ -72,7 +75,7 @@ fn refine_error(py: Python<'_>, e: &RefineError) -> PyErr {
 #[pyfunction]
 #[pyo3(signature = (
     animation, field, surface_vertices=None, surface_faces=None, *, target_edge=0.0, max_edge=0.0,
-    coarse_factor=4.0, vertex_budget=100_000, iterations=6, flow_steps=8, candidates=4,
+    coarse_factor=4.0, vertex_budget=100_000, iterations=6, flow_steps=8, travel_sweeps=4, candidates=4,
     resolve_tolerance=1e-3, cage_margin=0.0, seed=0, check_invariants=false
 ))]
 #[allow(clippy::too_many_arguments)]
@@ -88,6 +91,7 @@ fn refine_crack<'py>(
     vertex_budget: usize,
     iterations: usize,
     flow_steps: usize,
+    travel_sweeps: usize,
     candidates: usize,
     resolve_tolerance: f64,
     cage_margin: f64,
@@ -114,6 +118,7 @@ fn refine_crack<'py>(
         vertex_budget,
         iterations,
         flow_steps,
+        travel_sweeps,
         candidates,
         resolve_tolerance,
         cage_margin,

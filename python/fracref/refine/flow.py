@@ -23,6 +23,11 @@ class RefineStats:
     flow_seconds: float
     remesh_seconds: float
     guard_seconds: float
+    travel_seconds: float
+    """Line searches that let the crack travel (without their guard time)."""
+    travel_moves: int
+    travel_distance: float
+    """Total distance travelled by the line searches, in mean low-res crack edges ℓ."""
     split_seconds: float
     """Of ``remesh_seconds``: splitting long edges, inserting candidates, flipping edges."""
     insert_seconds: float
@@ -72,6 +77,7 @@ def refine_crack(
     vertex_budget: int = 100_000,
     iterations: int = 6,
     flow_steps: int = 8,
+    travel_sweeps: int = 4,
     candidates: int = 4,
     resolve_tolerance: float = 1e-3,
     cage_margin: float = 0.0,
@@ -87,7 +93,8 @@ def refine_crack(
     - ``target_edge``: minimum edge length (0: 1/8 of the mean low-res crack edge);
       ``max_edge``: longer edges are split (0: 3 × ``target_edge``; at least 2 × ``target_edge``).
     - ``vertex_budget``: at most this many vertices; ``iterations`` rounds of remeshing, each
-      followed by ``flow_steps`` flow steps; ``candidates`` random points per face per round;
+      followed by ``travel_sweeps`` sweeps of per-vertex line searches (how far the crack
+      travels toward weak material) and ``flow_steps`` flow steps; ``candidates`` random points per face per round;
       a point is inserted where |ψ − ψ interpolated| × area / target_edge² > ``resolve_tolerance``.
     - ``cage_margin``: push the cage (the low-res tet boundary the crack's boundary slides on)
       outward by this distance; use it when E is the tet boundary itself, so the crack ends
@@ -102,6 +109,7 @@ def refine_crack(
     if not isinstance(field, _core.Field):
         raise InputError(f"field must be a fracref Field (e.g. Field.uniform(1.0)), got {type(field).__name__}")
     for name, value in (("vertex_budget", vertex_budget), ("iterations", iterations), ("flow_steps", flow_steps),
+                        ("travel_sweeps", travel_sweeps),
                         ("candidates", candidates), ("seed", seed)):
         if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 0:
             raise InputError(f"{name} = {value!r}: must be a non-negative integer")
@@ -117,6 +125,7 @@ def refine_crack(
         vertex_budget=int(vertex_budget),
         iterations=int(iterations),
         flow_steps=int(flow_steps),
+        travel_sweeps=int(travel_sweeps),
         candidates=int(candidates),
         resolve_tolerance=float(resolve_tolerance),
         cage_margin=float(cage_margin),

@@ -47,7 +47,7 @@ pub fn energy(positions: &[Vec3], faces: &[[u32; 3]], psi: &[f64]) -> f64 {
 
 /// The contribution of face `f` to ∂E/∂x of its corner `c` (see the module docs).
 #[inline]
-fn corner_gradient(positions: &[Vec3], f: [u32; 3], c: usize, psi: &[f64], grad: &[Vec3]) -> Vec3 {
+pub(crate) fn corner_gradient(positions: &[Vec3], f: [u32; 3], c: usize, psi: &[f64], grad: &[Vec3]) -> Vec3 {
     let p = f.map(|v| positions[v as usize]);
     let n2 = triangle_normal2(p[0], p[1], p[2]);
     let len = norm(n2);
@@ -408,10 +408,10 @@ enum Axis {
 /// a sheet interior vertex moves along its normal, a vertex of a curve across the curve but not
 /// along it. Still a descent direction: each vertex's step is its gradient projected onto a
 /// subspace. The normals and chords are taken from the positions of each step.
-struct Slide(Vec<Axis>);
+pub(crate) struct Slide(Vec<Axis>);
 
 impl Slide {
-    fn of(net: &Network) -> Slide {
+    pub(crate) fn of(net: &Network) -> Slide {
         let axes = (0..net.vertex_count() as u32)
             .into_par_iter()
             .map(|v| {
@@ -436,7 +436,7 @@ impl Slide {
     }
 
     /// `d` restricted for vertex `v` at the current positions.
-    fn restrict(&self, net: &Network, v: usize, d: Vec3) -> Vec3 {
+    pub(crate) fn restrict(&self, net: &Network, v: usize, d: Vec3) -> Vec3 {
         match &self.0[v] {
             Axis::Normal(fan) => {
                 let n = fan.iter().fold([0.0; 3], |acc, &(f, sign)| {
@@ -519,7 +519,7 @@ fn backtrack(e0: f64, e1: f64, predicted: f64) -> f64 {
 /// Put back both ends of every edge that the proposed step would make shorter than `min_edge`
 /// (and shorter than it was), until no edge does; returns how many vertices were held. Edges are
 /// visited in their sorted order, so the result does not depend on the thread count.
-fn hold_short_edges(
+pub(crate) fn hold_short_edges(
     edges: &[[u32; 2]],
     min_edge: f64,
     old: &[Vec3],

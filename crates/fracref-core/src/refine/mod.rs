@@ -25,6 +25,7 @@ pub mod flow;
 pub mod guard;
 pub mod network;
 pub mod remesh;
+pub mod travel;
 
 pub use constraints::{Constraint, Surface};
 pub use network::{Network, NetworkInvariant};
@@ -142,6 +143,9 @@ pub struct RefineOptions {
     pub iterations: usize,
     /// Flow steps per round. Default 8.
     pub flow_steps: usize,
+    /// Sweeps of per-vertex line searches per round, before the flow steps (see
+    /// [`travel`]): how far the crack may travel toward weak material. Default 4.
+    pub travel_sweeps: usize,
     /// Random candidate points per face per round. Default 4.
     pub candidates: usize,
     /// A candidate is inserted only if |ψ(c) − ψ interpolated| × area / target_edge² exceeds
@@ -167,6 +171,7 @@ impl Default for RefineOptions {
             vertex_budget: 100_000,
             iterations: 6,
             flow_steps: 8,
+            travel_sweeps: 4,
             candidates: 4,
             resolve_tolerance: 1e-3,
             cage_margin: 0.0,
@@ -226,6 +231,13 @@ pub struct RefineStats {
     pub remesh_seconds: f64,
     /// Seconds in the collision guard.
     pub guard_seconds: f64,
+    /// Seconds travelling (line searches, without the guard; see [`travel`]).
+    pub travel_seconds: f64,
+    /// Vertex moves made by the line searches.
+    pub travel_moves: usize,
+    /// Total distance the line searches moved vertices, over the mean low-res edge (so the
+    /// mean travel per vertex of the low-res crack is this over `vertices_in`).
+    pub travel_distance: f64,
     /// Of `remesh_seconds`: in splitting long edges (with the guard of the cage projections).
     pub split_seconds: f64,
     /// Of `remesh_seconds`: in scoring and inserting candidates.
@@ -312,8 +324,9 @@ pub fn refine_crack(
             tets: anim.tets.len(),
         });
     }
+    let ell = mean_crack_edge(crack);
     let target = if options.target_edge == 0.0 {
-        mean_crack_edge(crack) / 8.0
+        ell / 8.0
     } else {
         options.target_edge
     };
@@ -438,6 +451,28 @@ pub fn refine_crack(
         stats.remesh_seconds += remesh;
         if checks {
             check_intersections(&net, "remeshing")?;
+        }
+        let t = Instant::now();
+        let travelled = travel::travel(
+            &mut net,
+            field,
+            &mut samples,
+            &cage,
+            exterior,
+            &travel::TravelOptions {
+                sweeps: options.travel_sweeps,
+                min_edge: 0.5 * target,
+                checks,
+                ..Default::default()
+            },
+        )?;
+        stats.guard_seconds += travelled.guard_seconds;
+        stats.travel_seconds += t.elapsed().as_secs_f64() - travelled.guard_seconds;
+        stats.travel_moves += travelled.moved;
+        stats.refused += travelled.refused;
+        stats.travel_distance += travelled.distance / ell;
+        if checks {
+            check_intersections(&net, "travelling")?;
         }
         // Keep τ on the scale of the new, finer edges.
         tau *= 0.25;

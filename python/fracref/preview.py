@@ -276,3 +276,310 @@ def _tet_boundary(tets: np.ndarray) -> np.ndarray:
     key = np.sort(faces, axis=1)
     _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
     return faces[counts[inverse.reshape(-1)] == 1]
+
+
+# ---------------------------------------------------------------------------------------- exploded
+
+
+@dataclass(frozen=True)
+class RestPiece:
+    """One piece in material space, ready to draw: a closed mesh, its fracture faces flagged.
+
+    ``points``: #V × 3 rest positions; ``faces``: #F × 3, counter-clockwise seen from outside;
+    ``fracture``: #F bools; ``piece``: the low-res piece it belongs to (-1 when unknown).
+    """
+
+    points: np.ndarray
+    faces: np.ndarray
+    fracture: np.ndarray
+    piece: int
+
+    @property
+    def volume(self) -> float:
+        """Enclosed volume (divergence theorem; positive for an outward-oriented closed mesh)."""
+        p = self.points[self.faces]
+        return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+
+    @property
+    def centroid(self) -> np.ndarray:
+        """Volume centroid (the vertex mean when the mesh encloses no volume)."""
+        p = self.points[self.faces]
+        v = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])) / 6.0
+        total = v.sum()
+        if abs(total) < 1e-30:
+            return self.points.mean(axis=0)
+        return (v[:, None] * p.sum(axis=1) / 4.0).sum(axis=0) / total
+
+    def fracture_area(self) -> float:
+        return float(_areas(self.points, self.faces[self.fracture]).sum())
+
+
+def _areas(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    p = points[faces]
+    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+
+def read_rest_pieces(path: str | os.PathLike[str]) -> tuple[list[RestPiece], str]:
+    """The fragments of a fracref USD file in their rest pose (the ``rest`` primvar; the first
+    frame's points for a mesh without one), and the stage's up axis."""
+    from pxr import Usd, UsdGeom
+
+    path = Path(path)
+    stage, codes = _open_stage(path)
+    anim = read_usd_animation(path, frames=[0])
+    pieces = []
+    for m in anim.meshes:
+        prim = UsdGeom.PrimvarsAPI(stage.GetPrimAtPath(m.path))
+        rest, piece = m.points[0], -1
+        pv_rest = prim.GetPrimvar("rest")
+        if pv_rest and pv_rest.HasValue():
+            values = np.asarray(pv_rest.Get(Usd.TimeCode.Default()), dtype=np.float64)
+            if values.shape == rest.shape:
+                rest = values
+        pv_piece = prim.GetPrimvar("piece")
+        if pv_piece and pv_piece.HasValue():
+            piece = int(pv_piece.Get())
+        pieces.append(RestPiece(rest, m.faces, m.fracture, piece))
+    del codes
+    return pieces, anim.up_axis
+
+
+def lowres_rest_pieces(lowres) -> list[RestPiece]:  # noqa: ANN001
+    """The pieces of a low-res animation (tets joined through intact faces, as the pipeline's
+    stage ① numbers them) in the rest pose: each piece's boundary, its faces that were interior
+    at rest (the low-res crack, slits included) flagged as fracture."""
+    from .lowres import extract_crack
+
+    crack = extract_crack(lowres)
+    rest = np.asarray(lowres.rest_positions, dtype=np.float64)
+    # Twins share their rest position exactly: one id per rest point finds the faces interior at rest.
+    _, rest_id = np.unique(rest, axis=0, return_inverse=True)
+    rest_id = rest_id.reshape(-1)
+    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+    tets = np.asarray(lowres.tets, dtype=np.int64)
+    faces = tets[:, local].reshape(-1, 3)
+    face_tet = np.repeat(np.arange(len(tets)), 4)
+    _, inv, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
+    boundary = counts[inv.reshape(-1)] == 1  # in the final (duplicated) topology
+    _, rinv, rcounts = np.unique(np.sort(rest_id[faces], axis=1), axis=0, return_inverse=True, return_counts=True)
+    interior_at_rest = rcounts[rinv.reshape(-1)] == 2
+    pieces = []
+    for p in range(crack.piece_count):
+        keep = boundary & (crack.tet_piece[face_tet] == p)
+        f = faces[keep]
+        used, local_f = np.unique(f, return_inverse=True)
+        pieces.append(RestPiece(rest[used], local_f.reshape(-1, 3), interior_at_rest[keep], p))
+    return pieces
+
+
+def _main_fracture_direction(piece: RestPiece) -> np.ndarray:
+    """The outward normal of the piece's largest roughly flat fracture region: the direction
+    that sees the most fracture area nearly face-on (a sharp lobe, so one face wins over the
+    average of several)."""
+    faces = piece.faces[piece.fracture]
+    p = piece.points[faces]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    area = np.linalg.norm(n, axis=1)
+    ok = area > 0
+    n, area = n[ok] / area[ok, None], area[ok]
+    if not len(n):
+        return np.array([0.0, 0.0, 1.0])
+    candidates = n[np.argsort(-area)[:256]]
+    score = (area[None, :] * np.clip(candidates @ n.T, 0.0, None) ** 8).sum(axis=1)
+    d = candidates[int(np.argmax(score))]
+    near = n @ d > np.cos(np.radians(35.0))
+    d = (area[near, None] * n[near]).sum(axis=0)
+    return d / np.linalg.norm(d)
+
+
+def _up_vector(up_axis: str) -> np.ndarray:
+    return np.array([0.0, 0.0, 1.0]) if up_axis == "Z" else np.array([0.0, 1.0, 0.0])
+
+
+def _merged(pieces: list[RestPiece], offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One mesh of all ``pieces``, each moved by its row of ``offsets``: points, faces, fracture."""
+    pts, fcs, frac, base = [], [], [], 0
+    for piece, off in zip(pieces, offsets):
+        pts.append(piece.points + off)
+        fcs.append(piece.faces + base)
+        frac.append(piece.fracture)
+        base += len(piece.points)
+    return np.concatenate(pts), np.concatenate(fcs), np.concatenate(frac)
+
+
+class _Panel:
+    """One offscreen view with studio lighting: a raking key light from the upper left of the
+    camera (it moves with the camera, so facets read from any side), a soft fill and ambient."""
+
+    def __init__(self, pv, size: tuple[int, int]):  # noqa: ANN001
+        self.pv = pv
+        self.plotter = pv.Plotter(off_screen=True, window_size=size, lighting="none")
+        self.plotter.set_background((0.99, 0.99, 0.98), top=(0.86, 0.89, 0.93))
+        for position, intensity in (((-1.0, 1.2, 0.8), 0.8), ((1.0, -0.3, 1.0), 0.45), ((0.2, 0.5, -1.0), 0.25)):
+            self.plotter.add_light(pv.Light(position=position, light_type="camera light", intensity=intensity))
+
+    def add(self, points: np.ndarray, faces: np.ndarray, fracture: np.ndarray) -> None:
+        for mask, colour in ((~fracture, EXTERIOR_RGB), (fracture, FRACTURE_RGB)):
+            if mask.any():
+                self.plotter.add_mesh(
+                    _poly(self.pv, points, faces[mask]), color=colour, smooth_shading=False,
+                    ambient=0.28, diffuse=0.8, specular=0.12, specular_power=12,
+                )
+
+    def look(self, focus: np.ndarray, direction: np.ndarray, up: np.ndarray, radius: float) -> None:
+        """Look at ``focus`` from ``direction`` (towards the eye), fitting a sphere of ``radius``."""
+        direction = direction / np.linalg.norm(direction)
+        if abs(direction @ up) > 0.95:  # looking along the up axis: any perpendicular up will do
+            up = np.array([1.0, 0.0, 0.0]) if abs(direction[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+        cam = self.plotter.camera
+        angle = 30.0
+        cam.view_angle = angle
+        distance = radius / np.sin(np.radians(angle / 2)) * 1.06
+        self.plotter.camera_position = [tuple(focus + direction * distance), tuple(focus), tuple(up)]
+        self.plotter.reset_camera_clipping_range()
+
+    def camera(self):  # noqa: ANN201
+        return self.plotter.camera_position
+
+    def set_camera(self, position) -> None:  # noqa: ANN001
+        self.plotter.camera_position = position
+        self.plotter.reset_camera_clipping_range()
+
+    def image(self, title: str) -> np.ndarray:
+        if title:
+            # A fixed-size text actor (a corner annotation would scale its font with the string).
+            height = self.plotter.window_size[1]
+            self.plotter.add_text(title, font_size=10, color="black", position=(8, height - 22))
+        self.plotter.render()
+        img = np.asarray(self.plotter.screenshot(return_img=True))[..., :3]
+        self.plotter.close()
+        return img
+
+
+def _bounding_radius(points: np.ndarray, centre: np.ndarray) -> float:
+    return float(np.linalg.norm(points - centre, axis=1).max()) if len(points) else 1.0
+
+
+def _overview_direction(up: np.ndarray) -> np.ndarray:
+    side = np.array([1.0, 0.0, 0.0])
+    front = np.cross(up, side)  # +z for a Y-up stage, -y for Z-up
+    return 0.8 * side + 1.3 * front + 0.9 * up
+
+
+def render_exploded(
+    usd_path: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    *,
+    lowres=None,  # noqa: ANN001  (a fracref.lowres.LowresAnimation: the unrefined crack beside)
+    spread: float = 0.6,
+    close_ups: int = 4,
+    size: tuple[int, int] = (640, 480),
+) -> Path:
+    """An exploded view of a fracref result, written to ``output`` (``.png``).
+
+    The rest-pose fragments move apart from their common (volume) centre, each by ``spread`` ×
+    its centroid's offset from that centre; fracture faces in :data:`FRACTURE_RGB`, exterior in
+    :data:`EXTERIOR_RGB`. Beside the overview (twice ``size``), ``close_ups`` tiles of ``size``:
+    the k-th largest fragment alone, seen facing its main fracture face. With ``lowres``, the
+    low-res tet pieces are drawn the same way (same centre, same spread, same close-up cameras)
+    above the refined ones: before and after.
+    """
+    output = Path(output)
+    if output.suffix.lower() != ".png":
+        raise InputError(f"{output}: the exploded view is a .png")
+    if not spread >= 0:
+        raise InputError(f"spread {spread}: give a number ≥ 0 (0 draws the pieces in place)")
+    if not 0 <= close_ups <= 8:
+        raise InputError(f"close-ups {close_ups}: give 0 to 8")
+    pv = _pyvista()
+    pieces, up_axis = read_rest_pieces(usd_path)
+    up = _up_vector(up_axis)
+    volumes = np.array([max(p.volume, 0.0) for p in pieces])
+    centroids = np.array([p.centroid for p in pieces])
+    weights = volumes if volumes.sum() > 0 else np.ones(len(pieces))
+    centre = (weights[:, None] * centroids).sum(axis=0) / weights.sum()
+    order = np.argsort(-volumes, kind="stable")
+    total = volumes.sum() or 1.0
+
+    low = None
+    if lowres is not None:
+        from .lowres.animation import LowresAnimation
+
+        if not isinstance(lowres, LowresAnimation):
+            raise InputError("lowres must be a LowresAnimation")
+        low = lowres_rest_pieces(lowres)
+
+    def layout(items: list[RestPiece]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return _merged(items, np.array([spread * (p.centroid - centre) for p in items]))
+
+    def overview(mesh: tuple[np.ndarray, np.ndarray, np.ndarray], title: str, radius: float) -> np.ndarray:
+        panel = _Panel(pv, (2 * size[0], 2 * size[1]))
+        panel.add(*mesh)
+        panel.look(centre, _overview_direction(up), up, radius)
+        return panel.image(title)
+
+    refined_mesh = layout(pieces)
+    radius = _bounding_radius(refined_mesh[0], centre)
+    if low is not None:  # one scale for both, so before and after compare size for size
+        low_mesh = layout(low)
+        radius = max(radius, _bounding_radius(low_mesh[0], centre))
+    n_frac = int(sum(p.fracture.any() for p in pieces))
+    title = f"refined: {len(pieces)} fragments, {n_frac} with fracture faces (exploded x {spread:g})"
+    refined_img = overview(refined_mesh, title, radius)
+    tiles_ref, tiles_low = [], []
+    shown = [i for i in order if pieces[i].fracture.any()][:close_ups]
+    low_by_piece = {p.piece: p for p in low} if low is not None else {}
+    for rank, i in enumerate(shown, start=1):
+        piece = pieces[i]
+        d = _main_fracture_direction(piece)
+        # Turn a little off face-on (about the up axis, then down) so the key light rakes across.
+        tilt = np.cross(up, d)
+        view = d + 0.35 * (tilt / (np.linalg.norm(tilt) or 1.0)) + 0.25 * up
+        c = piece.centroid
+        lp = low_by_piece.get(piece.piece)
+        fit = _bounding_radius(piece.points, c)
+        if lp is not None:  # the same camera for both, fitting both
+            fit = max(fit, _bounding_radius(lp.points, c))
+        panel = _Panel(pv, size)
+        panel.add(piece.points, piece.faces, piece.fracture)
+        panel.look(c, view, up, fit)
+        cam = panel.camera()
+        label = f"#{rank} largest: {100 * volumes[i] / total:.0f}% of the volume"
+        tiles_ref.append(panel.image(label + (" (refined)" if low is not None else "")))
+        if low is not None:
+            panel = _Panel(pv, size)
+            if lp is not None:
+                panel.add(lp.points, lp.faces, lp.fracture)
+            panel.set_camera(cam)
+            tiles_low.append(panel.image(f"#{rank} low-res" if lp is not None else f"#{rank}: no low-res piece {piece.piece}"))
+
+    w, h = size
+    if low is None:
+        cols = -(-len(tiles_ref) // 2)
+        sheet = _blank(2 * h, 2 * w + cols * w)
+        sheet[:, : 2 * w] = refined_img
+        for k, tile in enumerate(tiles_ref):
+            col, row = divmod(k, 2)
+            sheet[row * h : (row + 1) * h, 2 * w + col * w : 2 * w + (col + 1) * w] = tile
+    else:
+        low_img = overview(low_mesh, f"low-res: {len(low)} pieces (exploded x {spread:g})", radius)
+        width = max(4 * w, len(tiles_ref) * w)
+        sheet = _blank(2 * h + (2 * h if tiles_ref else 0), width)
+        sheet[: 2 * h, : 2 * w] = low_img
+        sheet[: 2 * h, 2 * w : 4 * w] = refined_img
+        for k, (a, b) in enumerate(zip(tiles_low, tiles_ref)):
+            sheet[2 * h : 3 * h, k * w : (k + 1) * w] = a
+            sheet[3 * h : 4 * h, k * w : (k + 1) * w] = b
+    _save_png(sheet, output)
+    return output
+
+
+def _blank(height: int, width: int) -> np.ndarray:
+    return np.full((height, width, 3), 255, dtype=np.uint8)
+
+
+def _save_png(image: np.ndarray, output: Path) -> None:
+    from PIL import Image
+
+    with atomic_file(output, suffix=".png") as tmp:
+        Image.fromarray(image).save(tmp, format="PNG")

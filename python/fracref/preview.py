@@ -8,7 +8,7 @@ from the exterior, on a ground plane, with one camera framing the whole animatio
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -48,11 +48,106 @@ class UsdAnimation:
     up_axis: str
     fps: float
 
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """The box the camera frames: every mesh over every frame, ignoring the farthest 1% of
-        points on each side (a few far-flung splinters must not shrink the object to a dot)."""
-        pts = np.concatenate([p for m in self.meshes for p in m.points if len(p)])
-        return np.percentile(pts, 1, axis=0), np.percentile(pts, 99, axis=0)
+    def bodies(self) -> list[tuple[list[np.ndarray], float]]:
+        """Each mesh as (its points per frame, its volume on the first frame)."""
+        return [(m.points, max(_volume(m.points[0], m.faces), 0.0)) for m in self.meshes]
+
+
+def _smooth(times: np.ndarray, values: np.ndarray, seconds: float) -> np.ndarray:
+    """``values`` (#times × 3) smoothed over about ``seconds``: a Gaussian-weighted local linear
+    fit, so the ends are not pulled towards the middle as a plain moving average would."""
+    out = np.empty_like(values)
+    for k, t in enumerate(times):
+        dt = times - t
+        w = np.exp(-0.5 * (dt / seconds) ** 2)
+        A = np.stack([np.ones_like(dt), dt], axis=1) * np.sqrt(w)[:, None]
+        coef, *_ = np.linalg.lstsq(A, values * np.sqrt(w)[:, None], rcond=None)
+        out[k] = coef[0]
+    return out
+
+
+def _volume(points: np.ndarray, faces: np.ndarray) -> float:
+    """Enclosed volume of a closed, outward-oriented triangle mesh (divergence theorem)."""
+    p = points[faces]
+    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0) if len(faces) else 0.0
+
+
+@dataclass(frozen=True)
+class Framing:
+    """Where the clip's camera looks: ``focus`` (#frames × 3) per frame, one ``radius`` to fit,
+    and the ground (the lowest point of the object over the clip, a plane under all of it)."""
+
+    focus: np.ndarray
+    radius: float
+    ground_height: float
+    ground_centre: np.ndarray
+    ground_size: float
+    tracking: bool
+
+
+def frame_object(
+    bodies: list[tuple[list[np.ndarray], float]],
+    times: np.ndarray,
+    up: np.ndarray,
+    *,
+    share: float = 0.9,
+    focus: np.ndarray | None = None,
+) -> Framing:
+    """A camera framed on the object, not on the floor or on far-flung chips.
+
+    ``bodies``: (points per frame, weight) — the fragments with their volumes. The object is the
+    largest bodies holding ``share`` of the weight. The frames that matter are those where it
+    still holds together (its box at most 1.6 × its first-frame size); the camera fits the object
+    over those. The focus is the weighted centre of the object: fixed when that centre travels
+    less than about the object's size over the clip (a drop), else following it, smoothed over
+    0.15 s (a smash that sends the rock flying). Pieces that fly farther leave the picture.
+    A given ``focus`` (#frames × 3) is kept; only the radius and the ground are fitted.
+    """
+    weights = np.array([w for _, w in bodies], dtype=np.float64)
+    if weights.sum() <= 0:
+        weights = np.array([float(len(p[0])) for p, _ in bodies])
+    order = np.argsort(-weights, kind="stable")
+    cum = np.cumsum(weights[order]) / weights.sum()
+    kept = order[: int(np.searchsorted(cum, share - 1e-12)) + 1]
+    n = len(times)
+    lo = np.full((n, 3), np.inf)
+    hi = np.full((n, 3), -np.inf)
+    centre = np.zeros((n, 3))
+    for i in kept:
+        pts, w = bodies[i]
+        for k in range(n):
+            if len(pts[k]):
+                lo[k] = np.minimum(lo[k], pts[k].min(axis=0))
+                hi[k] = np.maximum(hi[k], pts[k].max(axis=0))
+                centre[k] += weights[i] * pts[k].mean(axis=0)
+    centre /= weights[kept].sum()
+    size = np.linalg.norm(hi - lo, axis=1) / 2
+    size0 = max(float(size[0]), 1e-12)
+    matter = size <= 1.6 * size0
+    matter[0] = True
+    travel = float(np.linalg.norm(centre - centre[0], axis=1).max())
+    tracking = travel > 2.0 * size0
+    if focus is not None:
+        focus = np.asarray(focus, dtype=np.float64)
+    elif tracking:
+        focus = _smooth(times, centre, 0.15)
+    else:
+        box_lo, box_hi = lo[matter].min(axis=0), hi[matter].max(axis=0)
+        focus = np.repeat(((box_lo + box_hi) / 2)[None], n, axis=0)
+    # The radius that holds the object's box around the focus on every frame that matters.
+    corners = np.stack([np.where(np.array(bits, bool), hi, lo) for bits in np.ndindex(2, 2, 2)], axis=1)
+    radius = float(np.linalg.norm(corners - focus[:, None], axis=2)[matter].max()) or 1.0
+    heights = np.concatenate([pts[k] @ up for i in kept for pts in [bodies[i][0]] for k in range(n) if len(pts[k])])
+    ground_height = float(heights.min())
+    span_lo, span_hi = focus.min(axis=0), focus.max(axis=0)
+    return Framing(
+        focus=focus,
+        radius=radius,
+        ground_height=ground_height,
+        ground_centre=(span_lo + span_hi) / 2,
+        ground_size=float(np.linalg.norm(span_hi - span_lo)) + 12 * radius,
+        tracking=tracking,
+    )
 
 
 def _open_stage(path: Path):  # noqa: ANN202
@@ -131,35 +226,36 @@ def _poly(pv, points: np.ndarray, faces: np.ndarray):  # noqa: ANN001, ANN202
 
 
 class _Scene:
-    """A plotter with a ground plane and a fixed camera framing ``bounds``."""
+    """A plotter with a gridded ground plane and a camera that follows ``framing``."""
 
-    def __init__(self, pv, bounds, up_axis: str, size: tuple[int, int], shape=(1, 1)):  # noqa: ANN001
+    def __init__(self, pv, framing: Framing, up_axis: str, size: tuple[int, int], shape=(1, 1)):  # noqa: ANN001
         self.pv = pv
         self.plotter = pv.Plotter(off_screen=True, window_size=size, shape=shape, border=False)
         self.plotter.set_background("white")
-        lo, hi = bounds
-        self.centre = (lo + hi) / 2
-        self.radius = float(np.linalg.norm(hi - lo)) / 2 or 1.0
-        self.up = np.array([0.0, 0.0, 1.0]) if up_axis == "Z" else np.array([0.0, 1.0, 0.0])
-        self.ground_height = float(lo @ self.up)
-        self.shape = shape
+        self.framing = framing
+        self.up = _up_vector(up_axis)
+        side = np.cross(self.up, [1.0, 0.0, 0.0]) if abs(self.up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        view = 2.2 * side - 2.6 * np.cross(side, self.up) + 1.9 * self.up
+        self.view = view / np.linalg.norm(view)
+        self.distance = framing.radius / np.sin(np.radians(15.0)) * 1.05  # the default 30° view angle
 
-    def frame(self, layers: list[list[tuple[np.ndarray, np.ndarray, tuple]]], titles: list[str]) -> np.ndarray:
-        """Render one frame. The scene (ground, meshes, camera) is built on the first call; later
-        calls only move the points and retitle, since the topology is static."""
+    def _ground(self):  # noqa: ANN202
+        f = self.framing
+        centre = f.ground_centre - self.up * (f.ground_centre @ self.up - f.ground_height)
+        cells = int(min(400, max(8, f.ground_size / f.radius)))  # grid lines about one object radius apart
+        return self.pv.Plane(center=centre, direction=self.up, i_size=f.ground_size, j_size=f.ground_size, i_resolution=cells, j_resolution=cells)
+
+    def frame(self, k: int, layers: list[list[tuple[np.ndarray, np.ndarray, tuple]]], titles: list[str]) -> np.ndarray:
+        """Render frame ``k``. The scene (ground, meshes) is built on the first call; later calls
+        only move the points, the camera and the titles, since the topology is static."""
         p = self.plotter
         if not hasattr(self, "_polys"):
             self._polys: list[list] = []
             self._texts: list = []
+            ground = self._ground()
             for view, layer in enumerate(layers):
                 p.subplot(0, view)
-                ground = self.pv.Plane(
-                    center=self.centre - self.up * (self.centre @ self.up - self.ground_height),
-                    direction=self.up,
-                    i_size=self.radius * 6,
-                    j_size=self.radius * 6,
-                )
-                p.add_mesh(ground, color=(0.93, 0.93, 0.93), show_edges=False)
+                p.add_mesh(ground, color=(0.93, 0.93, 0.92), show_edges=True, edge_color=(0.84, 0.84, 0.83), line_width=1)
                 polys = []
                 for points, faces, colour in layer:
                     poly = None
@@ -169,14 +265,16 @@ class _Scene:
                     polys.append(poly)
                 self._polys.append(polys)
                 self._texts.append(p.add_text(" ", font_size=10, color="black"))
-                side = np.cross(self.up, [1.0, 0.0, 0.0]) if abs(self.up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-                eye = self.centre + self.radius * (2.2 * side - 2.6 * np.cross(side, self.up) + 1.3 * self.up)
-                p.camera_position = [tuple(eye), tuple(self.centre), tuple(self.up)]
+        focus = self.framing.focus[k]
+        eye = focus + self.distance * self.view
         for view, (layer, title) in enumerate(zip(layers, titles)):
+            p.subplot(0, view)
             for poly, (points, _, _) in zip(self._polys[view], layer):
                 if poly is not None:
                     poly.points = points
                     poly.Modified()
+            p.camera_position = [tuple(eye), tuple(focus), tuple(self.up)]
+            p.reset_camera_clipping_range()
             self._texts[view].SetText(2, title or " ")  # 2: the upper-left corner
         p.render()
         return np.asarray(p.screenshot(return_img=True))
@@ -216,7 +314,7 @@ def render_preview(
     if frames is None:
         frames = sorted(set(np.linspace(0, total - 1, min(8, total)).round().astype(int).tolist())) if suffix == ".png" else list(range(total))
     anim = read_usd_animation(usd_path, frames=frames)
-    lo, hi = anim.bounds()
+    bodies = anim.bodies()
     low_surface = None
     if lowres is not None:
         from .lowres.animation import LowresAnimation
@@ -225,11 +323,13 @@ def render_preview(
             raise InputError("lowres must be a LowresAnimation")
         low_surface = _tet_boundary(lowres.tets)
         low_frames = [np.asarray(lowres.frames[int(np.argmin(np.abs(lowres.times - t)))], dtype=np.float64) for t in anim.times]
-        low = np.concatenate(low_frames)
-        lo = np.minimum(lo, np.percentile(low, 1, axis=0))
-        hi = np.maximum(hi, np.percentile(low, 99, axis=0))
+    up = _up_vector(anim.up_axis)
+    framing = frame_object(bodies, anim.times, up)
+    if low_surface is not None:  # the same camera for both views, fitting both
+        low = frame_object(_lowres_bodies(lowres, low_frames), anim.times, up, focus=framing.focus)
+        framing = replace(framing, radius=max(framing.radius, low.radius), ground_height=min(framing.ground_height, low.ground_height))
     shape = (1, 2) if low_surface is not None else (1, 1)
-    scene = _Scene(pv, (lo, hi), anim.up_axis, (size[0] * shape[1], size[1]), shape=shape)
+    scene = _Scene(pv, framing, anim.up_axis, (size[0] * shape[1], size[1]), shape=shape)
     images = []
     try:
         for k in range(len(frames)):
@@ -238,7 +338,7 @@ def render_preview(
             if low_surface is not None:
                 layers.insert(0, [(low_frames[k], low_surface, LOWRES_RGB)])
                 titles = [f"low-res  t = {anim.times[k]:.2f} s", "refined"]
-            images.append(scene.frame(layers, titles))
+            images.append(scene.frame(k, layers, titles))
     finally:
         scene.close()
     if suffix == ".png":
@@ -267,6 +367,21 @@ def render_preview(
                 writer.send(np.ascontiguousarray(img[..., :3]))
             writer.close()
     return output
+
+
+def _lowres_bodies(lowres, frames: list[np.ndarray]) -> list[tuple[list[np.ndarray], float]]:  # noqa: ANN001
+    """The low-res pieces as framing bodies: their nodes on each of ``frames``, their rest volume."""
+    from .lowres import extract_crack
+
+    crack = extract_crack(lowres)
+    tets = np.asarray(lowres.tets)
+    p = np.asarray(lowres.rest_positions, dtype=np.float64)[tets]
+    vol = np.abs(np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]))) / 6
+    out = []
+    for piece in range(crack.piece_count):
+        nodes = np.unique(tets[crack.tet_piece == piece])
+        out.append(([f[nodes] for f in frames], float(vol[crack.tet_piece == piece].sum())))
+    return out
 
 
 def _tet_boundary(tets: np.ndarray) -> np.ndarray:

@@ -98,3 +98,33 @@ def test_cli_preview_and_bad_input(two_cubes_usd, tmp_path, capsys):
     assert not (tmp_path / "b.png").exists() and not (tmp_path / "c.png").exists()
     with pytest.raises(InputError):
         render_preview(two_cubes_usd, tmp_path / "x.mp4", frames=[9])
+
+
+def test_framing_ignores_far_chips_and_follows_a_flying_object():
+    from fracref.preview import frame_object
+
+    up = np.array([0.0, 0.0, 1.0])
+    times = np.linspace(0.0, 2.0, 21)
+    V, _ = cube(np.zeros(3))
+    rock = [V + np.array([0.0, 0.0, 0.0]) for _ in times]
+    chip = [V * 0.05 + np.array([50.0 * t, 0.0, 0.0]) for t in times]  # a chip shot 100 units away
+    f = frame_object([(rock, 1.0), (chip, 1e-4)], times, up)
+    assert not f.tracking
+    assert np.allclose(f.focus, 0.5) and f.radius == pytest.approx(np.sqrt(3) / 2)
+    assert f.ground_height == 0.0
+    # The whole object flies off: the camera follows its centre (smoothly: a straight line stays one).
+    flying = [V + np.array([10.0 * t, 0.0, 0.0]) for t in times]
+    g = frame_object([(flying, 1.0), (chip, 1e-4)], times, up)
+    assert g.tracking
+    assert np.allclose(g.focus, [[0.5 + 10.0 * t, 0.5, 0.5] for t in times])
+    assert g.radius == pytest.approx(np.sqrt(3) / 2)
+    assert g.ground_size > 20.0  # the ground lies under the whole flight
+
+
+def test_clip_is_framed_on_the_object(two_cubes_usd, tmp_path):
+    """The object fills the picture: most pixels near the centre are the cubes, not the floor."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(render_preview(two_cubes_usd, tmp_path / "f.png", frames=[0], size=(200, 150))))
+    middle = img[50:100, 67:133]
+    assert colour_fraction(middle, EXTERIOR_RGB) + colour_fraction(middle, FRACTURE_RGB) > 0.5

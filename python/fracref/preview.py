@@ -16,7 +16,18 @@ import numpy as np
 from .atomic import atomic_file
 from .errors import FracrefError, InputError
 
-__all__ = ["PreviewUnavailable", "UsdAnimation", "read_usd_animation", "render_preview", "INSTALL_HINT"]
+__all__ = [
+    "INSTALL_HINT",
+    "PreviewUnavailable",
+    "UsdAnimation",
+    "frame_object",
+    "lowres_rest_pieces",
+    "read_rest_pieces",
+    "read_usd_animation",
+    "render_exploded",
+    "render_gallery",
+    "render_preview",
+]
 
 INSTALL_HINT = 'previews need the preview extra: pip install "fracref[preview]"'
 
@@ -541,16 +552,30 @@ class _Panel:
                     ambient=0.28, diffuse=0.8, specular=0.12, specular_power=12,
                 )
 
-    def look(self, focus: np.ndarray, direction: np.ndarray, up: np.ndarray, radius: float) -> None:
-        """Look at ``focus`` from ``direction`` (towards the eye), fitting a sphere of ``radius``."""
+    def look(self, points: np.ndarray, direction: np.ndarray, up: np.ndarray, margin: float = 0.12) -> None:
+        """Look from ``direction`` (towards the eye) at ``points`` (#P × 3), as close as the view
+        holds them all: each side of the picture fitted to the points' perspective extent."""
         direction = direction / np.linalg.norm(direction)
         if abs(direction @ up) > 0.95:  # looking along the up axis: any perpendicular up will do
             up = np.array([1.0, 0.0, 0.0]) if abs(direction[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
-        cam = self.plotter.camera
+        right = np.cross(up, direction)
+        right /= np.linalg.norm(right)
+        vertical = np.cross(direction, right)
         angle = 30.0
-        cam.view_angle = angle
-        distance = radius / np.sin(np.radians(angle / 2)) * 1.06
-        self.plotter.camera_position = [tuple(focus + direction * distance), tuple(focus), tuple(up)]
+        self.plotter.camera.view_angle = angle
+        w, h = self.plotter.window_size
+        tan_v = np.tan(np.radians(angle / 2)) / (1 + margin)
+        tan_h = tan_v * w / h
+        centre = points.mean(axis=0)
+        q = points - centre
+        x, y, z = q @ right, q @ vertical, q @ direction
+        # Aim at the middle of the points' extent, then back off until every point is inside.
+        aim = centre + right * (x.max() + x.min()) / 2 + vertical * (y.max() + y.min()) / 2
+        q = points - aim
+        x, y, z = q @ right, q @ vertical, q @ direction
+        distance = float(max((z + np.abs(x) / tan_h).max(), (z + np.abs(y) / tan_v).max()))
+        distance = max(distance, 1e-9 + float(z.max()))
+        self.plotter.camera_position = [tuple(aim + direction * distance), tuple(aim), tuple(vertical)]
         self.plotter.reset_camera_clipping_range()
 
     def camera(self):  # noqa: ANN201
@@ -560,25 +585,116 @@ class _Panel:
         self.plotter.camera_position = position
         self.plotter.reset_camera_clipping_range()
 
-    def image(self, title: str) -> np.ndarray:
-        if title:
-            # A fixed-size text actor (a corner annotation would scale its font with the string).
-            height = self.plotter.window_size[1]
-            self.plotter.add_text(title, font_size=10, color="black", position=(8, height - 22))
+    def image(self) -> np.ndarray:
         self.plotter.render()
         img = np.asarray(self.plotter.screenshot(return_img=True))[..., :3]
         self.plotter.close()
         return img
 
 
-def _bounding_radius(points: np.ndarray, centre: np.ndarray) -> float:
-    return float(np.linalg.norm(points - centre, axis=1).max()) if len(points) else 1.0
-
-
 def _overview_direction(up: np.ndarray) -> np.ndarray:
     side = np.array([1.0, 0.0, 0.0])
     front = np.cross(up, side)  # +z for a Y-up stage, -y for Z-up
     return 0.8 * side + 1.3 * front + 0.9 * up
+
+
+def _check_exploded(output: Path, spread: float, close_ups: int) -> None:
+    if output.suffix.lower() != ".png":
+        raise InputError(f"{output}: the exploded view is a .png")
+    if not spread >= 0:
+        raise InputError(f"spread {spread}: give a number >= 0 (0 draws the pieces in place)")
+    if not 0 <= close_ups <= 8:
+        raise InputError(f"close-ups {close_ups}: give 0 to 8")
+
+
+def _lowres_pieces_of(lowres) -> list[RestPiece]:  # noqa: ANN001
+    from .lowres.animation import LowresAnimation
+
+    if not isinstance(lowres, LowresAnimation):
+        raise InputError("lowres must be a LowresAnimation")
+    return lowres_rest_pieces(lowres)
+
+
+@dataclass
+class _Views:
+    """Several versions of one fractured object (low-res, refined with some strength…) drawn the
+    same way: one explosion centre and spread, one overview scale, and the same close-up camera
+    for each piece in every version. The ``reference`` version picks the centre, the pieces to
+    close up (largest first) and the direction each close-up looks from."""
+
+    versions: list[list[RestPiece]]
+    up: np.ndarray
+    spread: float
+    reference: int = 0
+
+    def __post_init__(self) -> None:
+        ref = self.versions[self.reference]
+        self.volumes = np.array([max(p.volume, 0.0) for p in ref])
+        centroids = np.array([p.centroid for p in ref])
+        weights = self.volumes if self.volumes.sum() > 0 else np.ones(len(ref))
+        self.centre = (weights[:, None] * centroids).sum(axis=0) / weights.sum()
+        self.meshes = [_merged(v, np.array([self.spread * (p.centroid - self.centre) for p in v])) for v in self.versions]
+        self.all_points = np.concatenate([m[0] for m in self.meshes])
+
+    def overview(self, pv, version: int, size: tuple[int, int]) -> np.ndarray:  # noqa: ANN001
+        panel = _Panel(pv, size)
+        panel.add(*self.meshes[version])
+        panel.look(self.all_points, _overview_direction(self.up), self.up)
+        return panel.image()
+
+    def largest(self, count: int) -> list[int]:
+        """Indices (in the reference) of the ``count`` largest pieces that have fracture faces."""
+        ref = self.versions[self.reference]
+        order = np.argsort(-self.volumes, kind="stable")
+        return [int(i) for i in order if ref[i].fracture.any()][:count]
+
+    def close_ups(self, pv, index: int, size: tuple[int, int]) -> list[np.ndarray | None]:  # noqa: ANN001
+        """Reference piece ``index`` and its namesakes (same low-res piece) in every version, each
+        alone, from one camera facing the reference's main fracture face; None where a version
+        has no such piece."""
+        ref = self.versions[self.reference][index]
+        d = _main_fracture_direction(ref)
+        # Turn a little off face-on (sideways, then down) so the key light rakes across the relief.
+        tilt = np.cross(self.up, d)
+        view = d + 0.35 * (tilt / (np.linalg.norm(tilt) or 1.0)) + 0.25 * self.up
+        c = ref.centroid
+        same = [next((p for p in v if p.piece == ref.piece), None) if ref.piece >= 0 else None for v in self.versions]
+        same[self.reference] = ref
+        fit = np.concatenate([p.points for p in same if p is not None])
+        images: list[np.ndarray | None] = []
+        for p in same:
+            if p is None:
+                images.append(None)
+                continue
+            panel = _Panel(pv, size)
+            panel.add(p.points, p.faces, p.fracture)
+            panel.look(fit, view, self.up)
+            images.append(panel.image())
+        return images
+
+    def share(self, index: int) -> float:
+        return float(self.volumes[index] / (self.volumes.sum() or 1.0))
+
+
+def _titled(image: np.ndarray | None, title: str, size: tuple[int, int], tile: tuple[int, int] | None = None) -> np.ndarray:
+    """``image`` (or a blank ``size`` tile) with ``title`` in its upper-left corner, lettered
+    for a ``tile`` (default ``size``) so every title of a sheet has one size."""
+    from PIL import Image, ImageDraw
+
+    if image is None:
+        image = _blank(size[1], size[0])
+    pil = Image.fromarray(np.ascontiguousarray(image))
+    ImageDraw.Draw(pil).text((8, 6), title, fill=(0, 0, 0), font=_font(max(12, min(tile or size) // 22)))
+    return np.asarray(pil)
+
+
+def _font(pixels: int):  # noqa: ANN202
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=pixels)
+    except TypeError:  # Pillow < 10.1 has one bitmap size
+        return ImageFont.load_default()
 
 
 def render_exploded(
@@ -600,91 +716,85 @@ def render_exploded(
     above the refined ones: before and after.
     """
     output = Path(output)
-    if output.suffix.lower() != ".png":
-        raise InputError(f"{output}: the exploded view is a .png")
-    if not spread >= 0:
-        raise InputError(f"spread {spread}: give a number ≥ 0 (0 draws the pieces in place)")
-    if not 0 <= close_ups <= 8:
-        raise InputError(f"close-ups {close_ups}: give 0 to 8")
+    _check_exploded(output, spread, close_ups)
     pv = _pyvista()
     pieces, up_axis = read_rest_pieces(usd_path)
-    up = _up_vector(up_axis)
-    volumes = np.array([max(p.volume, 0.0) for p in pieces])
-    centroids = np.array([p.centroid for p in pieces])
-    weights = volumes if volumes.sum() > 0 else np.ones(len(pieces))
-    centre = (weights[:, None] * centroids).sum(axis=0) / weights.sum()
-    order = np.argsort(-volumes, kind="stable")
-    total = volumes.sum() or 1.0
-
-    low = None
-    if lowres is not None:
-        from .lowres.animation import LowresAnimation
-
-        if not isinstance(lowres, LowresAnimation):
-            raise InputError("lowres must be a LowresAnimation")
-        low = lowres_rest_pieces(lowres)
-
-    def layout(items: list[RestPiece]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return _merged(items, np.array([spread * (p.centroid - centre) for p in items]))
-
-    def overview(mesh: tuple[np.ndarray, np.ndarray, np.ndarray], title: str, radius: float) -> np.ndarray:
-        panel = _Panel(pv, (2 * size[0], 2 * size[1]))
-        panel.add(*mesh)
-        panel.look(centre, _overview_direction(up), up, radius)
-        return panel.image(title)
-
-    refined_mesh = layout(pieces)
-    radius = _bounding_radius(refined_mesh[0], centre)
-    if low is not None:  # one scale for both, so before and after compare size for size
-        low_mesh = layout(low)
-        radius = max(radius, _bounding_radius(low_mesh[0], centre))
+    versions = [pieces] if lowres is None else [_lowres_pieces_of(lowres), pieces]
+    views = _Views(versions, _up_vector(up_axis), spread, reference=len(versions) - 1)
+    w, h = size
     n_frac = int(sum(p.fracture.any() for p in pieces))
     title = f"refined: {len(pieces)} fragments, {n_frac} with fracture faces (exploded x {spread:g})"
-    refined_img = overview(refined_mesh, title, radius)
-    tiles_ref, tiles_low = [], []
-    shown = [i for i in order if pieces[i].fracture.any()][:close_ups]
-    low_by_piece = {p.piece: p for p in low} if low is not None else {}
-    for rank, i in enumerate(shown, start=1):
-        piece = pieces[i]
-        d = _main_fracture_direction(piece)
-        # Turn a little off face-on (about the up axis, then down) so the key light rakes across.
-        tilt = np.cross(up, d)
-        view = d + 0.35 * (tilt / (np.linalg.norm(tilt) or 1.0)) + 0.25 * up
-        c = piece.centroid
-        lp = low_by_piece.get(piece.piece)
-        fit = _bounding_radius(piece.points, c)
-        if lp is not None:  # the same camera for both, fitting both
-            fit = max(fit, _bounding_radius(lp.points, c))
-        panel = _Panel(pv, size)
-        panel.add(piece.points, piece.faces, piece.fracture)
-        panel.look(c, view, up, fit)
-        cam = panel.camera()
-        label = f"#{rank} largest: {100 * volumes[i] / total:.0f}% of the volume"
-        tiles_ref.append(panel.image(label + (" (refined)" if low is not None else "")))
-        if low is not None:
-            panel = _Panel(pv, size)
-            if lp is not None:
-                panel.add(lp.points, lp.faces, lp.fracture)
-            panel.set_camera(cam)
-            tiles_low.append(panel.image(f"#{rank} low-res" if lp is not None else f"#{rank}: no low-res piece {piece.piece}"))
-
-    w, h = size
-    if low is None:
-        cols = -(-len(tiles_ref) // 2)
+    big = (2 * w, 2 * h)
+    overviews = [_titled(views.overview(pv, len(versions) - 1, big), title, big, size)]
+    if lowres is not None:
+        low_title = f"low-res: {len(versions[0])} pieces (exploded x {spread:g})"
+        overviews.insert(0, _titled(views.overview(pv, 0, big), low_title, big, size))
+    columns = []  # per close-up: [low-res tile,] refined tile
+    for rank, i in enumerate(views.largest(close_ups), start=1):
+        label = f"#{rank} largest: {100 * views.share(i):.0f}% of the volume"
+        images = views.close_ups(pv, i, size)
+        if lowres is None:
+            columns.append([_titled(images[0], label, size)])
+        else:
+            low_title = f"#{rank} low-res" if images[0] is not None else f"#{rank}: no low-res piece"
+            columns.append([_titled(images[0], low_title, size), _titled(images[1], label + " (refined)", size)])
+    if lowres is None:
+        cols = -(-len(columns) // 2)
         sheet = _blank(2 * h, 2 * w + cols * w)
-        sheet[:, : 2 * w] = refined_img
-        for k, tile in enumerate(tiles_ref):
+        sheet[:, : 2 * w] = overviews[0]
+        for k, (tile,) in enumerate(columns):
             col, row = divmod(k, 2)
             sheet[row * h : (row + 1) * h, 2 * w + col * w : 2 * w + (col + 1) * w] = tile
     else:
-        low_img = overview(low_mesh, f"low-res: {len(low)} pieces (exploded x {spread:g})", radius)
-        width = max(4 * w, len(tiles_ref) * w)
-        sheet = _blank(2 * h + (2 * h if tiles_ref else 0), width)
-        sheet[: 2 * h, : 2 * w] = low_img
-        sheet[: 2 * h, 2 * w : 4 * w] = refined_img
-        for k, (a, b) in enumerate(zip(tiles_low, tiles_ref)):
+        sheet = _blank(2 * h + (2 * h if columns else 0), max(4 * w, len(columns) * w))
+        sheet[: 2 * h, : 2 * w] = overviews[0]
+        sheet[: 2 * h, 2 * w : 4 * w] = overviews[1]
+        for k, (a, b) in enumerate(columns):
             sheet[2 * h : 3 * h, k * w : (k + 1) * w] = a
             sheet[3 * h : 4 * h, k * w : (k + 1) * w] = b
+    _save_png(sheet, output)
+    return output
+
+
+def render_gallery(
+    results: list[tuple[str, str | os.PathLike[str]]],
+    output: str | os.PathLike[str],
+    *,
+    lowres=None,  # noqa: ANN001  (a fracref.lowres.LowresAnimation: the first column, and the cameras)
+    spread: float = 0.5,
+    close_ups: int = 2,
+    size: tuple[int, int] = (480, 400),
+) -> Path:
+    """Several refinements of one low-res animation side by side, written to ``output`` (.png).
+
+    ``results``: (title, USD file) per column. Each column shows its exploded rest pose and
+    close-ups of the ``close_ups`` largest pieces, every column with the same cameras (so rock,
+    wood, marble… compare crack for crack). With ``lowres``, the low-res pieces come first and
+    choose the cameras; else the first result does.
+    """
+    output = Path(output)
+    _check_exploded(output, spread, close_ups)
+    if not results:
+        raise InputError("give at least one result to show")
+    pv = _pyvista()
+    titles, versions, up_axis = [], [], "Y"
+    for title, path in results:
+        pieces, up_axis = read_rest_pieces(path)
+        titles.append(title)
+        versions.append(pieces)
+    if lowres is not None:
+        titles.insert(0, "low-res")
+        versions.insert(0, _lowres_pieces_of(lowres))
+    views = _Views(versions, _up_vector(up_axis), spread, reference=0)
+    w, h = size
+    rows = [[_titled(views.overview(pv, v, size), f"{titles[v]}: {len(versions[v])} pieces", size) for v in range(len(versions))]]
+    for rank, i in enumerate(views.largest(close_ups), start=1):
+        images = views.close_ups(pv, i, size)
+        rows.append([_titled(img, f"{titles[v]}: #{rank} largest", size) for v, img in enumerate(images)])
+    sheet = _blank(len(rows) * h, len(versions) * w)
+    for r, row in enumerate(rows):
+        for c, tile in enumerate(row):
+            sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = tile
     _save_png(sheet, output)
     return output
 

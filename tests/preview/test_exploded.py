@@ -127,3 +127,23 @@ def test_cli_exploded_and_bad_options(three, tmp_path, capsys):
     assert not (tmp_path / "a.mp4").exists() and not (tmp_path / "b.png").exists()
     with pytest.raises(InputError):
         render_exploded(usd, tmp_path / "c.png", close_ups=-1)
+
+
+def test_gallery_columns_share_their_cameras(three, tmp_path):
+    from PIL import Image
+
+    from fracref.preview import render_gallery
+
+    anim, usd, _ = three
+    out = render_gallery([("a", usd), ("b", usd)], tmp_path / "g.png", lowres=anim, close_ups=2, size=(W, H))
+    img = np.asarray(Image.open(out))
+    assert img.shape == (3 * H, 3 * W, 3)  # overview + 2 close-ups; low-res, a, b
+    tiles = [[img[r * H : (r + 1) * H, c * W : (c + 1) * W] for c in range(3)] for r in range(3)]
+    for row in tiles:
+        for tile in row:
+            assert colour_fraction(tile, FRACTURE_RGB) > 0.005
+        # The same result twice: the same pictures but for the title in the corner.
+        assert np.array_equal(row[1][H // 5 :], row[2][H // 5 :])
+        assert not np.array_equal(row[0][H // 5 :], row[1][H // 5 :])
+    with pytest.raises(InputError):
+        render_gallery([], tmp_path / "e.png")

@@ -1,8 +1,12 @@
-"""Offscreen previews of a fracref USD file: a PNG contact sheet or an MP4.
+"""Offscreen previews of a fracref USD file: a PNG contact sheet or an MP4 of the animation,
+and exploded views of the rest-pose fragments to judge the crack by.
 
 Rendering uses pyvista/VTK offscreen (EGL: no display, no GPU needed), from the optional extra
 ``pip install "fracref[preview]"``. Fracture (interior) faces are drawn in a different colour
-from the exterior, on a ground plane, with one camera framing the whole animation.
+from the exterior. The animation stands on a gridded ground plane, the camera framed on the
+object (:func:`frame_object`); the exploded view (:func:`render_exploded`) pulls the fragments
+apart and adds close-ups of the largest; :func:`render_gallery` puts several refinements of one
+animation side by side.
 """
 
 from __future__ import annotations
@@ -125,7 +129,7 @@ def frame_object(
     hi = np.full((n, 3), -np.inf)
     centre = np.zeros((n, 3))
     for i in kept:
-        pts, w = bodies[i]
+        pts = bodies[i][0]
         for k in range(n):
             if len(pts[k]):
                 lo[k] = np.minimum(lo[k], pts[k].min(axis=0))
@@ -148,15 +152,14 @@ def frame_object(
     # The radius that holds the object's box around the focus on every frame that matters.
     corners = np.stack([np.where(np.array(bits, bool), hi, lo) for bits in np.ndindex(2, 2, 2)], axis=1)
     radius = float(np.linalg.norm(corners - focus[:, None], axis=2)[matter].max()) or 1.0
-    heights = np.concatenate([pts[k] @ up for i in kept for pts in [bodies[i][0]] for k in range(n) if len(pts[k])])
-    ground_height = float(heights.min())
+    ground_height = float(min((p @ up).min() for i in kept for p in bodies[i][0] if len(p)))
     span_lo, span_hi = focus.min(axis=0), focus.max(axis=0)
     return Framing(
         focus=focus,
         radius=radius,
         ground_height=ground_height,
         ground_centre=(span_lo + span_hi) / 2,
-        ground_size=float(np.linalg.norm(span_hi - span_lo)) + 12 * radius,
+        ground_size=float(np.linalg.norm(span_hi - span_lo)) + 40 * radius,  # to the horizon
         tracking=tracking,
     )
 
@@ -422,9 +425,8 @@ class RestPiece:
 
     @property
     def volume(self) -> float:
-        """Enclosed volume (divergence theorem; positive for an outward-oriented closed mesh)."""
-        p = self.points[self.faces]
-        return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+        """Enclosed volume (positive for an outward-oriented closed mesh)."""
+        return _volume(self.points, self.faces)
 
     @property
     def centroid(self) -> np.ndarray:
@@ -451,7 +453,7 @@ def read_rest_pieces(path: str | os.PathLike[str]) -> tuple[list[RestPiece], str
     from pxr import Usd, UsdGeom
 
     path = Path(path)
-    stage, codes = _open_stage(path)
+    stage, _ = _open_stage(path)
     anim = read_usd_animation(path, frames=[0])
     pieces = []
     for m in anim.meshes:
@@ -466,7 +468,6 @@ def read_rest_pieces(path: str | os.PathLike[str]) -> tuple[list[RestPiece], str
         if pv_piece and pv_piece.HasValue():
             piece = int(pv_piece.Get())
         pieces.append(RestPiece(rest, m.faces, m.fracture, piece))
-    del codes
     return pieces, anim.up_axis
 
 
@@ -510,12 +511,23 @@ def _main_fracture_direction(piece: RestPiece) -> np.ndarray:
     n, area = n[ok] / area[ok, None], area[ok]
     if not len(n):
         return np.array([0.0, 0.0, 1.0])
-    candidates = n[np.argsort(-area)[:256]]
+    candidates = n[np.argsort(-area, kind="stable")[:256]]
     score = (area[None, :] * np.clip(candidates @ n.T, 0.0, None) ** 8).sum(axis=1)
     d = candidates[int(np.argmax(score))]
     near = n @ d > np.cos(np.radians(35.0))
     d = (area[near, None] * n[near]).sum(axis=0)
     return d / np.linalg.norm(d)
+
+
+def _facing_fracture_points(piece: RestPiece, direction: np.ndarray) -> np.ndarray:
+    """The corners of ``piece``'s fracture faces whose normals lie within 70° of ``direction``
+    (all its points when there are none)."""
+    faces = piece.faces[piece.fracture]
+    p = piece.points[faces]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    facing = (n @ direction) > np.cos(np.radians(70.0)) * np.maximum(norm, 1e-300)
+    return p[facing].reshape(-1, 3) if facing.any() else piece.points
 
 
 def _up_vector(up_axis: str) -> np.ndarray:
@@ -544,11 +556,14 @@ class _Panel:
         for position, intensity in (((-1.0, 1.2, 0.8), 0.8), ((1.0, -0.3, 1.0), 0.45), ((0.2, 0.5, -1.0), 0.25)):
             self.plotter.add_light(pv.Light(position=position, light_type="camera light", intensity=intensity))
 
-    def add(self, points: np.ndarray, faces: np.ndarray, fracture: np.ndarray) -> None:
-        for mask, colour in ((~fracture, EXTERIOR_RGB), (fracture, FRACTURE_RGB)):
+    def add(self, points: np.ndarray, faces: np.ndarray, fracture: np.ndarray, *, exterior_opacity: float = 1.0) -> None:
+        """Draw a mesh: fracture faces opaque, exterior faces with ``exterior_opacity`` (below 1
+        shows fracture faces inside the piece, partial cracks, through its skin)."""
+        # (No depth peeling: under EGL it drops translucent surfaces altogether.)
+        for mask, colour, opacity in ((~fracture, EXTERIOR_RGB, exterior_opacity), (fracture, FRACTURE_RGB, 1.0)):
             if mask.any():
                 self.plotter.add_mesh(
-                    _poly(self.pv, points, faces[mask]), color=colour, smooth_shading=False,
+                    _poly(self.pv, points, faces[mask]), color=colour, smooth_shading=False, opacity=opacity,
                     ambient=0.28, diffuse=0.8, specular=0.12, specular_power=12,
                 )
 
@@ -576,13 +591,6 @@ class _Panel:
         distance = float(max((z + np.abs(x) / tan_h).max(), (z + np.abs(y) / tan_v).max()))
         distance = max(distance, 1e-9 + float(z.max()))
         self.plotter.camera_position = [tuple(aim + direction * distance), tuple(aim), tuple(vertical)]
-        self.plotter.reset_camera_clipping_range()
-
-    def camera(self):  # noqa: ANN201
-        return self.plotter.camera_position
-
-    def set_camera(self, position) -> None:  # noqa: ANN001
-        self.plotter.camera_position = position
         self.plotter.reset_camera_clipping_range()
 
     def image(self) -> np.ndarray:
@@ -657,18 +665,19 @@ class _Views:
         # Turn a little off face-on (sideways, then down) so the key light rakes across the relief.
         tilt = np.cross(self.up, d)
         view = d + 0.35 * (tilt / (np.linalg.norm(tilt) or 1.0)) + 0.25 * self.up
-        c = ref.centroid
         same = [next((p for p in v if p.piece == ref.piece), None) if ref.piece >= 0 else None for v in self.versions]
         same[self.reference] = ref
-        fit = np.concatenate([p.points for p in same if p is not None])
+        # Fit the fracture faces that look towards the camera, in every version: a chip's dent
+        # in a big piece fills the picture instead of being lost in the piece's outline.
+        fit = np.concatenate([_facing_fracture_points(p, d) for p in same if p is not None])
         images: list[np.ndarray | None] = []
         for p in same:
             if p is None:
                 images.append(None)
                 continue
             panel = _Panel(pv, size)
-            panel.add(p.points, p.faces, p.fracture)
-            panel.look(fit, view, self.up)
+            panel.add(p.points, p.faces, p.fracture, exterior_opacity=0.4)
+            panel.look(fit, view, self.up, margin=0.25)
             images.append(panel.image())
         return images
 
@@ -711,7 +720,8 @@ def render_exploded(
     The rest-pose fragments move apart from their common (volume) centre, each by ``spread`` ×
     its centroid's offset from that centre; fracture faces in :data:`FRACTURE_RGB`, exterior in
     :data:`EXTERIOR_RGB`. Beside the overview (twice ``size``), ``close_ups`` tiles of ``size``:
-    the k-th largest fragment alone, seen facing its main fracture face. With ``lowres``, the
+    the k-th largest fragment alone, seen facing its main fracture face, framed on the fracture
+    faces that face the camera, its exterior translucent (so partial cracks inside show). With ``lowres``, the
     low-res tet pieces are drawn the same way (same centre, same spread, same close-up cameras)
     above the refined ones: before and after.
     """

@@ -38,7 +38,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, default=2.0, help="seconds of animation (default 2)")
     p.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulation and the refinement (default 0)")
-    p.add_argument("--no-preview", action="store_true", help="skip the PNG/MP4 preview")
+    p.add_argument("--no-preview", action="store_true", help="skip the PNG/MP4 previews and the exploded crack view")
     p.set_defaults(run=run)
 
 
@@ -88,11 +88,12 @@ def run(args: argparse.Namespace) -> int:
 
     previews: list[Path] = []
     if not args.no_preview:
-        from ..preview import INSTALL_HINT, PreviewUnavailable, render_preview
+        from ..preview import INSTALL_HINT, PreviewUnavailable, render_exploded, render_preview
 
         try:
             previews.append(render_preview(result.outputs["usd"], out / "preview.png", lowres=anim))
             previews.append(render_preview(result.outputs["usd"], out / "preview.mp4"))
+            previews.append(render_exploded(result.outputs["usd"], out / "crack.png", lowres=anim))
         except PreviewUnavailable:
             print(f"(no preview: {INSTALL_HINT})")
     print(f"\ndone in {time.perf_counter() - started:.1f} s. Everything is in {out}/:")

@@ -22,9 +22,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from PIL import Image
-
-from fracref.atomic import atomic_file
 from fracref.config import Settings
 from fracref.pipeline import refine
 from fracref.preview import render_exploded, render_gallery
@@ -32,16 +29,6 @@ from fracref.sim import simulate
 from fracref.surface import load_surface
 
 PRESETS = ("uniform", "rock", "wood", "marble")
-
-
-def shrink(path: Path) -> Path:
-    """Re-save ``path`` with a 256-colour palette (k-means refined, dithered so smooth shading
-    does not band): about half the bytes in the repository."""
-    image = Image.open(path).convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT, kmeans=3, dither=Image.Dither.FLOYDSTEINBERG)
-    with atomic_file(path, suffix=".png") as tmp:
-        image.save(tmp, format="PNG", optimize=True)
-    print(f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB)")
-    return path
 
 
 def main() -> None:
@@ -70,9 +57,11 @@ def main() -> None:
                 f"mean strength on the crack {s['lowres']:.3f} -> {s['refined']:.3f}"
             )
             results.append((name, settings.output.usd))
-        shrink(render_gallery(results, out / "gallery.png", lowres=anim, size=(400, 320)))
+        pictures = [render_gallery(results, out / "gallery.png", lowres=anim, size=(400, 320))]
         for name, usd in results:
-            shrink(render_exploded(usd, out / f"gallery_{name}.png", lowres=anim, close_ups=4, size=(320, 240)))
+            pictures.append(render_exploded(usd, out / f"gallery_{name}.png", lowres=anim, close_ups=4, size=(300, 225)))
+        for path in pictures:
+            print(f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB)")
     print(f"done in {time.perf_counter() - started:.1f} s")
 
 

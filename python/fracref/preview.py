@@ -817,4 +817,4 @@ def _save_png(image: np.ndarray, output: Path) -> None:
     from PIL import Image
 
     with atomic_file(output, suffix=".png") as tmp:
-        Image.fromarray(image).save(tmp, format="PNG")
+        Image.fromarray(image).save(tmp, format="PNG", optimize=True)

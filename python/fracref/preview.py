@@ -115,7 +115,7 @@ def frame_object(
     still holds together (its box at most 1.6 × its first-frame size); the camera fits the object
     over those. The focus is the weighted centre of the object: fixed when that centre travels
     less than about the object's size over the clip (a drop), else following it, smoothed over
-    0.15 s (a smash that sends the rock flying). Pieces that fly farther leave the picture.
+    0.05 s (a smash that sends the rock flying). Pieces that fly farther leave the picture.
     A given ``focus`` (#frames × 3) is kept; only the radius and the ground are fitted.
     """
     weights = np.array([w for _, w in bodies], dtype=np.float64)
@@ -145,13 +145,17 @@ def frame_object(
     if focus is not None:
         focus = np.asarray(focus, dtype=np.float64)
     elif tracking:
-        focus = _smooth(times, centre, 0.15)
+        focus = _smooth(times, centre, 0.05)
     else:
         box_lo, box_hi = lo[matter].min(axis=0), hi[matter].max(axis=0)
         focus = np.repeat(((box_lo + box_hi) / 2)[None], n, axis=0)
-    # The radius that holds the object's box around the focus on every frame that matters.
-    corners = np.stack([np.where(np.array(bits, bool), hi, lo) for bits in np.ndindex(2, 2, 2)], axis=1)
-    radius = float(np.linalg.norm(corners - focus[:, None], axis=2)[matter].max()) or 1.0
+    # The radius that holds the object around the focus on every frame that matters.
+    radius = max(
+        float(np.linalg.norm(bodies[i][0][k] - focus[k], axis=1).max())
+        for i in kept
+        for k in np.flatnonzero(matter)
+        if len(bodies[i][0][k])
+    ) or 1.0
     ground_height = float(min((p @ up).min() for i in kept for p in bodies[i][0] if len(p)))
     span_lo, span_hi = focus.min(axis=0), focus.max(axis=0)
     return Framing(

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_file
+from .atomic import atomic_file, check_writable
 from .errors import FracrefError, InputError
 
 __all__ = [
@@ -327,6 +327,7 @@ def render_preview(
     suffix = output.suffix.lower()
     if suffix not in (".png", ".mp4"):
         raise InputError(f"{output}: previews are .png (contact sheet) or .mp4")
+    check_writable(output)
     pv = _pyvista()
     total = len(_open_stage(Path(usd_path))[1])
     if frames is None:
@@ -617,6 +618,7 @@ def _check_exploded(output: Path, spread: float, close_ups: int) -> None:
         raise InputError(f"spread {spread}: give a number >= 0 (0 draws the pieces in place)")
     if not 0 <= close_ups <= 8:
         raise InputError(f"close-ups {close_ups}: give 0 to 8")
+    check_writable(output)  # before rendering, not after
 
 
 def _lowres_pieces_of(lowres) -> list[RestPiece]:  # noqa: ANN001

@@ -119,6 +119,7 @@ def test_cli_exploded_and_bad_options(three, tmp_path, capsys):
         ["preview", str(usd), "-o", str(tmp_path / "b.png"), "--spread", "1"],
         [*args, "--size", "10x10"],
         [*args, "--before-after", str(tmp_path / "none.lowres.npz")],
+        ["preview", str(usd), "--exploded", "-o", str(tmp_path / "no" / "such" / "folder.png")],
     ]
     for argv in bad:
         assert main(argv) == 2, argv

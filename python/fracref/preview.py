@@ -250,12 +250,13 @@ class _Scene:
         self.pv = pv
         self.plotter = pv.Plotter(off_screen=True, window_size=size, shape=shape, border=False)
         self.plotter.set_background("white")
+        self.size = size
         self.framing = framing
         self.up = _up_vector(up_axis)
         side = np.cross(self.up, [1.0, 0.0, 0.0]) if abs(self.up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         view = 2.2 * side - 2.6 * np.cross(side, self.up) + 1.9 * self.up
         self.view = view / np.linalg.norm(view)
-        self.distance = framing.radius / np.sin(np.radians(15.0)) * 1.05  # the default 30° view angle
+        self.distance = framing.radius / np.sin(np.radians(15.0)) * 1.12  # the default 30° view angle, room for the title
 
     def _ground(self):  # noqa: ANN202
         f = self.framing
@@ -282,7 +283,8 @@ class _Scene:
                         poly = actor.mapper.dataset  # the plotter's own copy, which it draws
                     polys.append(poly)
                 self._polys.append(polys)
-                self._texts.append(p.add_text(" ", font_size=10, color="black"))
+                # A fixed-size text actor: a corner annotation would scale its font with the string.
+                self._texts.append(p.add_text(" ", font_size=9, color="black", position=(6, self.size[1] - 20)))
         focus = self.framing.focus[k]
         eye = focus + self.distance * self.view
         for view, (layer, title) in enumerate(zip(layers, titles)):
@@ -293,7 +295,7 @@ class _Scene:
                     poly.Modified()
             p.camera_position = [tuple(eye), tuple(focus), tuple(self.up)]
             p.reset_camera_clipping_range()
-            self._texts[view].SetText(2, title or " ")  # 2: the upper-left corner
+            self._texts[view].SetInput(title or " ")
         p.render()
         return np.asarray(p.screenshot(return_img=True))
 

@@ -567,10 +567,12 @@ class _Panel:
         """Draw a mesh: fracture faces opaque, exterior faces with ``exterior_opacity`` (below 1
         shows fracture faces inside the piece, partial cracks, through its skin)."""
         # (No depth peeling: under EGL it drops translucent surfaces altogether.)
+        # A translucent skin shows only its front faces: one veil over the crack, not a stack.
         for mask, colour, opacity in ((~fracture, EXTERIOR_RGB, exterior_opacity), (fracture, FRACTURE_RGB, 1.0)):
             if mask.any():
                 self.plotter.add_mesh(
                     _poly(self.pv, points, faces[mask]), color=colour, smooth_shading=False, opacity=opacity,
+                    culling="back" if opacity < 1.0 else None,
                     ambient=0.28, diffuse=0.8, specular=0.12, specular_power=12,
                 )
 
@@ -684,7 +686,7 @@ class _Views:
                 images.append(None)
                 continue
             panel = _Panel(pv, size)
-            panel.add(p.points, p.faces, p.fracture, exterior_opacity=0.4)
+            panel.add(p.points, p.faces, p.fracture, exterior_opacity=0.5)
             panel.look(fit, view, self.up, margin=0.25)
             images.append(panel.image())
         return images

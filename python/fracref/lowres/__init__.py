@@ -10,6 +10,7 @@ from .animation import LowresAnimation, load_lowres, save_lowres
 from .block import split_block
 from .crack import EDGE_KINDS, Crack, extract_crack
 from .pvd import load_pvd, save_pvd
+from .rbd import RigidBodies, RigidLowres, load_rigid, rigid_to_lowres  # rigid-body input (DESIGN.md §2.1b)
 
 __all__ = [
     "Crack",

@@ -24,7 +24,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     rbd.add_argument("--rest-frame", type=float, default=None, metavar="K",
                      help="the rest pose: a USD time code (default the first), or a frame index for a folder (default 0)")
     rbd.add_argument("--surface-out", default=None, metavar="E.obj",
-                     help="also write the union of the pieces at rest, to give refine as --surface (needs manifold3d)")
+                     help="also write the union of the pieces at rest (OBJ/PLY), to give refine as --surface")
     p.set_defaults(run=run)
 
 
@@ -51,8 +51,8 @@ def _run_rigid(args: argparse.Namespace, out: Path, suffix: str) -> int:
     from ..lowres.rbd import load_rigid, rigid_to_lowres, union_surface
 
     surface_out = Path(args.surface_out) if args.surface_out else None
-    if surface_out is not None and surface_out.suffix.lower() not in (".obj", ".ply", ".stl", ".off"):
-        raise InputError(f"{surface_out}: unknown surface format; use .obj, .ply, .stl or .off")
+    if surface_out is not None and surface_out.suffix.lower() not in (".obj", ".ply"):
+        raise InputError(f"{surface_out}: unknown surface format; use .obj or .ply")
     for target in (out, surface_out):
         if target is not None:
             check_writable(target)
@@ -73,9 +73,15 @@ def _run_rigid(args: argparse.Namespace, out: Path, suffix: str) -> int:
 
 
 def _write_surface(surface, path: Path) -> None:  # noqa: ANN001
+    """OBJ with every digit (so it reads back closed), or binary PLY; atomically."""
     import trimesh
 
     from ..atomic import atomic_file
 
     with atomic_file(path, suffix=path.suffix) as tmp:
-        trimesh.Trimesh(surface.vertices, surface.faces, process=False).export(tmp, file_type=path.suffix.lower()[1:])
+        if path.suffix.lower() == ".obj":
+            V, F = surface.vertices, surface.faces + 1
+            text = "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in V.tolist()) + "".join(f"f {a} {b} {c}\n" for a, b, c in F.tolist())
+            Path(tmp).write_text(text)
+        else:
+            trimesh.Trimesh(surface.vertices, surface.faces, process=False).export(tmp, file_type="ply")

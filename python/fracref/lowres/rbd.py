@@ -445,17 +445,30 @@ def _tet_pieces(bodies: RigidBodies, centroids: np.ndarray, size: float) -> np.n
     piece = np.argmax(inside, axis=0).astype(np.int64)
     many = np.flatnonzero(count > 1)
     if len(many):
-        # On a shared face both pieces may claim a point: give it to the one it is deepest in
-        # (overlaps deeper than the tolerance were refused before).
+        # On a shared face both pieces may claim a point: give it to the one it is deepest in.
+        # Deeper than the tolerance in two pieces is an overlap.
         depth = np.full((P, len(many)), -np.inf)
         for p in range(P):
             rows = np.flatnonzero(inside[p, many])
             if len(rows):
                 depth[p, rows] = _distance(bodies.pieces[p], centroids[many[rows]])
+        two = np.sort(depth, axis=0)[-2:]
+        worst = int(np.argmax(two[0]))
+        if two[0, worst] > OVERLAP_TOLERANCE * size:
+            a, b = np.argsort(depth[:, worst])[-2:]
+            raise InputError(
+                f"{bodies.source}: pieces {bodies.names[min(a, b)]} and {bodies.names[max(a, b)]} overlap (the point "
+                f"{np.array2string(centroids[many[worst]], precision=4)} lies {two[0, worst]:.3g} deep inside both, "
+                f"{100 * two[0, worst] / size:.2g}% of the object's size); re-cut the object so the pieces only touch"
+            )
         piece[many] = np.argmax(depth, axis=0)
     none = np.flatnonzero(count == 0)
     if len(none):
-        dist = np.stack([_distance(s, centroids[none]) for s in bodies.pieces])
+        X = centroids[none]
+        bound = np.full(len(none), np.inf)
+        for s in bodies.pieces:  # the nearest vertex of any piece bounds the nearest piece
+            bound = np.minimum(bound, _distance(s, X, np.zeros(len(none))))
+        dist = np.stack([_distance(s, X, bound) for s in bodies.pieces])
         piece[none] = np.argmin(dist, axis=0)
     return piece
 
@@ -485,15 +498,42 @@ def _check_overlaps(bodies: RigidBodies, size: float) -> None:
                     )
 
 
-def _distance(surface: Surface, X: np.ndarray, chunk: int = 1_000_000) -> np.ndarray:
-    """(n,) the distance from each point of ``X`` to the closest triangle of ``surface``."""
-    tri = surface.vertices[surface.faces]
-    out = np.full(len(X), np.inf)
-    step = max(1, chunk // max(len(tri), 1))
+def _distance(surface: Surface, X: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
+    """(n,) the distance from each point of ``X`` to the closest triangle of ``surface``; where it
+    exceeds ``bound`` (n,), any value above ``bound`` may be returned instead.
+
+    Triangles go in spatial groups of :data:`_GROUP`; a group is measured only for the points
+    its bounding box may be closer to than the best distance so far (which starts at the
+    nearest vertex, a point of the surface)."""
+    X = np.asarray(X, dtype=np.float64)
+    V, F = surface.vertices, surface.faces
+    if not len(X):
+        return np.zeros(0)
+    best = np.empty(len(X))
+    step = max(1, 2_000_000 // max(len(V), 1))
     for i in range(0, len(X), step):
-        x = X[i : i + step, None, :]
-        out[i : i + step] = _point_triangle(x, tri[None, :, 0], tri[None, :, 1], tri[None, :, 2]).min(axis=1)
-    return out
+        d = X[i : i + step, None, :] - V[None]
+        best[i : i + step] = np.sqrt(np.einsum("nvk,nvk->nv", d, d).min(axis=1))
+    limit = best if bound is None else np.minimum(best, bound)
+    tri = V[F]
+    centre = tri.mean(axis=1)
+    order = np.lexsort(tuple(np.floor((centre - centre.min(axis=0)) / (np.ptp(centre, axis=0).max() / 8 + 1e-300)).T[::-1]))
+    tri = tri[order]
+    for g in range(0, len(tri), _GROUP):
+        t = tri[g : g + _GROUP]
+        lo, hi = t.min(axis=(0, 1)), t.max(axis=(0, 1))
+        gap = np.linalg.norm(np.maximum(np.maximum(lo - X, X - hi), 0.0), axis=1)
+        rows = np.flatnonzero(gap < limit)
+        for r in range(0, len(rows), 4096):
+            sel = rows[r : r + 4096]
+            d = _point_triangle(X[sel, None, :], t[None, :, 0], t[None, :, 1], t[None, :, 2]).min(axis=1)
+            best[sel] = np.minimum(best[sel], d)
+            limit[sel] = np.minimum(limit[sel], d)
+    return best
+
+
+_GROUP = 32
+"""Triangles per spatial group in :func:`_distance`."""
 
 
 def _point_triangle(x: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -527,48 +567,88 @@ def _point_triangle(x: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) 
 
 
 def union_surface(bodies: RigidBodies) -> Surface:
-    """The union of the pieces at rest as one closed surface (to use as E), through manifold3d's
-    exact boolean union; specks the union leaves inside (volume under 1e-9 of the whole) are
-    dropped."""
-    try:
-        import manifold3d as m3
-    except ImportError:
-        raise InputError(
-            "--surface-out needs manifold3d (pip install manifold3d); or give the unbroken mesh as refine --surface"
-        ) from None
-    parts = [
-        m3.Manifold(m3.Mesh(vert_properties=np.asarray(s.vertices, np.float32), tri_verts=np.asarray(s.faces, np.uint32)))
-        for s in bodies.pieces
-    ]
-    whole = m3.Manifold.batch_boolean(parts, m3.OpType.Add)
-    mesh = whole.to_mesh()
-    V = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
-    F = np.asarray(mesh.tri_verts, dtype=np.int64)
-    if not len(F):
-        raise InputError(f"{bodies.source}: the union of the pieces is empty")
-    # Keep the components (by shared vertices) that carry volume.
-    label = _components(F, len(V))
-    vol = np.zeros(label.max() + 1)
-    p = V[F]
-    np.add.at(vol, label[F[:, 0]], np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])) / 6.0)
-    keep = np.abs(vol[label[F[:, 0]]]) > 1e-9 * abs(vol.sum())
-    F = F[keep]
+    """The union of the pieces at rest as one closed surface, to use as E.
+
+    First the pieces' outer faces (those not lying on another piece), their vertices welded
+    within 1e-6 × the object's size: exact when neighbouring pieces share their cut curves'
+    vertices. Else manifold3d's boolean union, when it is installed. Either is kept only when it
+    is closed, manifold, free of self-intersections and holds the pieces' volume; otherwise this
+    raises :class:`~fracref.errors.InputError` saying to give the unbroken mesh as E instead.
+    """
+    why = []
+    for build in (_outer_faces, _boolean_union):
+        try:
+            E = build(bodies)
+        except ImportError:
+            why.append("manifold3d is not installed for the boolean union")
+            continue
+        problems = E.problems(self_intersections=True)
+        total = sum(s.volume() for s in bodies.pieces)
+        if not problems and abs(E.volume() - total) <= 1e-4 * abs(total):
+            return E
+        why.append(problems[0] if problems else f"its volume {E.volume():.6g} is not the pieces' {total:.6g}")
+    raise InputError(
+        f"{bodies.source}: the pieces' union is not a clean closed surface ({'; '.join(why)}); "
+        "give the unbroken mesh to refine --surface instead"
+    )
+
+
+def _outer_faces(bodies: RigidBodies) -> Surface:
+    """The faces of the pieces that lie on no other piece, vertices welded."""
+    V = np.concatenate([s.vertices for s in bodies.pieces])
+    tol = 1e-6 * bodies.size
+    label = _weld(V, tol)
+    offsets = np.cumsum([0] + [len(s.vertices) for s in bodies.pieces])
+    keep = []
+    for p, s in enumerate(bodies.pieces):
+        centre = s.vertices[s.faces].mean(axis=1)
+        shared = np.zeros(len(centre), dtype=bool)
+        lo, hi = s.bounds()
+        for q, other in enumerate(bodies.pieces):
+            olo, ohi = other.bounds()
+            if q != p and np.all(olo <= hi + tol) and np.all(lo <= ohi + tol):
+                shared |= _distance(other, centre, np.full(len(centre), 10 * tol)) <= 10 * tol
+        keep.append(label[s.faces[~shared] + offsets[p]])
+    F = np.concatenate(keep)
     used, compact = np.unique(F, return_inverse=True)
-    return Surface.from_arrays(V[used], compact.reshape(-1, 3), name=f"{bodies.source}: union of the pieces").validate()
+    return Surface.from_arrays(V[used], compact.reshape(-1, 3), name=f"{bodies.source}: union of the pieces")
 
 
-def _components(F: np.ndarray, n: int) -> np.ndarray:
-    """Connected-component label of each vertex through the faces."""
-    parent = np.arange(n)
+def _weld(V: np.ndarray, tol: float) -> np.ndarray:
+    """(n,) for each vertex the lowest index of the vertices within about ``tol`` of it
+    (transitively): a pair closer than tol/2 per coordinate shares a cell of one of the 8 grids
+    of cell ``tol`` shifted by half a cell along each axis."""
+    n = len(V)
+    label = np.arange(n)
+    shifts = [np.array([a, b, c]) * tol / 2 for a in (0, 1) for b in (0, 1) for c in (0, 1)]
+    changed = True
+    while changed:
+        changed = False
+        for shift in shifts:
+            _, cell = np.unique(np.floor((V + shift) / tol), axis=0, return_inverse=True)
+            cell = cell.reshape(-1)
+            low = np.full(cell.max() + 1, n)
+            np.minimum.at(low, cell, label)
+            new = low[cell]
+            if (new != label).any():
+                label, changed = new, True
+    return label
 
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
 
-    for a, b, c in F:
-        ra, rb, rc = find(a), find(b), find(c)
-        r = min(ra, rb, rc)
-        parent[ra] = parent[rb] = parent[rc] = r
-    return np.array([find(i) for i in range(n)])
+def _boolean_union(bodies: RigidBodies) -> Surface:
+    """manifold3d's exact union in double precision; components under 1e-9 of the volume dropped."""
+    import manifold3d as m3
+
+    parts = [m3.Manifold(m3.Mesh64(vert_properties=s.vertices, tri_verts=np.asarray(s.faces, np.uint64))) for s in bodies.pieces]
+    whole = m3.Manifold.batch_boolean(parts, m3.OpType.Add)
+    total = abs(whole.volume())
+    V_all, F_all, offset = [np.zeros((0, 3))], [np.zeros((0, 3), np.int64)], 0
+    for comp in whole.decompose():
+        if abs(comp.volume()) <= 1e-9 * total:
+            continue
+        mesh = comp.to_mesh64()
+        V = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
+        V_all.append(V)
+        F_all.append(np.asarray(mesh.tri_verts, dtype=np.int64) + offset)
+        offset += len(V)
+    return Surface.from_arrays(np.concatenate(V_all), np.concatenate(F_all), name=f"{bodies.source}: union of the pieces")

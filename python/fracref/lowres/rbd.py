@@ -371,7 +371,10 @@ def rigid_to_lowres(bodies: RigidBodies, *, tets: int | None = None, tolerance: 
     )
     V, T, _ = tetmesh(whole, tets=tets)
     T = np.asarray(T, dtype=np.int64)
-    tet_piece = _tet_pieces(bodies, V[T].mean(axis=1), size)
+    tet_piece, held = _tet_pieces(bodies, V[T].mean(axis=1), size)
+    pairs, _ = _core.interior_faces(T, len(V))
+    pairs = np.asarray(pairs, dtype=np.int64)
+    tet_piece = _absorb_islands(tet_piece, held, pairs)
     empty = np.setdiff1d(np.arange(bodies.piece_count), tet_piece)
     if len(empty):
         raise InputError(
@@ -395,8 +398,6 @@ def rigid_to_lowres(bodies: RigidBodies, *, tets: int | None = None, tolerance: 
     order = np.arange(len(uniq))[::-1]
     first[origin_lattice[order]] = order
     node_origin = first[origin_lattice]
-    pairs, _ = _core.interior_faces(T, len(V))
-    pairs = np.asarray(pairs, dtype=np.int64)
     cross = tet_piece[pairs[:, 0]] != tet_piece[pairs[:, 1]]
     crack_tets = pairs[cross]
     crack_times = _parting_times(bodies, tet_piece[crack_tets], tolerance * size)
@@ -432,8 +433,9 @@ def _parting_times(bodies: RigidBodies, piece_pairs: np.ndarray, tol: float) -> 
     return out[inverse.reshape(-1)]
 
 
-def _tet_pieces(bodies: RigidBodies, centroids: np.ndarray, size: float) -> np.ndarray:
-    """The piece holding each centroid; the nearest piece for a centroid in none."""
+def _tet_pieces(bodies: RigidBodies, centroids: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
+    """The piece holding each centroid, the nearest piece for a centroid in none; and whether
+    the piece holds it."""
     P = bodies.piece_count
     inside = np.zeros((P, len(centroids)), dtype=bool)
     for p, s in enumerate(bodies.pieces):
@@ -470,7 +472,45 @@ def _tet_pieces(bodies: RigidBodies, centroids: np.ndarray, size: float) -> np.n
             bound = np.minimum(bound, _distance(s, X, np.zeros(len(none))))
         dist = np.stack([_distance(s, X, bound) for s in bodies.pieces])
         piece[none] = np.argmin(dist, axis=0)
+    return piece, count > 0
+
+
+def _absorb_islands(piece: np.ndarray, held: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Give each island of tets — a face-connected group of one piece where no centroid lies in
+    the piece (tets given to their nearest piece, cut off from it) — to the neighbouring piece it
+    shares most faces with, so no lattice speck becomes a fragment of its own."""
+    piece = piece.copy()
+    for _ in range(4):
+        same = pairs[piece[pairs[:, 0]] == piece[pairs[:, 1]]]
+        comp = _tet_components(len(piece), same)
+        anchored = np.zeros(comp.max() + 1, dtype=bool)
+        anchored[comp[held]] = True
+        cross = pairs[piece[pairs[:, 0]] != piece[pairs[:, 1]]]
+        moved = False
+        for c in np.flatnonzero(~anchored):
+            mine = comp == c
+            a, b = mine[cross[:, 0]], mine[cross[:, 1]]
+            other = np.r_[piece[cross[a, 1]], piece[cross[b, 0]]]
+            if len(other):
+                piece[mine] = np.bincount(other).argmax()
+                moved = True
+        if not moved:
+            break
     return piece
+
+
+def _tet_components(n: int, pairs: np.ndarray) -> np.ndarray:
+    """(n,) the smallest tet index of each tet's component through ``pairs`` (label propagation)."""
+    label = np.arange(n)
+    while True:
+        low = np.minimum(label[pairs[:, 0]], label[pairs[:, 1]])
+        new = label.copy()
+        np.minimum.at(new, pairs[:, 0], low)
+        np.minimum.at(new, pairs[:, 1], low)
+        new = new[new]
+        if np.array_equal(new, label):
+            return label
+        label = new
 
 
 def _check_overlaps(bodies: RigidBodies, size: float) -> None:

@@ -355,3 +355,20 @@ def test_rigid_options_refused_for_a_lowres_input(tmp_path, capsys):
     assert "apply to rigid-body input" in capsys.readouterr().err
     assert main(["convert", str(folder), str(a), "--rest-frame", "9"]) == 2
     assert "outside the 4 frames" in capsys.readouterr().err
+
+
+def test_unreadable_usd_and_a_one_piece_folder_are_refused(tmp_path, capsys):
+    bad = tmp_path / "bad.usda"
+    bad.write_text("#usda 1.0\ndef Xform \"root\" {\n")
+    out = tmp_path / "out.lowres.npz"
+    assert main(["convert", str(bad), str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "not a readable USD file" in err and len(err.splitlines()) == 1
+    folder = tmp_path / "one"
+    folder.mkdir()
+    V, F = box_pieces()[0]
+    trimesh.Trimesh(V, F, process=False).export(folder / "p0.obj")
+    np.savez(folder / "m.npz", transforms=np.tile(np.eye(4), (3, 1, 1, 1)), times=np.arange(3.0))
+    assert main(["convert", str(folder), str(out)]) == 2
+    assert "one piece only" in capsys.readouterr().err
+    assert not out.exists()

@@ -371,4 +371,11 @@ def test_unreadable_usd_and_a_one_piece_folder_are_refused(tmp_path, capsys):
     np.savez(folder / "m.npz", transforms=np.tile(np.eye(4), (3, 1, 1, 1)), times=np.arange(3.0))
     assert main(["convert", str(folder), str(out)]) == 2
     assert "one piece only" in capsys.readouterr().err
+    for k, (V, F) in enumerate(box_pieces()[1:], start=1):
+        trimesh.Trimesh(V, F, process=False).export(folder / f"p{k}.obj")
+    T = np.tile(np.eye(4), (3, 4, 1, 1))
+    T[2, 1, :3, :3] *= 1.5  # piece 1 grows: not a rigid motion
+    np.savez(folder / "m.npz", transforms=T, times=np.arange(3.0))
+    assert main(["convert", str(folder), str(out)]) == 2
+    assert "p1.obj scales, shears or mirrors between the rest pose and frame 2" in capsys.readouterr().err
     assert not out.exists()

@@ -299,6 +299,15 @@ def _bodies(names, pieces, times, motion, rest_index, source, meta) -> RigidBodi
     if len(pieces) < 2:
         raise InputError(f"{source}: has one piece only; a rigid-body fracture needs two or more pieces")
     motion = np.ascontiguousarray(motion, dtype=np.float64)
+    R = motion[..., :3, :3]
+    off = np.abs(np.einsum("fpki,fpkj->fpij", R, R) - np.eye(3)).max(axis=(2, 3))
+    off = np.maximum(off, np.abs(np.linalg.det(R) - 1.0))
+    if off.max() > 1e-5:
+        f, k = np.unravel_index(int(np.argmax(off)), off.shape)
+        raise InputError(
+            f"{source}: piece {names[k]} scales, shears or mirrors between the rest pose and frame {f} "
+            f"(its motion is {off[f, k]:.3g} off a rotation); rigid-body input needs rigid motion"
+        )
     for a in (times, motion):
         a.setflags(write=False)
     return RigidBodies(tuple(names), tuple(pieces), times, motion, int(rest_index), source, dict(meta))

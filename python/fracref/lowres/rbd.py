@@ -51,6 +51,7 @@ __all__ = [
     "load_rigid",
     "load_rigid_usd",
     "load_rigid_folder",
+    "default_tets",
     "rigid_to_lowres",
     "union_surface",
 ]
@@ -364,12 +365,26 @@ def load_rigid_folder(folder: str | os.PathLike[str], *, rest_frame: int | None 
 # -------------------------------------------------------------------------------- conversion
 
 
+def default_tets(pieces: int) -> int:
+    """Lattice tets by default: :data:`TETS_PER_PIECE` per piece, within 3000 … 40000. With fewer
+    per piece, refinement moves small pieces' cracks by a large part of their size (on a bunny
+    cut in 12, about 500 tets per piece left the smallest at 81 % of its volume, 1000 at 91 %)."""
+    return int(min(max(TETS_PER_PIECE * pieces, 3000), 40000))
+
+
+TETS_PER_PIECE = 1000
+"""Lattice tets per piece :func:`default_tets` aims at."""
+
+
 def rigid_to_lowres(bodies: RigidBodies, *, tets: int | None = None, tolerance: float = DEFAULT_TOLERANCE) -> RigidLowres:
-    """The low-res animation of a rigid-body fracture (see the module documentation)."""
+    """The low-res animation of a rigid-body fracture (see the module documentation); about
+    ``tets`` lattice tets (default :func:`default_tets`)."""
     from ..sim import tetmesh
 
     if bodies.piece_count < 2:
         raise InputError(f"{bodies.source}: has one piece only; a rigid-body fracture needs two or more pieces")
+    if tets is None:
+        tets = default_tets(bodies.piece_count)
     size = bodies.size
     _check_overlaps(bodies, size)
     offsets = np.cumsum([0] + [len(s.vertices) for s in bodies.pieces])

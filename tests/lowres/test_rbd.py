@@ -379,3 +379,14 @@ def test_unreadable_usd_and_a_one_piece_folder_are_refused(tmp_path, capsys):
     assert main(["convert", str(folder), str(out)]) == 2
     assert "p1.obj scales, shears or mirrors between the rest pose and frame 2" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_piece_thinner_than_the_lattice_is_refused(tmp_path, capsys):
+    big = trimesh.creation.box(bounds=[[0.0, 0.0, 0.0], [1.98, 2.0, 1.0]])
+    sliver = trimesh.creation.box(bounds=[[1.98, 0.0, 0.0], [2.0, 2.0, 1.0]])
+    pieces = [(np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)) for m in (big, sliver)]
+    usd = write_blender_usd(tmp_path / "thin.usda", pieces, throw(pieces, frames=4))
+    out = tmp_path / "out.lowres.npz"
+    assert main(["convert", str(usd), str(out), "--tets", "1200"]) == 2
+    err = capsys.readouterr().err
+    assert "piece /root/piece_001/mesh holds no lattice tet" in err and not out.exists()

@@ -401,9 +401,10 @@ def rigid_to_lowres(bodies: RigidBodies, *, tets: int | None = None, tolerance: 
     tet_piece = _absorb_islands(tet_piece, held, pairs)
     empty = np.setdiff1d(np.arange(bodies.piece_count), tet_piece)
     if len(empty):
+        more = f" and {len(empty) - 1} more" if len(empty) > 1 else ""
         raise InputError(
-            f"{bodies.source}: piece {bodies.names[empty[0]]} (and {len(empty) - 1} more) holds no lattice tet; "
-            f"it is thinner than the lattice cells: give more --tets (now {len(T)})"
+            f"{bodies.source}: piece {bodies.names[empty[0]]}{more} holds no lattice tet (thinner than the lattice "
+            f"cells); give more --tets (now {len(T)}) or merge it into a neighbour"
         )
     # One node per (lattice node, piece) pair: nodes are duplicated on piece boundaries.
     P = bodies.piece_count

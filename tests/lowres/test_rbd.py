@@ -301,9 +301,9 @@ def test_union_surface_is_the_whole_object():
     bodies = RigidBodies(
         tuple(str(k) for k in range(4)), tuple(Surface.from_arrays(V, F) for V, F in pieces), np.arange(3.0), motion, 0, "boxes"
     )
-    pytest.importorskip("manifold3d")
-    E = union_surface(bodies)
-    assert E.problems() == [] and abs(E.volume() - 4.0) < 1e-5
+    E = union_surface(bodies)  # the outer faces: the boxes share their cut faces exactly
+    assert E.problems(self_intersections=True) == [] and abs(E.volume() - 4.0) < 1e-12
+    assert len(E.faces) == 32  # the outside only: 16 unit squares, 2 triangles each
 
 
 def _open_piece(pieces):  # noqa: ANN001

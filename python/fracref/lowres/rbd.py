@@ -508,19 +508,23 @@ def _absorb_islands(piece: np.ndarray, held: np.ndarray, pairs: np.ndarray) -> n
     for _ in range(4):
         same = pairs[piece[pairs[:, 0]] == piece[pairs[:, 1]]]
         comp = _tet_components(len(piece), same)
-        anchored = np.zeros(comp.max() + 1, dtype=bool)
+        anchored = np.zeros(len(piece), dtype=bool)
         anchored[comp[held]] = True
         cross = pairs[piece[pairs[:, 0]] != piece[pairs[:, 1]]]
-        moved = False
-        for c in np.flatnonzero(~anchored):
-            mine = comp == c
-            a, b = mine[cross[:, 0]], mine[cross[:, 1]]
-            other = np.r_[piece[cross[a, 1]], piece[cross[b, 0]]]
-            if len(other):
-                piece[mine] = np.bincount(other).argmax()
-                moved = True
-        if not moved:
+        # Votes (island, neighbouring piece), one per shared face.
+        both = np.concatenate([cross, cross[:, ::-1]])
+        vote = both[~anchored[comp[both[:, 0]]]]
+        if not len(vote):
             break
+        keys, counts = np.unique(np.stack([comp[vote[:, 0]], piece[vote[:, 1]]], axis=1), axis=0, return_counts=True)
+        # Most faces first, then the lower piece: the first row of each island wins.
+        order = np.lexsort((keys[:, 1], -counts, keys[:, 0]))
+        keys = keys[order]
+        first = np.r_[True, keys[1:, 0] != keys[:-1, 0]]
+        winner = np.full(len(piece), -1)
+        winner[keys[first, 0]] = keys[first, 1]
+        moving = winner[comp] >= 0
+        piece[moving] = winner[comp[moving]]
     return piece
 
 

@@ -16,8 +16,8 @@ from fracref.config import Settings
 from fracref.lowres import load_lowres
 from fracref.lowres.rbd import load_rigid, rigid_to_lowres, union_surface
 from fracref.pipeline import refine
+from meshes import mesh_path
 
-MESHES = Path("/work/shared/data/meshes")
 
 
 # ------------------------------------------------------------------------------ inputs
@@ -198,12 +198,12 @@ def test_voronoi_sphere_round_trip(tmp_path):
     assert len(m["bodies"].pieces) == 6
 
 
-@pytest.mark.skipif(not (MESHES / "spot_low_odedstein.obj").is_file(), reason="real meshes absent")
 def test_voronoi_real_mesh_round_trip(tmp_path):
-    mesh = trimesh.load(MESHES / "spot_low_odedstein.obj", force="mesh")
+    path = mesh_path("spot_low_odedstein.obj")
+    mesh = trimesh.load(path, force="mesh")
     mesh.merge_vertices()
     pieces = voronoi_pieces(mesh, 8, seed=0)
-    m = round_trip(tmp_path, pieces, throw(pieces, frames=10), tets=4000, render=MESHES / "spot_low_odedstein.obj")
+    m = round_trip(tmp_path, pieces, throw(pieces, frames=10), tets=4000, render=path)
     assert_valid_rigid(m)
     assert len(m["bodies"].pieces) == 8
 
@@ -333,7 +333,7 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, make, an
     pieces = make(box_pieces())
     usd = write_blender_usd(tmp_path / "bad.usda", pieces, throw(pieces, frames=5), animate=animate)
     out, E = tmp_path / "out.lowres.npz", tmp_path / "E.obj"
-    code = main(["convert", str(usd), str(out), "--surface-out", str(E)])
+    code = main(["convert", str(usd), str(out), "--tets", "1500", "--surface-out", str(E)])
     err = capsys.readouterr().err.strip()
     assert code == 2 and fragment in err and len(err.splitlines()) == 1, err
     assert str(usd) in err

@@ -20,7 +20,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("input", help="a .lowres.npz file, a .pvd series, a rigid-body USD file or a folder of piece meshes + transforms .npz")
     p.add_argument("output", help="a .npz file, or a .pvd (its VTU frames go in a folder of the same name)")
     rbd = p.add_argument_group("rigid-body input")
-    rbd.add_argument("--tets", type=int, default=None, metavar="N", help="about N lattice tets over the pieces (default 1000 per piece, within 3000 … 40000)")
+    rbd.add_argument("--tets", type=int, default=None, metavar="N", help="about N lattice tets over the pieces (default 2000 per piece, within 3000 … 40000)")
     rbd.add_argument("--rest-frame", type=float, default=None, metavar="K",
                      help="the rest pose: a USD time code (default the first), or a frame index for a folder (default 0)")
     rbd.add_argument("--surface-out", default=None, metavar="E.obj",

@@ -367,12 +367,13 @@ def load_rigid_folder(folder: str | os.PathLike[str], *, rest_frame: int | None 
 
 def default_tets(pieces: int) -> int:
     """Lattice tets by default: :data:`TETS_PER_PIECE` per piece, within 3000 … 40000. With fewer
-    per piece, refinement moves small pieces' cracks by a large part of their size (on a bunny
-    cut in 12, about 500 tets per piece left the smallest at 81 % of its volume, 1000 at 91 %)."""
+    per piece, refinement moves a crack by a large part of its piece's size (rock strength, the
+    worst piece's volume: a bunny cut in 12, 81 % at 500 tets per piece, 91 % at 1000; spot cut
+    in 20, 83 % at 1000, 92 % at 2000)."""
     return int(min(max(TETS_PER_PIECE * pieces, 3000), 40000))
 
 
-TETS_PER_PIECE = 1000
+TETS_PER_PIECE = 2000
 """Lattice tets per piece :func:`default_tets` aims at."""
 
 

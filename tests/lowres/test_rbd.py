@@ -140,6 +140,7 @@ def round_trip(tmp_path: Path, pieces, motion: np.ndarray, tets: int, render: Pa
     E = render or E
     anim = load_lowres(out)
     bodies = load_rigid(usd)
+    assert bodies.names == tuple(f"/root/piece_{k:03d}/mesh" for k in range(len(pieces)))
     conv = rigid_to_lowres(bodies, tets=tets)
     assert np.array_equal(conv.anim.tets, anim.tets) and np.array_equal(conv.anim.frames, anim.frames)  # same input, same output
     result = refine(anim, surface=str(E), settings=small())
@@ -160,9 +161,11 @@ def round_trip(tmp_path: Path, pieces, motion: np.ndarray, tets: int, render: Pa
         for k, frag in enumerate(result.fragments):
             if t >= parted[frag.piece]:
                 (p,) = owner[frag.piece]
-                rigid = max(rigid, float(np.abs(X[offsets[k] : offsets[k + 1]] - bodies.world(p, frag.vertices, i)).max()))
+                A = motion[i, p]  # the written motion itself (identity at the rest frame 0)
+                want = frag.vertices @ A[:3, :3].T + A[:3, 3]
+                rigid = max(rigid, float(np.abs(X[offsets[k] : offsets[k + 1]] - want).max()))
                 checked += 1
-    vol_in = np.array([s.volume() for s in bodies.pieces])
+    vol_in = np.array([trimesh.Trimesh(V, F, process=False).volume for V, F in pieces])  # as cut
     vol_out = np.zeros(len(vol_in))
     for frag in result.fragments:
         (p,) = owner[frag.piece]

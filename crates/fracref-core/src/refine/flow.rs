@@ -435,6 +435,29 @@ impl Slide {
         Slide(axes)
     }
 
+    /// For a vertex that may move in more than one direction, a unit direction it may move in
+    /// across `d` (a unit direction it may move in): across both `d` and the curve of a curve
+    /// vertex, across `d` for an unrestricted one. None for a sheet vertex (its normal only).
+    pub(crate) fn across(&self, net: &Network, v: usize, d: Vec3) -> Option<Vec3> {
+        match &self.0[v] {
+            Axis::Normal(_) => None,
+            Axis::NotAlong(a, b) => {
+                let t = sub(net.positions[*b as usize], net.positions[*a as usize]);
+                normalized(cross(t, d))
+            }
+            Axis::Free => {
+                let e = (0..3)
+                    .min_by(|&i, &j| d[i].abs().total_cmp(&d[j].abs()))
+                    .map(|i| {
+                        let mut e = [0.0; 3];
+                        e[i] = 1.0;
+                        e
+                    })?;
+                normalized(cross(d, e))
+            }
+        }
+    }
+
     /// `d` restricted for vertex `v` at the current positions.
     pub(crate) fn restrict(&self, net: &Network, v: usize, d: Vec3) -> Vec3 {
         match &self.0[v] {

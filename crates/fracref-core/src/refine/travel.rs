@@ -257,32 +257,36 @@ fn search(
     let reach = options.reach * fan.mean_edge();
     let k = options.samples.max(1);
     let h = reach / k as f64;
-    let place = |t: f64| {
-        let p = add(x, scale(d, t));
+    // A curve vertex may move in a plane (or anywhere): search a second line across the first.
+    let lines: Vec<Vec3> = std::iter::once(d).chain(slide.across(net, v as usize, d)).collect();
+    let place = |line: Vec3, t: f64| {
+        let p = add(x, scale(line, t));
         match constraint {
             Constraint::Cage => cage.project(p),
             _ => p,
         }
     };
-    let mut best: Option<(f64, f64, Vec3)> = None;
-    let consider = |t: f64, best: &mut Option<(f64, f64, Vec3)>| {
-        let p = place(t);
+    let mut best: Option<(f64, (usize, f64), Vec3)> = None;
+    let consider = |l: usize, t: f64, best: &mut Option<(f64, (usize, f64), Vec3)>| {
+        let p = place(lines[l], t);
         if !fan.allows(p, options) {
             return;
         }
         let e = fan.energy(p, field.sample(p).0);
         if e.is_finite() && best.as_ref().is_none_or(|b| e < b.0) {
-            *best = Some((e, t, p));
+            *best = Some((e, (l, t), p));
         }
     };
-    for i in 1..=k {
-        let t = h * i as f64;
-        consider(t, &mut best);
-        consider(-t, &mut best);
+    for l in 0..lines.len() {
+        for i in 1..=k {
+            let t = h * i as f64;
+            consider(l, t, &mut best);
+            consider(l, -t, &mut best);
+        }
     }
-    let (_, t_best, _) = *best.as_ref()?;
-    consider(t_best - 0.5 * h, &mut best);
-    consider(t_best + 0.5 * h, &mut best);
+    let (_, (l, t_best), _) = *best.as_ref()?;
+    consider(l, t_best - 0.5 * h, &mut best);
+    consider(l, t_best + 0.5 * h, &mut best);
     let (e1, _, p) = best?;
     (e0 - e1 > 1e-12 * e0.abs() && p != x).then_some(Move {
         vertex: v,

@@ -320,7 +320,54 @@ pub fn travel(
     // The topology does not change while travelling.
     let slide = Slide::of(net);
     for _ in 0..options.sweeps {
+        // First optimistically: every set decided on the state the sets before it left, and
+        // one guard for the whole sweep. Accepted when the sweep, with what the guard sent
+        // back, still lowers the energy; otherwise the sweep is done again set by set, each set
+        // through the guard before the next one decides (the careful path below).
+        let start = net.positions.clone();
+        let start_samples = samples.clone();
+        let mut wanted = 0;
         for set in &sets {
+            let moves: Vec<Move> = {
+                let (net, samples, slide) = (&*net, &*samples, &slide);
+                set.par_iter()
+                    .filter_map(|&v| search(net, slide, field, samples, cage, v, options))
+                    .collect()
+            };
+            wanted += moves.len();
+            for m in &moves {
+                net.positions[m.vertex as usize] = m.to;
+            }
+            samples.update(field, &net.positions);
+        }
+        if wanted == 0 {
+            break;
+        }
+        let mut proposed = net.positions.clone();
+        report.held += keep_cage_curves_outside(&cage_curves, cage, exterior, &start, &mut proposed);
+        let t = Instant::now();
+        guard.step(&start, &mut proposed, &net.faces);
+        report.guard_seconds += t.elapsed().as_secs_f64();
+        let sent_back = (0..proposed.len())
+            .filter(|&v| proposed[v] != net.positions[v])
+            .count();
+        samples.update(field, &proposed);
+        let e1 = energy(&proposed, &net.faces, &samples.psi);
+        let optimistic = e1 < e;
+        if optimistic {
+            report.refused += sent_back;
+            for v in 0..proposed.len() {
+                if proposed[v] != start[v] {
+                    report.moved += 1;
+                    report.distance += distance(start[v], proposed[v]);
+                }
+            }
+            net.positions = proposed;
+        } else {
+            net.positions = start;
+            *samples = start_samples;
+        }
+        for set in sets.iter().filter(|_| !optimistic) {
             // Decide every vertex of the set from the same state, in parallel.
             let moves: Vec<Move> = {
                 let (net, samples, slide) = (&*net, &*samples, &slide);

@@ -7,6 +7,7 @@
 //!
 //! Modules follow the pipeline of `DESIGN.md`, and dependencies point down it:
 //!
+//! - [`cancel`]: the process-global cancel flag the long loops check (Ctrl-C, SIGTERM).
 //! - [`mesh`]: tet and triangle connectivity, small vector algebra, validation helpers.
 //! - [`lowres`]: the low-resolution fracture animation, its validation, and stage ① (crack
 //!   extraction: pieces, separated faces, separation times).
@@ -24,6 +25,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod assemble;
+pub mod cancel;
 pub mod field;
 pub mod lowres;
 pub mod mesh;

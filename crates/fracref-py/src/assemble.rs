@@ -14,6 +14,9 @@ use crate::convert::{index_rows, indices, points, rows_to_py, triangle_mesh};
 
 /// A `fracref.assemble.AssembleError` with the core message.
 fn assemble_error(py: Python<'_>, e: &AssembleError) -> PyErr {
+    if let AssembleError::Cancelled(_) = e {
+        return crate::cancel::cancelled_error();
+    }
     crate::errors::exception(py, "fracref.assemble.assemble", "AssembleError", e)
 }
 

@@ -10,6 +10,7 @@
 use pyo3::prelude::*;
 
 mod assemble;
+mod cancel;
 mod convert;
 mod errors;
 mod field;
@@ -22,6 +23,7 @@ mod sim;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    cancel::register(m)?;
     lowres::register(m)?;
     field::register(m)?;
     mesh::register(m)?;

@@ -61,6 +61,7 @@ fn stats_dict<'py>(py: Python<'py>, s: &RefineStats) -> PyResult<Bound<'py, PyDi
 /// A refinement error as `fracref.errors.InputError` (bad input) or `FracrefError` (a bug).
 fn refine_error(py: Python<'_>, e: &RefineError) -> PyErr {
     let class = match e {
+        RefineError::Cancelled(_) => return crate::cancel::cancelled_error(),
         RefineError::Invariant(_) | RefineError::Intersection(..) => "FracrefError",
         _ => "InputError",
     };

@@ -214,6 +214,9 @@ pub enum AssembleError {
     /// The result failed validation.
     #[error("the fragments are invalid: {}", join(.0))]
     Invalid(Vec<FragmentProblem>),
+    /// Cancellation was requested ([`crate::cancel::request`]).
+    #[error("cancelled")]
+    Cancelled(#[from] crate::cancel::Cancelled),
 }
 
 fn join<T: std::fmt::Display>(items: &[T]) -> String {
@@ -433,6 +436,7 @@ pub fn assemble(
     let mut last = String::new();
     let attempts = options.max_attempts.max(1);
     for attempt in 0..attempts {
+        crate::cancel::check()?;
         let offset: Vec3 = if attempt == 0 {
             [0.0; 3]
         } else {
@@ -452,6 +456,7 @@ pub fn assemble(
                 continue;
             }
         };
+        crate::cancel::check()?;
         let fragments = cells::fragments(&core, ev, ef, &cv, crack, lookup)?;
         let out = Fragments {
             fragments,

@@ -22,7 +22,7 @@ pub enum LowresProblem {
         why: &'static str,
     },
     /// A node index is out of range.
-    #[error("row {row} refers to node {node}, but there are only {nodes} nodes (valid ids are 0..{nodes})")]
+    #[error("row {row} refers to node {node}, but there are only {nodes} nodes (valid ids are 0 to {last})", last = .nodes.saturating_sub(1))]
     NodeOutOfRange {
         /// The key concerned (`tets` or `node_origin`).
         key: &'static str,

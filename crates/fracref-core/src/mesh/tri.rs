@@ -32,7 +32,7 @@ pub enum SurfaceProblem {
         first: Vec<usize>,
     },
     /// Edges with only one face: the surface has holes.
-    #[error("{count} edge(s) have only one face, so the surface is open (first: vertices {first:?}); fill the holes (or use repair)")]
+    #[error("{count} edge(s) have only one face, so the surface is open (first: vertices {first:?}); fill the holes (or repair the mesh)")]
     Open {
         /// How many.
         count: usize,
@@ -56,7 +56,7 @@ pub enum SurfaceProblem {
         first: Vec<usize>,
     },
     /// Edges traversed twice in the same direction: neighbouring faces disagree on orientation.
-    #[error("{count} edge(s) are used twice in the same direction, so face orientations disagree (first: vertices {first:?}); fix the winding (or use repair)")]
+    #[error("{count} edge(s) are used twice in the same direction, so face orientations disagree (first: vertices {first:?}); fix the winding (or repair the mesh)")]
     Inconsistent {
         /// How many.
         count: usize,
@@ -64,7 +64,7 @@ pub enum SurfaceProblem {
         first: [u32; 2],
     },
     /// The enclosed volume is not positive: faces point inward.
-    #[error("the enclosed volume is {volume:.6e} ≤ 0, so the faces point inward; flip every face (or use repair)")]
+    #[error("the enclosed volume is {volume:.6e} ≤ 0, so the faces point inward; flip every face (or repair the mesh)")]
     Inward {
         /// Signed volume.
         volume: f64,

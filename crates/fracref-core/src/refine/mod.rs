@@ -215,6 +215,9 @@ pub enum RefineError {
     /// The checks found an intersection (a bug: please report it with the input).
     #[error("internal error, please report: faces {0} and {1} intersect after {2}")]
     Intersection(u32, u32, &'static str),
+    /// Cancellation was requested ([`crate::cancel::request`]).
+    #[error("cancelled")]
+    Cancelled(#[from] crate::cancel::Cancelled),
 }
 
 /// What [`refine_crack`] did and how long each phase took.
@@ -404,6 +407,7 @@ pub fn refine_crack(
     // ψ at the vertices, resampled only where remeshing or the flow changed something.
     let mut samples = flow::Samples::default();
     for round in 0..options.iterations {
+        crate::cancel::check()?;
         // Coarse to fine: round r splits edges down to max_edge × 2^(rounds left − 1), so only
         // the last round flows on the finest mesh.
         let level = (options.iterations - 1 - round).min(30) as i32;

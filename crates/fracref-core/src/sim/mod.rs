@@ -79,7 +79,8 @@ pub enum SimError {
         /// Smallest edge.
         edge: f64,
     },
-    /// The progress callback asked to stop.
+    /// The progress callback asked to stop, or cancellation was requested
+    /// ([`crate::cancel::request`]).
     #[error("interrupted")]
     Interrupted,
 }

@@ -824,6 +824,9 @@ pub fn simulate(
     let mut candidates: Vec<(f64, usize)> = Vec::new();
     for frame in 1..=frames_total {
         for _ in 0..options.substeps {
+            if crate::cancel::is_requested() {
+                return Err(SimError::Interrupted);
+            }
             step += 1;
             let t_new = step as f64 * dt;
             // Predict.

@@ -15,7 +15,7 @@ from dataclasses import field as _field
 from pathlib import Path
 from typing import Any
 
-from .errors import InputError
+from .errors import InputError, not_a_file
 
 __all__ = ["Settings", "load_settings", "dump_settings", "FLAGS"]
 
@@ -174,7 +174,7 @@ def load_settings(path: str | os.PathLike[str] | None = None, overrides: dict[st
     if path is not None:
         p = Path(path)
         if not p.is_file():
-            raise InputError(f"{p}: no such file")
+            raise not_a_file(p)
         try:
             values = tomllib.loads(p.read_text())
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

@@ -7,9 +7,11 @@ code that does not know fracref. Messages name the file, the element and what to
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 
-__all__ = ["FracrefError", "InputError", "LowresError"]
+__all__ = ["FracrefError", "InputError", "Interrupted", "LowresError", "not_a_file"]
 
 
 class FracrefError(Exception):
@@ -18,6 +20,40 @@ class FracrefError(Exception):
 
 class InputError(FracrefError, ValueError):
     """The input (a file, an array, an option) is at fault; the message says how to fix it."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by a signal (SIGINT = Ctrl-C, or SIGTERM); ``signum`` says which.
+
+    A ``KeyboardInterrupt``, so ``except Exception`` never swallows it; the command line exits
+    with ``128 + signum`` (130, 143).
+    """
+
+    def __init__(self, signum: int):
+        import signal
+
+        self.signum = int(signum)
+        try:
+            name = signal.Signals(self.signum).name
+        except ValueError:
+            name = f"signal {self.signum}"
+        super().__init__(name)
+
+    @property
+    def exit_code(self) -> int:
+        """The shell's code for a run ended by this signal."""
+        return 128 + self.signum
+
+
+def not_a_file(path: str | os.PathLike[str]) -> InputError:
+    """The error for an input ``path`` that cannot be read as a file: it says whether it is
+    missing, a folder or something else (a device, a socket)."""
+    p = Path(path)
+    if p.is_dir():
+        return InputError(f"{p}: is a folder; give a file")
+    if p.exists():
+        return InputError(f"{p}: is not a regular file; give a file")
+    return InputError(f"{p}: no such file")
 
 
 class LowresError(InputError):

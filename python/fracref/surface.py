@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _core
-from .errors import InputError
+from .errors import InputError, not_a_file
 
 __all__ = ["Surface", "SurfaceError", "load_surface", "BUILTINS"]
 
@@ -179,7 +179,7 @@ def load_surface(path: str | os.PathLike[str], *, validate: bool = True, repair:
         return surface.validate() if validate else surface
     p = Path(text)
     if not p.is_file():
-        raise InputError(f"{p}: no such file")
+        raise not_a_file(p)
     if p.suffix.lower() not in SUFFIXES:
         raise InputError(f"{p}: unknown surface format {p.suffix!r}; use one of {', '.join(SUFFIXES)}")
     import trimesh
@@ -192,6 +192,9 @@ def load_surface(path: str | os.PathLike[str], *, validate: bool = True, repair:
         raise InputError(f"{p}: contains no triangles")
     V = np.asarray(mesh.vertices, dtype=np.float64)
     F = np.asarray(mesh.faces, dtype=np.int64)
+    if not np.isfinite(V).all():  # before merging, so the number is the file's
+        i = int(np.argwhere(~np.isfinite(V))[0][0])
+        raise InputError(f"{p}: vertex {i + 1} (counting from 1, in file order) is not finite ({V[i].tolist()}); fix its coordinates")
     corner_uv = corner_normals = None
     uv = getattr(mesh.visual, "uv", None)
     if uv is not None and len(uv) == len(V):

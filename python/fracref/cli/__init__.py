@@ -1,7 +1,8 @@
 """The ``fracref`` command line. One module per verb, each with ``add_parser`` and ``run``.
 
 Errors fracref raises on purpose (:class:`fracref.FracrefError`) print one line and exit with
-code 2; nothing is half-written, since every writer is atomic.
+code 2; nothing is half-written, since every writer is atomic. SIGINT (Ctrl-C) and SIGTERM stop
+any stage within a second and exit with 130 and 143 (see :mod:`fracref.cli.interrupt`).
 """
 
 from __future__ import annotations
@@ -42,14 +43,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    from .interrupt import handling
+
+    code = 0
+    with handling() as signals:
+        try:
+            code = _run(args)
+        except KeyboardInterrupt:
+            signals.disarm()
+            code = None
+    if signals.signum is not None or code is None:
+        import signal as _signal
+
+        signum = signals.signum or _signal.SIGINT
+        name = _signal.Signals(signum).name
+        print(f"fracref {args.command}: stopped by {name}; no partial output was left", file=sys.stderr)
+        return 128 + signum
+    return code
+
+
+def _run(args: argparse.Namespace) -> int | None:
+    """Run the verb; the exit code (None when interrupted)."""
     try:
         return int(args.run(args) or 0)
     except FracrefError as exc:
         print(f"fracref {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"fracref {args.command}: interrupted; no partial output was left", file=sys.stderr)
-        return 130
+        return None
     except Exception as exc:  # a bug, not bad input: say so, keep the traceback on request
         if os.environ.get("FRACREF_DEBUG"):
             raise

@@ -54,6 +54,10 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a folder")
+    if out.is_dir():
+        from ..atomic import check_folder
+
+        check_folder(out, merge=True)  # writable
     if args.tets < 100:
         raise InputError(f"--tets {args.tets}: the demo needs at least 100 tets")
     out.mkdir(parents=True, exist_ok=True)
@@ -81,7 +85,10 @@ def run(args: argparse.Namespace) -> int:
     settings.refine.vertex_budget = args.vertex_budget
     settings.output.usd = str(out / f"{args.scene}.usdc")
     settings.output.obj_seq = str(out / "obj")
-    with StageProgress() as progress:
+    from ..atomic import allow_merge
+
+    # The demo folder is fracref's own: a second run replaces its files (and nothing else).
+    with allow_merge(), StageProgress() as progress:
         result = refine(anim, surface=surface, settings=settings, progress=progress)
     print_report(result.report)
     (out / "report.json").write_text(json.dumps(result.report, indent=2) + "\n")

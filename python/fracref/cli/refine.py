@@ -30,6 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="shot.toml", help="a TOML file of settings (see --dump-config)")
     p.add_argument("--dump-config", action="store_true", help="print the default settings as TOML and exit")
     p.add_argument("--report", metavar="FILE.json", help="write the summary (times, counts, validation) as JSON")
+    p.add_argument("--force", action="store_true", help="write into existing non-empty output folders, replacing only files of the names fracref writes (nothing else is touched)")
     settings = Settings()
     for section, obj in settings.sections().items():
         group = p.add_argument_group(f"[{section}] settings")
@@ -61,28 +62,131 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict]:
     return out
 
 
+def _flag(section: str, key: str, args: argparse.Namespace, overrides: dict[str, dict]) -> str:
+    """The option as the user wrote it: its command-line flag, or its key in the settings file."""
+    if (section, key) == ("output", "usd") and args.output_usd:
+        return "-o"
+    if key in overrides.get(section, {}):
+        return _SHORT.get((section, key)) or f"--{section}-{key.replace('_', '-')}"
+    where = f"{args.config}: " if args.config else ""
+    return f"{where}[{section}] {key} ="
+
+
+def check_settings(settings: Settings, flag) -> None:  # noqa: ANN001 - flag(section, key) -> str
+    """Every setting in range (see each key's documentation), before anything is computed."""
+    from ..field import PRESETS
+    from . import checks
+
+    s, f, r, o = settings.strength, settings.field, settings.refine, settings.output
+    preset = s.preset
+    if preset not in PRESETS:
+        if Path(preset).suffix.lower() not in (".npy", ".nrrd", ".nhdr"):
+            raise InputError(
+                f"{flag('strength', 'preset')} {preset!r}: not a strength preset ({', '.join(PRESETS)}) "
+                "nor a volume file (.npy, .nrrd, .nhdr)"
+            )
+        if not Path(preset).is_file():
+            from ..errors import not_a_file
+
+            raise InputError(f"{flag('strength', 'preset')} {not_a_file(preset)}")
+    checks.number(flag("strength", "scale"), s.scale, low=0.0, meaning="0 = automatic")
+    checks.number(flag("strength", "contrast"), s.contrast, low=0.0, high=1.0)
+    checks.number(flag("strength", "s_min"), s.s_min, low=0.0, high=1.0, low_open=True)
+    checks.integer(flag("strength", "seed"), s.seed, low=0, high=2**32 - 1)
+    checks.number(flag("field", "band_width"), f.band_width, low=0.0, meaning="0 = automatic")
+    checks.number(flag("refine", "target_edge"), r.target_edge, low=0.0, meaning="0 = from the vertex budget")
+    checks.integer(flag("refine", "vertex_budget"), r.vertex_budget, low=1)
+    checks.vertex_budget_cap(flag("refine", "vertex_budget"), r.vertex_budget)
+    checks.integer(flag("refine", "iterations"), r.iterations, low=0, high=64, meaning="0 = automatic")
+    checks.integer(flag("refine", "candidates"), r.candidates, low=0, high=1000)
+    checks.integer(flag("refine", "seed"), r.seed, low=0, high=2**64 - 1)
+    if o.up_axis.upper() not in ("", "Y", "Z"):
+        raise InputError(f"{flag('output', 'up_axis')} {o.up_axis!r}: must be Y or Z (empty: the animation's)")
+    checks.number(flag("output", "meters_per_unit"), o.meters_per_unit, low=0.0, meaning="0 = the animation's")
+
+
+def _check_outputs(settings: Settings, args: argparse.Namespace, flag, inputs: list[str]) -> None:  # noqa: ANN001
+    from ..export import USD_EXTENSIONS
+    from . import checks
+
+    o = settings.output
+    if not (o.usd or o.obj_seq or o.ply_seq or o.fragments or args.report):
+        raise InputError(
+            "nothing to write: give -o OUT.usd and/or --obj-seq DIR, --ply-seq DIR, --fragments DIR, --report FILE.json"
+        )
+    files = {flag("output", "usd"): o.usd, "--report": args.report or ""}
+    folders = {flag("output", k): getattr(o, k) for k in ("obj_seq", "ply_seq", "fragments")}
+    checks.distinct_outputs(files, folders, force=args.force)
+    if o.usd:
+        checks.output_file(flag("output", "usd"), o.usd, suffixes=USD_EXTENSIONS, inputs=inputs)
+    if args.report:
+        checks.output_file("--report", args.report, inputs=inputs)
+    for name, folder in folders.items():
+        if folder:
+            checks.output_folder(name, folder, force=args.force, inputs=inputs)
+    if args.force:
+        checks.inputs_outside_merge(folders, inputs)
+
+
+def _inputs(args: argparse.Namespace, settings: Settings) -> list[str]:
+    """The files this run reads (none of them may be written)."""
+    items = [args.lowres, args.config, settings.strength.preset]
+    if args.surface and not args.surface.startswith("builtin:"):
+        items.append(args.surface)
+    if Path(settings.strength.preset).suffix.lower() == ".npy":
+        from ..field.volume import sidecar_path
+
+        items.append(str(sidecar_path(Path(settings.strength.preset))))
+    if args.lowres and Path(args.lowres).suffix.lower() == ".pvd":
+        items.append(str(Path(args.lowres).with_suffix("")))  # its frames folder
+    return [str(x) for x in items if x and Path(x).exists()]
+
+
 def run(args: argparse.Namespace) -> int:
-    settings = load_settings(args.config, _overrides(args))
+    overrides = _overrides(args)
+    settings = load_settings(args.config, overrides)
     if args.dump_config:
         print(dump_settings(settings), end="")
         return 0
     if not args.lowres:
         raise InputError("give a low-res animation (.lowres.npz or .pvd); see fracref refine --help")
-    if args.report and not Path(args.report).resolve().parent.is_dir():
-        raise InputError(f"{args.report}: the folder does not exist")
-    from ..pipeline import refine
+
+    def flag(section: str, key: str) -> str:
+        return _flag(section, key, args, overrides)
+
+    # Everything is checked before the first stage: options, output paths, then the inputs.
+    check_settings(settings, flag)
+    inputs = _inputs(args, settings)
+    _check_outputs(settings, args, flag, inputs)
+    from ..atomic import allow_merge, protect
+    from ..export.usd import stage_settings
+    from ..lowres import load_animation
+    from ..pipeline import cage_surface, refine
+    from ..surface import load_surface
+    from . import checks
+
+    anim = load_animation(args.lowres)
+    checks.animation_ready(anim, args.lowres)
+    if settings.output.usd:
+        stage_settings(anim, settings.output.up_axis or None, settings.output.meters_per_unit or None)
+    if args.surface:
+        surface = load_surface(args.surface)
+        checks.surface_fits(anim, surface)
+    else:
+        surface = cage_surface(anim).validate()
+    surface.validate(self_intersections=True)
 
     from .progress import StageProgress
 
-    with StageProgress() as progress:
-        result = refine(args.lowres, surface=args.surface, settings=settings, progress=progress)
-    from .progress import print_report
+    with protect(inputs), allow_merge(args.force), StageProgress() as progress:
+        result = refine(anim, surface=surface, settings=settings, progress=progress)
+        from .progress import print_report
 
-    print_report(result.report)
-    if args.report:
-        from ..atomic import atomic_file
+        print_report(result.report)
+        if args.report:
+            from ..atomic import atomic_file
 
-        with atomic_file(args.report) as tmp:
-            tmp.write_text(json.dumps(result.report, indent=2) + "\n")
-        print(f"report: {args.report}")
+            with atomic_file(args.report) as tmp:
+                tmp.write_text(json.dumps(result.report, indent=2) + "\n")
+            print(f"report: {args.report}")
     return 0

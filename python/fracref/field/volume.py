@@ -28,7 +28,7 @@ import numpy as np
 
 from .. import _core
 from ..atomic import atomic_file
-from ..errors import InputError
+from ..errors import InputError, not_a_file
 
 __all__ = ["volume", "load_volume", "save_volume", "sidecar_path"]
 
@@ -155,10 +155,13 @@ def load_volume(
     """
     p = Path(path)
     if not p.is_file():
-        raise InputError(f"{p}: no such file")
+        raise not_a_file(p)
     suffix = p.suffix.lower()
     if suffix == ".npy":
         meta = _read_sidecar(p, required=True)
+        with open(p, "rb") as fh:
+            if fh.read(6) != b"\x93NUMPY":
+                raise InputError(f"{p}: not a readable .npy array (no NumPy header); write it with numpy.save")
         try:
             data = np.load(p, allow_pickle=False)
         except (OSError, ValueError) as exc:

@@ -30,7 +30,7 @@ import numpy as np
 
 from .. import _core
 from ..atomic import atomic_file
-from ..errors import InputError, LowresError
+from ..errors import InputError, LowresError, not_a_file
 
 __all__ = ["LowresAnimation", "load_lowres", "save_lowres", "REQUIRED_KEYS", "OPTIONAL_KEYS"]
 
@@ -235,7 +235,7 @@ def _coerce(key: str, arr: np.ndarray) -> tuple[np.ndarray, str | None]:
 
 
 def _missing_file(path: Path) -> InputError:
-    return InputError(f"{path}: no such file")
+    return not_a_file(path)
 
 
 def load_lowres(path: str | os.PathLike[str], *, validate: bool = True) -> LowresAnimation:
@@ -247,6 +247,10 @@ def load_lowres(path: str | os.PathLike[str], *, validate: bool = True) -> Lowre
     path = Path(path)
     if not path.is_file():
         raise _missing_file(path)
+    with open(path, "rb") as fh:
+        magic = fh.read(4)
+    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):  # every .npz is a zip archive
+        raise InputError(f"{path}: not a readable .npz file (it is not a zip archive); write it with numpy.savez")
     try:
         with np.load(path, allow_pickle=False) as data:
             contents = {k: data[k] for k in data.files}

@@ -28,7 +28,7 @@ import numpy as np
 
 from .. import _core
 from ..atomic import atomic_dir, atomic_file
-from ..errors import InputError, LowresError
+from ..errors import InputError, LowresError, not_a_file
 from .animation import LowresAnimation
 from .crack import extract_crack
 
@@ -99,7 +99,8 @@ def save_pvd(anim: LowresAnimation, path: str | os.PathLike[str]) -> Path:
         ctime[a, local] = crack.face_times
 
     names = []
-    with atomic_dir(folder) as tmp:
+    # The folder commits first (inner block), then the .pvd that points into it.
+    with atomic_file(path) as tmp_pvd, atomic_dir(folder) as tmp:
         for k in range(anim.frame_count):
             t = anim.times[k]
             pos = anim.frames[k]
@@ -124,7 +125,6 @@ def save_pvd(anim: LowresAnimation, path: str | os.PathLike[str]) -> Path:
             name = f"frame_{k:04d}.vtu"
             meshio.write(tmp / name, mesh, binary=True)
             names.append(name)
-    try:
         root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
         coll = ET.SubElement(root, "Collection", fracref_meta=json.dumps(anim.meta, sort_keys=True))
         for k, name in enumerate(names):
@@ -132,21 +132,16 @@ def save_pvd(anim: LowresAnimation, path: str | os.PathLike[str]) -> Path:
                 coll, "DataSet", timestep=repr(float(anim.times[k])), group="", part="0", file=f"{folder.name}/{name}"
             )
         ET.indent(root)
-        with atomic_file(path) as tmp_pvd:
-            ET.ElementTree(root).write(tmp_pvd, xml_declaration=True, encoding="utf-8")
-    except BaseException:
-        import shutil
-
-        shutil.rmtree(folder, ignore_errors=True)
-        raise
+        ET.ElementTree(root).write(tmp_pvd, xml_declaration=True, encoding="utf-8")
     return path
 
 
 def _read_frame(file: Path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     try:
         mesh = meshio.read(file)
-    except Exception as exc:  # meshio raises many types for unreadable files
-        raise InputError(f"{file}: not a readable VTU file ({exc})") from None
+    except (Exception, SystemExit) as exc:  # meshio raises many types (and exits) for unreadable files
+        why = "truncated or corrupt" if isinstance(exc, SystemExit) else exc
+        raise InputError(f"{file}: not a readable VTU file ({why})") from None
     blocks = [i for i, c in enumerate(mesh.cells) if c.type == "tetra"]
     if not blocks:
         raise InputError(f"{file}: has no tetra cells; fracref needs a tet mesh per frame")
@@ -161,7 +156,7 @@ def load_pvd(path: str | os.PathLike[str], *, validate: bool = True) -> LowresAn
     """Read a PVD + VTU series into a :class:`LowresAnimation` (see the module notes)."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: no such file")
+        raise not_a_file(path)
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:

@@ -31,7 +31,7 @@ import numpy as np
 from .. import _core
 from ..assemble import Fragments
 from ..atomic import atomic_file
-from ..errors import InputError
+from ..errors import InputError, not_a_file
 from ..lowres import Crack, LowresAnimation
 from ..refine import RefinedCrack
 
@@ -185,7 +185,7 @@ def load_rig(path: str | os.PathLike[str]) -> Rig:
     """Read a ``.rig.npz`` file written by :meth:`Rig.save`. Raises :class:`InputError`."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: no such file")
+        raise not_a_file(path)
     try:
         with np.load(path, allow_pickle=False) as data:
             contents = {k: data[k] for k in data.files}

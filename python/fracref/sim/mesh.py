@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _core
-from ..errors import InputError
+from ..errors import InputError, not_a_file
 from ..surface import Surface
 
 __all__ = ["tetmesh", "load_tetmesh", "TET_SUFFIXES"]
@@ -52,7 +52,7 @@ def load_tetmesh(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray, 
 
     p = Path(path)
     if not p.is_file():
-        raise InputError(f"{p}: no such file")
+        raise not_a_file(p)
     if p.suffix.lower() not in TET_SUFFIXES:
         raise InputError(f"{p}: unknown tet mesh format {p.suffix!r}; use one of {', '.join(TET_SUFFIXES)}")
     try:

@@ -57,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         signum = signals.signum or _signal.SIGINT
         name = _signal.Signals(signum).name
-        print(f"fracref {args.command}: stopped by {name}; no partial output was left", file=sys.stderr)
+        print(f"fracref {args.command}: stopped by {name}; no partial or temporary file was left", file=sys.stderr)
         return 128 + signum
     return code
 

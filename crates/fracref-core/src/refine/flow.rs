@@ -279,6 +279,9 @@ pub fn flow(
         Vec::new()
     };
     for _ in 0..options.steps {
+        if crate::cancel::is_requested() {
+            break; // every step leaves a valid network; refine_crack reports the cancel
+        }
         let terms = vertex_terms(net, &samples.psi, &samples.grad);
         let dir: Vec<Vec3> = (0..net.vertex_count())
             .map(|v| {

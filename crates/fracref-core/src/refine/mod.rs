@@ -434,6 +434,7 @@ pub fn refine_crack(
             checks,
         )?;
         let insert = t.elapsed().as_secs_f64();
+        crate::cancel::check()?;
         stats.flips += remesh::flip_edges(&mut net, field, &mut samples, &lengths, checks)?;
         let remesh = t.elapsed().as_secs_f64();
         stats.split_seconds += split;

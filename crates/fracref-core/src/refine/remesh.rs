@@ -94,6 +94,9 @@ pub fn split_long_edges(
     // hold).
     let mut dirty: Vec<u32> = (0..net.face_count() as u32).collect();
     for _pass in 0..16 {
+        if crate::cancel::is_requested() {
+            break; // every pass leaves a valid network; refine_crack reports the cancel
+        }
         // An edge is long when it is longer than the limit of any face around it.
         let mut long: Vec<(f64, [u32; 2])> = dirty
             .par_iter()

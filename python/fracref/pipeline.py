@@ -66,8 +66,19 @@ class _Stages:
             self.progress(name, note["summary"])
 
 
-def cage_surface(anim: LowresAnimation) -> Surface:
-    """The boundary of the intact low-res tet mesh at rest, as a closed surface (the default E)."""
+CAGE_INSET = 0.01
+"""How far the default E lies inside the tet boundary, as a fraction of its mean edge length."""
+
+
+def cage_surface(anim: LowresAnimation, *, inset: float = 0.0) -> Surface:
+    """The boundary of the intact low-res tet mesh at rest, as a closed surface (the default E).
+
+    With ``inset`` > 0 every vertex moves inward along its area-weighted normal by ``inset`` ×
+    the mean edge length. :func:`refine` uses :data:`CAGE_INSET`: the refined crack's boundary
+    slides on the tet boundary itself, and an E exactly there is only grazed by it (straight
+    crack edges between boundary vertices cut chords inside E at convex creases, so assembly
+    finds pieces that leak into each other); a slightly smaller E is crossed cleanly.
+    """
     from . import _core
 
     rv = _core.rest_vertices(anim.rest_positions, anim.node_origin)
@@ -77,7 +88,17 @@ def cage_surface(anim: LowresAnimation) -> Surface:
     _, inverse, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
     boundary = faces[counts[inverse.reshape(-1)] == 1]
     used, compact = np.unique(boundary, return_inverse=True)
-    return Surface.from_arrays(anim.rest_positions[used], compact.reshape(-1, 3), name="the low-res tet boundary")
+    V, F = anim.rest_positions[used], compact.reshape(-1, 3)
+    if inset > 0 and len(F):
+        c = V[F]
+        normal = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])  # length: twice the area
+        vn = np.zeros_like(V)
+        for k in range(3):
+            np.add.at(vn, F[:, k], normal)
+        vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+        edge = float(np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2).mean())
+        V = V - (inset * edge) * vn
+    return Surface.from_arrays(V, F, name="the low-res tet boundary")
 
 
 def _fit_check(anim: LowresAnimation, surface: Surface) -> None:
@@ -208,7 +229,7 @@ def refine(
     total_start = time.perf_counter()
     anim = lowres if isinstance(lowres, LowresAnimation) else load_animation(lowres)
     if surface is None:
-        E = cage_surface(anim).validate()
+        E = cage_surface(anim, inset=CAGE_INSET).validate()
     elif isinstance(surface, Surface):
         E = surface.validate()
     else:

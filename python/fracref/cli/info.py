@@ -45,6 +45,8 @@ def summarise(path: str) -> dict[str, Any]:
         "crack_data": "given" if anim.crack_tets is not None else "derived",
     }
     problems = anim.problems()
+    if anim.tet_count == 0:
+        problems = [*problems, ("tets", "the animation has no tets; there is nothing to refine")]
     out["problems"] = [{"key": k, "message": m} for k, m in problems]
     out["valid"] = not problems
     if problems:

@@ -82,8 +82,8 @@ def check_settings(settings: Settings, flag) -> None:  # noqa: ANN001 - flag(sec
     if preset not in PRESETS:
         if Path(preset).suffix.lower() not in (".npy", ".nrrd", ".nhdr"):
             raise InputError(
-                f"{flag('strength', 'preset')} {preset!r}: not a strength preset ({', '.join(PRESETS)}) "
-                "nor a volume file (.npy, .nrrd, .nhdr)"
+                f"{flag('strength', 'preset')} {preset!r}: unknown strength preset {preset!r}; valid presets are "
+                f"{', '.join(PRESETS)}, or give a volume file (.npy, .nrrd, .nhdr)"
             )
         if not Path(preset).is_file():
             from ..errors import not_a_file
@@ -161,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
     from ..atomic import allow_merge, protect
     from ..export.usd import stage_settings
     from ..lowres import load_animation
-    from ..pipeline import cage_surface, refine
+    from ..pipeline import CAGE_INSET, cage_surface, refine
     from ..surface import load_surface
     from . import checks
 
@@ -173,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
         surface = load_surface(args.surface)
         checks.surface_fits(anim, surface)
     else:
-        surface = cage_surface(anim).validate()
+        surface = cage_surface(anim, inset=CAGE_INSET).validate()
     surface.validate(self_intersections=True)
 
     from .progress import StageProgress

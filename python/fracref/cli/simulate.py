@@ -10,7 +10,6 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from ..atomic import check_writable
 from ..errors import InputError
 from ..lowres import save_lowres, save_pvd
 from ..sim import DEFAULT_MATERIAL, MATERIALS, SCENARIO_PARAMS, SCENARIOS, simulate
@@ -57,6 +56,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--squash-speed", type=float, default=None, help="squash: plate speed, m/s (default: from --squash)")
     g.add_argument("--release", type=float, default=None, help="squash: when the plate lifts, s (default 0.7 × duration)")
     p.add_argument("--vtu", metavar="DIR", default=None, help="also write a PVD + VTU series into DIR, for ParaView")
+    p.add_argument("--force", action="store_true", help="with --vtu: write the VTU frames into an existing non-empty folder, replacing only files of the same name")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
@@ -65,15 +65,29 @@ _FLAGS = {"height", "tilt", "speed", "radius", "impact_time", "pull_speed", "pus
 
 
 def run(args: argparse.Namespace) -> int:
+    from . import checks
+
     out = Path(args.output)
-    if not out.name.endswith(".npz"):
-        raise InputError(f"{out}: the output must be a .lowres.npz file")
-    check_writable(out)
+    inputs = [args.mesh] if not args.mesh.startswith("builtin:") and Path(args.mesh).exists() else []
+    checks.output_file("-o", out, suffixes=(".npz",), inputs=inputs)
+    checks.integer("--tets", args.tets, low=1)
+    checks.number("--duration", args.duration, low=0.0, low_open=True)
+    checks.number("--fps", args.fps, low=0.0, low_open=True)
+    checks.integer("--seed", args.seed, low=0, high=2**64 - 1)
+    checks.integer("--substeps", args.substeps, low=1)
+    checks.number("--size", args.size, low=0.0, low_open=True)
+    for name in sorted(_FLAGS):
+        checks.number("--" + name.replace("_", "-"), getattr(args, name))
     vtu_dir = Path(args.vtu) if args.vtu else None
     if vtu_dir is not None:
         if vtu_dir.exists() and not vtu_dir.is_dir():
-            raise InputError(f"{vtu_dir}: exists and is not a folder")
-        check_writable(vtu_dir / "probe.pvd") if vtu_dir.is_dir() else check_writable(vtu_dir)
+            raise InputError(f"--vtu {vtu_dir}: exists and is not a folder")
+        stem = out.name.removesuffix(".npz").removesuffix(".lowres")
+        if vtu_dir.is_dir():
+            checks.output_file("--vtu", vtu_dir / f"{stem}.pvd", inputs=inputs)
+            checks.output_folder("--vtu", vtu_dir / stem, force=args.force, inputs=inputs)
+        else:
+            checks.output_folder("--vtu", vtu_dir, force=args.force, inputs=inputs)
     given = {k: getattr(args, k) for k in _FLAGS if getattr(args, k) is not None}
     allowed = SCENARIO_PARAMS[args.scenario]
     stray = sorted(k for k in given if k not in allowed)
@@ -123,7 +137,10 @@ def run(args: argparse.Namespace) -> int:
     pvd = None
     if vtu_dir is not None:  # first, so a failure leaves no .npz behind either
         vtu_dir.mkdir(exist_ok=True)
-        pvd = save_pvd(anim, vtu_dir / (out.name.removesuffix(".npz").removesuffix(".lowres") + ".pvd"))
+        from ..atomic import allow_merge
+
+        with allow_merge(args.force):
+            pvd = save_pvd(anim, vtu_dir / (out.name.removesuffix(".npz").removesuffix(".lowres") + ".pvd"))
     written = save_lowres(anim, out)
     table = Table(show_header=False, box=None, title=str(written), title_justify="left", title_style="bold")
     table.add_column(style="bold cyan")

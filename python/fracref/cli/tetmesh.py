@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import meshio
 import numpy as np
 
 from ..atomic import atomic_file
-from ..errors import InputError
 from ..sim import tetmesh
 from ..sim.solver import interior_faces
 from ..surface import load_surface
@@ -34,8 +34,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.output.lower().endswith(".vtu"):
-        raise InputError(f"{args.output}: the output must be a .vtu file")
+    from . import checks
+
+    inputs = [args.surface] if not args.surface.startswith("builtin:") and Path(args.surface).exists() else []
+    checks.output_file("-o", args.output, suffixes=(".vtu",), inputs=inputs)
+    checks.integer("--tets", args.tets, low=1)
+    checks.number("--cell", args.cell, low=0.0, low_open=True)
     surface = load_surface(args.surface)
     tets = args.tets if args.tets is not None or args.cell is not None else 3000
     V, T, frac = tetmesh(surface, tets=tets, cell=args.cell)

@@ -229,8 +229,8 @@ def _extent(p: np.ndarray) -> np.ndarray:
 
 def usd_problems(path: str | os.PathLike[str]) -> list[str]:
     """Every problem of a fracref USD file: mesh topology (``UsdGeom.Mesh.ValidateTopology``),
-    subset families (``UsdGeom.Subset.ValidateFamily``), and ``extent`` matching ``points`` at
-    every time sample. Empty when valid."""
+    subset families (``UsdGeom.Subset.ValidateFamily``), finite ``points`` and ``extent``
+    matching them at every time sample. Empty when valid."""
     _, Usd, UsdGeom, _ = _pxr()
     stage = Usd.Stage.Open(str(path))
     if stage is None:
@@ -259,6 +259,9 @@ def usd_problems(path: str | os.PathLike[str]) -> list[str]:
         for t in pts.GetTimeSamples():
             p = np.asarray(pts.Get(t))
             e = np.asarray(ext.Get(t))
+            if not np.isfinite(p).all():
+                problems.append(f"{prim.GetPath()}: {int((~np.isfinite(p)).any(axis=1).sum())} points are not finite at time {t}")
+                break
             if len(p) and not np.array_equal(e, _extent(p)):
                 problems.append(f"{prim.GetPath()}: extent does not bound points at time {t}")
                 break

@@ -137,8 +137,12 @@ def save_pvd(anim: LowresAnimation, path: str | os.PathLike[str]) -> Path:
 
 
 def _read_frame(file: Path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
-    try:
-        mesh = meshio.read(file)
+    import contextlib
+    import io
+
+    try:  # meshio prints its own error and exits on some corrupt files: keep one line of ours
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            mesh = meshio.read(file)
     except (Exception, SystemExit) as exc:  # meshio raises many types (and exits) for unreadable files
         why = "truncated or corrupt" if isinstance(exc, SystemExit) else exc
         raise InputError(f"{file}: not a readable VTU file ({why})") from None

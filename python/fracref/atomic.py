@@ -158,7 +158,7 @@ def check_folder(path: str | os.PathLike[str], *, merge: bool | None = None) -> 
         if not target.is_dir():
             raise InputError(f"{target}: exists and is not a folder; give a folder name")
         _check_not_protected(target, target)
-        if not merge and any(not _is_temporary(e.name) for e in os.scandir(target)):
+        if not merge and any(not _is_temporary(name) for name in os.listdir(target)):
             raise InputError(
                 f"{target}: the folder exists and is not empty; give a new or empty folder, "
                 "or add --force to write fracref's files into it (only files of the same name are replaced)"

@@ -31,7 +31,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def summarise(path: str) -> dict[str, Any]:
     """The summary of ``path`` as a JSON-ready dict (``problems`` empty when it is valid)."""
     anim = load_animation(path, validate=False)
-    lo, hi = anim.rest_positions.min(axis=0), anim.rest_positions.max(axis=0)
+    if anim.node_count:
+        lo, hi = anim.rest_positions.min(axis=0), anim.rest_positions.max(axis=0)
+    else:
+        lo = hi = np.full(3, np.nan)
     duplicated = anim.node_count - len(np.unique(anim.rest_positions, axis=0))
     out: dict[str, Any] = {
         "file": str(path),
@@ -45,6 +48,8 @@ def summarise(path: str) -> dict[str, Any]:
         "crack_data": "given" if anim.crack_tets is not None else "derived",
     }
     problems = anim.problems()
+    if anim.node_count == 0:
+        problems = [*problems, ("rest_positions", "the animation has no nodes")]
     if anim.tet_count == 0:
         problems = [*problems, ("tets", "the animation has no tets; there is nothing to refine")]
     out["problems"] = [{"key": k, "message": m} for k, m in problems]

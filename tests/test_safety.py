@@ -468,6 +468,7 @@ def _interrupt_after(proc: subprocess.Popen, marker: str, sig: int) -> tuple[int
         ("✓ field", signal.SIGTERM),  # refinement (native, cancel flag)
         ("✓ refine", signal.SIGINT),  # assembly
         ("✓ animate", signal.SIGTERM),  # export (USD loading and writing)
+        ("✓ animate", signal.SIGINT),  # USD's loader used to swallow it and print tracebacks
     ],
 )
 def test_interrupted_refine_leaves_nothing_and_exits_128_plus_signal(rock, tmp_path, marker, sig):
@@ -476,6 +477,7 @@ def test_interrupted_refine_leaves_nothing_and_exits_128_plus_signal(rock, tmp_p
     if code == 0:
         pytest.skip("the run finished before the signal arrived")  # pragma: no cover - a very fast machine
     assert code == 128 + sig, err
+    assert "Traceback" not in err and "Warning" not in err, err
     assert err.strip().splitlines()[-1] == f"fracref refine: stopped by {signal.Signals(sig).name}; no partial or temporary file was left"
     assert not temporaries(tmp_path)
     left = {p.name for p in tmp_path.iterdir()}

@@ -11,7 +11,8 @@ and carries on). So, while :func:`handling` is active:
   cancel flag (``fracref._core.cancel_request``), so the running loop returns and raises
   ``KeyboardInterrupt``, and every atomic writer refuses to commit from then on;
 - until the block ends, the watcher re-delivers the signal every half second, in case something
-  swallowed the exception.
+  swallowed the exception; :func:`deferred` holds the exception back over code that must not be
+  cut in the middle (importing USD).
 
 On leaving, the handlers are restored, temporaries an interrupted cleanup left are removed, and
 :attr:`Handling.signum` says which signal (if any) arrived.
@@ -30,6 +31,7 @@ from ..errors import Interrupted
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 REDELIVER_SECONDS = 0.5
+_current: Handling | None = None
 
 
 class Handling:
@@ -38,6 +40,7 @@ class Handling:
     def __init__(self) -> None:
         self.signum: int | None = None
         self.armed = True
+        self.finished = False
         self.done = threading.Event()
 
     def record(self, signum: int) -> None:
@@ -55,6 +58,7 @@ class Handling:
     def disarm(self) -> None:
         """Stop raising (the run is unwinding); later signals are only recorded."""
         self.armed = False
+        self.finished = True
         self.done.set()
 
     def watch(self, sock: socket.socket) -> None:
@@ -76,6 +80,25 @@ class Handling:
 
 
 @contextlib.contextmanager
+def deferred() -> Iterator[None]:
+    """Hold a signal's exception until the block ends (it is still recorded, and native work
+    still sees the cancel flag). For code that must not see an exception in the middle, such as
+    importing USD, whose plugin loader prints the traceback of an interrupted import and goes
+    on with a half-loaded module."""
+    state = _current
+    if state is None or not state.armed:
+        yield
+        return
+    state.armed = False
+    try:
+        yield
+    finally:
+        state.armed = not state.finished
+    if state.signum is not None and state.armed:
+        raise Interrupted(state.signum)
+
+
+@contextlib.contextmanager
 def handling() -> Iterator[Handling]:
     """Handle SIGINT and SIGTERM in the block (main thread only; elsewhere a no-op)."""
     from .. import _core
@@ -94,9 +117,12 @@ def handling() -> Iterator[Handling]:
         signal.signal(s, state.handler)
     watcher = threading.Thread(target=state.watch, args=(reader,), name="fracref-signals", daemon=True)
     watcher.start()
+    global _current
+    _current = state
     try:
         yield state
     finally:
+        _current = None
         state.disarm()
         for s, h in previous.items():
             signal.signal(s, h if h is not None else signal.SIG_DFL)

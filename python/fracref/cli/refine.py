@@ -165,6 +165,12 @@ def run(args: argparse.Namespace) -> int:
     from ..surface import load_surface
     from . import checks
 
+    if settings.output.usd:
+        from ..export.usd import _pxr
+        from .interrupt import deferred
+
+        with deferred():  # now, whole: an interrupted USD import prints tracebacks and half-loads
+            _pxr()
     anim = load_animation(args.lowres)
     checks.animation_ready(anim, args.lowres)
     if settings.output.usd:

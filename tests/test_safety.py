@@ -444,17 +444,18 @@ def test_refine_without_surface_assembles_the_rock_smash(rock, tmp_path, capsys)
 
 def _start(argv: list[str], cwd: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(PYTHON), PYTHONUNBUFFERED="1", COLUMNS="200")
-    code = "import sys; from fracref.cli import main; sys.exit(main(sys.argv[1:]))"
+    code = "import sys; from fracref.cli import main; print('ready', flush=True); sys.exit(main(sys.argv[1:]))"
     return subprocess.Popen([sys.executable, "-c", code, *argv], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _interrupt_after(proc: subprocess.Popen, marker: str, sig: int) -> tuple[int, float, str]:
-    """Send ``sig`` once ``marker`` appears on stdout (at once for an empty marker); returns
+def _interrupt_after(proc: subprocess.Popen, marker: str, sig: int, delay: float = 0.0) -> tuple[int, float, str]:
+    """Send ``sig`` ``delay`` seconds after ``marker`` appears on stdout (empty: after the
+    process has imported fracref, just before its handlers are installed); returns
     (exit code, seconds from the signal to the exit, stderr)."""
-    if marker:
-        for line in proc.stdout:
-            if marker in line:
-                break
+    for line in proc.stdout:
+        if (marker or "ready") in line:
+            break
+    time.sleep(delay)
     sent = time.perf_counter()
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=30)
@@ -489,14 +490,12 @@ def test_interrupted_refine_leaves_nothing_and_exits_128_plus_signal(rock, tmp_p
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupted_simulate_and_convert_leave_nothing(rock, tmp_path, sig):
     proc = _start(["simulate", "--mesh", "builtin:rock", "--scenario", "smash", "--tets", "3000", "-o", "s.lowres.npz", "--vtu", "vtu", "--quiet"], tmp_path)
-    time.sleep(2.5)
-    code, _, err = _interrupt_after(proc, "", sig)
+    code, _, err = _interrupt_after(proc, "", sig, delay=1.0)
     assert code == 128 + sig, err
     assert not any(tmp_path.iterdir()) or not temporaries(tmp_path)
     assert not (tmp_path / "s.lowres.npz").exists()
     proc = _start(["convert", str(rock), "c.pvd"], tmp_path)
-    time.sleep(1.2)
-    code, _, err = _interrupt_after(proc, "", sig)
+    code, _, err = _interrupt_after(proc, "", sig, delay=0.2)
     if code == 0:
         assert load_animation(tmp_path / "c.pvd").frame_count > 0  # finished first: complete
     else:

@@ -77,9 +77,17 @@ def _box_bounds(lo: np.ndarray, hi: np.ndarray, axis: str, pad: float = 0.05) ->
 def run(args: argparse.Namespace) -> int:
     console = Console(stderr=True, highlight=False)
     axis, value = _plane(args.slice)
+    from . import checks
+
     out = Path(args.output)
     if out.suffix.lower() != ".png":
         raise InputError(f"{out}: the slice is written as .png")
+    inputs = [x for x in (args.source, args.lowres) if x and Path(x).exists()]
+    checks.output_file("-o", out, suffixes=(".png",), inputs=inputs)
+    checks.integer("--resolution", args.resolution, low=2, high=8192)
+    checks.number("--width", args.width, low=0.0, low_open=True)
+    checks.number("--voxel", args.voxel, low=0.0, low_open=True)
+    checks.number("--contrast", args.contrast, low=0.0)
     bounds = _numbers("bounds", args.bounds, 4)
     box = None
     source = args.source

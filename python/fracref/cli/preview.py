@@ -39,6 +39,10 @@ def parse_frames(text: str | None) -> list[int] | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from . import checks
+
+    inputs = [x for x in (args.file, args.before_after) if x]
+    checks.output_file("-o", args.output, suffixes=(".png", ".mp4"), inputs=inputs)
     from ..preview import render_preview
 
     try:

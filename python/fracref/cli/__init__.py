@@ -38,16 +38,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fracref`` console script; returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 2
     from .interrupt import handling
 
-    code = 0
-    with handling() as signals:
+    code: int | None = 0
+    command = "command"
+    with handling() as signals:  # first: building the parser takes a moment too
         try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if args.command is None:
+                parser.print_help()
+                return 2
+            command = args.command
             code = _run(args)
         except KeyboardInterrupt:
             signals.disarm()
@@ -57,7 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         signum = signals.signum or _signal.SIGINT
         name = _signal.Signals(signum).name
-        print(f"fracref {args.command}: stopped by {name}; no partial or temporary file was left", file=sys.stderr)
+        print(f"fracref {command}: stopped by {name}; no partial or temporary file was left", file=sys.stderr)
         return 128 + signum
     return code
 

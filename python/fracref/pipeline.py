@@ -236,10 +236,13 @@ def refine(
         E = load_surface(surface)
     _fit_check(anim, E)
     out = settings.output
-    for key in ("usd", "obj_seq", "ply_seq", "fragments"):
-        target = getattr(out, key)
-        if target and not Path(target).resolve().parent.is_dir():
-            raise InputError(f"{target}: the folder {Path(target).parent} does not exist; create it first")
+    from .atomic import check_folder, check_writable
+
+    if out.usd:  # before any work: a folder that cannot take the output is refused now
+        check_writable(out.usd)
+    for key in ("obj_seq", "ply_seq", "fragments"):
+        if getattr(out, key):
+            check_folder(getattr(out, key))
 
     with stage("extract") as note:
         crack = extract_crack(anim)

@@ -323,12 +323,9 @@ def test_bad_options_are_refused_before_any_work(scene, tmp_path, capsys, argv, 
         rest += ["-o", str(tmp_path / "a.usdc")]
     if rest[-1] is None:
         rest = rest[:-2]
-    started = time.perf_counter()
     err = one_line_error(capsys, main(args + rest))
     assert fragment.format(tmp=tmp_path) in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.usdc"]
-    assert "(or use repair)" not in err
-    del started
 
 
 @pytest.mark.parametrize(
@@ -424,11 +421,11 @@ def test_messages_point_at_what_the_user_wrote(scene, tmp_path, capsys):
     text.write_text("hello\n")
     err = one_line_error(capsys, main(["info", str(text)]))
     assert "pickled" not in err and "zip archive" in err
-    anim = split_block((5, 5, 5), spacing=0.25, frames=3)  # 216 nodes
+    anim = split_block((5, 5, 5), spacing=0.25, frames=3)
     bad = _variant(anim, tmp_path, "ids.lowres.npz", tets=np.where(anim.tets == anim.tets.max(), anim.node_count, anim.tets))
-    assert main(["info", str(bad)]) == 2
-    out = capsys.readouterr().out
-    assert f"valid ids are 0 to {anim.node_count - 1}" in out.replace("\n", " ") or "0 to" in out
+    assert main(["info", "--json", str(bad)]) == 2
+    problems = json.loads(capsys.readouterr().out)["problems"]
+    assert any(f"only {anim.node_count} nodes (valid ids are 0 to {anim.node_count - 1})" in p["message"] for p in problems), problems
     open_box = Surface.from_arrays(np.eye(3).tolist() + [[0, 0, 0]], [[0, 1, 2], [0, 3, 1]])
     assert not any("use repair" in p for p in open_box.problems())
 

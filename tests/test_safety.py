@@ -499,3 +499,33 @@ def test_interrupted_simulate_and_convert_leave_nothing(rock, tmp_path, sig):
         assert code == 128 + sig, err
         assert not (tmp_path / "c.pvd").exists()
     assert not temporaries(tmp_path)
+
+
+def test_native_loops_stop_on_the_cancel_flag(scene):
+    """Refinement, assembly and the simulator check the flag and raise KeyboardInterrupt; once
+    reset, the same calls run to the end."""
+    from fracref.assemble import assemble
+    from fracref.field import preset, separation_field
+    from fracref.lowres import extract_crack
+    from fracref.refine import refine_crack
+    from fracref.sim import simulate
+    from fracref.surface import load_surface
+
+    anim, _, mesh = scene
+    E = load_surface(mesh)
+    crack = extract_crack(anim)
+    psi = separation_field(preset("uniform"), crack, surface=E)
+    refined = refine_crack(anim, psi, surface=E, vertex_budget=500, iterations=2)
+    calls = {
+        "refine": lambda: refine_crack(anim, psi, surface=E, vertex_budget=500, iterations=2),
+        "assemble": lambda: assemble(E, refined, anim, crack=crack),
+        "simulate": lambda: simulate("builtin:rock", scenario="smash", tets=300, duration=0.1),
+    }
+    for name, call in calls.items():
+        _core.cancel_request()
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                call()
+        finally:
+            _core.cancel_reset()
+        assert call() is not None, name

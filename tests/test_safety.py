@@ -493,8 +493,8 @@ def test_interrupted_simulate_and_convert_leave_nothing(rock, tmp_path, sig):
     assert not (tmp_path / "s.lowres.npz").exists()
     proc = _start(["convert", str(rock), "c.pvd"], tmp_path)
     code, _, err = _interrupt_after(proc, "", sig, delay=0.2)
-    if code == 0:
-        assert load_animation(tmp_path / "c.pvd").frame_count > 0  # finished first: complete
+    if code in (0, -sig):  # finished first (the signal came after main returned): complete
+        assert load_animation(tmp_path / "c.pvd").frame_count > 0
     else:
         assert code == 128 + sig, err
         assert not (tmp_path / "c.pvd").exists()

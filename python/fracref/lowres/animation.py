@@ -163,7 +163,8 @@ class LowresAnimation:
             return float(self.meta["fps"])
         if self.frame_count < 2:
             return None
-        return float(1.0 / np.median(np.diff(self.times)))
+        step = float(np.median(np.diff(self.times)))
+        return 1.0 / step if step > 0 else None  # None for times that do not increase
 
     def replace(self, **changes: Any) -> LowresAnimation:
         """A copy with some fields changed, checked like :meth:`from_arrays`."""

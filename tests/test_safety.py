@@ -86,7 +86,7 @@ def rock(tmp_path_factory) -> Path:
 names = st.builds(lambda a, b: a + b, st.text(alphabet="abcdefgh_0123", min_size=1, max_size=6), st.sampled_from(["", ".obj", ".json"]))
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     existing=st.dictionaries(names, st.binary(max_size=8), max_size=5),
     written=st.dictionaries(names, st.binary(min_size=1, max_size=8), min_size=1, max_size=5),
@@ -185,7 +185,7 @@ floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_fr
 ints = st.one_of(st.integers(min_value=-(2**70), max_value=2**70), st.sampled_from([0, 1, -1, 2**64, 10**9]))
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(
     scale=floats, contrast=floats, s_min=floats, band=floats, target=floats, mpu=floats,
     budget=ints, iterations=ints, candidates=ints, seed=ints, sseed=ints,
@@ -217,7 +217,7 @@ def test_vertex_budget_cap_from_memory():
 # ---------------------------------------------------------------- low-res arrays (fuzzed)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     data=st.data(),
     nodes=st.integers(0, 6),

@@ -60,6 +60,13 @@ def run(args: argparse.Namespace) -> int:
         check_folder(out, merge=True)  # writable
     if args.tets < 100:
         raise InputError(f"--tets {args.tets}: the demo needs at least 100 tets")
+    from . import checks
+
+    checks.integer("--vertex-budget", args.vertex_budget, low=1)
+    checks.vertex_budget_cap("--vertex-budget", args.vertex_budget)
+    checks.number("--duration", args.duration, low=0.0, low_open=True)
+    checks.number("--fps", args.fps, low=0.0, low_open=True)
+    checks.integer("--seed", args.seed, low=0, high=2**32 - 1)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     print(f"fracref demo: {scene['about']} (builtin:{args.scene}, {scene['scenario']}, {scene['material']}, {scene['strength']} strength)")

@@ -25,10 +25,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                      help="the rest pose: a USD time code (default the first), or a frame index for a folder (default 0)")
     rbd.add_argument("--surface-out", default=None, metavar="E.obj",
                      help="also write the union of the pieces at rest (OBJ/PLY), to give refine as --surface")
+    p.add_argument("--force", action="store_true", help="write the VTU frames into an existing non-empty folder, replacing only files of the same name")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..atomic import allow_merge, protect
+    from . import checks
+
     out = Path(args.output)
     suffix = out.suffix.lower()
     if suffix not in (".npz", ".pvd"):
@@ -36,11 +40,23 @@ def run(args: argparse.Namespace) -> int:
     from ..lowres.rbd import is_rigid_input
 
     if is_rigid_input(args.input):
-        return _run_rigid(args, out, suffix)
+        checks.output_file("output", out, inputs=[args.input])
+        if suffix == ".pvd":
+            checks.output_folder("output", out.with_suffix(""), force=args.force, inputs=[args.input])
+        with protect([args.input]), allow_merge(args.force):
+            return _run_rigid(args, out, suffix)
     if args.tets is not None or args.rest_frame is not None or args.surface_out is not None:
         raise InputError(f"{args.input}: --tets, --rest-frame and --surface-out apply to rigid-body input (USD or a folder) only")
+    inputs = [args.input]
+    if Path(args.input).suffix.lower() == ".pvd":
+        inputs.append(str(Path(args.input).with_suffix("")))  # its frames folder
+    inputs = [x for x in inputs if Path(x).exists()]
+    checks.output_file("output", out, inputs=inputs)
+    if suffix == ".pvd":
+        checks.output_folder("output", out.with_suffix(""), force=args.force, inputs=inputs)
     anim = load_animation(args.input)
-    written = save_pvd(anim, out) if suffix == ".pvd" else save_lowres(anim, out)
+    with protect(inputs), allow_merge(args.force):
+        written = save_pvd(anim, out) if suffix == ".pvd" else save_lowres(anim, out)
     print(f"wrote {written} ({anim.node_count:,} nodes, {anim.tet_count:,} tets, {anim.frame_count} frames)")
     return 0
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from .. import _core
 from ..atomic import atomic_file
-from ..errors import InputError, LowresError
+from ..errors import InputError, LowresError, not_a_file
 
 __all__ = ["LowresAnimation", "load_lowres", "save_lowres", "REQUIRED_KEYS", "OPTIONAL_KEYS"]
 
@@ -163,7 +163,8 @@ class LowresAnimation:
             return float(self.meta["fps"])
         if self.frame_count < 2:
             return None
-        return float(1.0 / np.median(np.diff(self.times)))
+        step = float(np.median(np.diff(self.times)))
+        return 1.0 / step if step > 0 else None  # None for times that do not increase
 
     def replace(self, **changes: Any) -> LowresAnimation:
         """A copy with some fields changed, checked like :meth:`from_arrays`."""
@@ -235,7 +236,7 @@ def _coerce(key: str, arr: np.ndarray) -> tuple[np.ndarray, str | None]:
 
 
 def _missing_file(path: Path) -> InputError:
-    return InputError(f"{path}: no such file")
+    return not_a_file(path)
 
 
 def load_lowres(path: str | os.PathLike[str], *, validate: bool = True) -> LowresAnimation:
@@ -247,6 +248,10 @@ def load_lowres(path: str | os.PathLike[str], *, validate: bool = True) -> Lowre
     path = Path(path)
     if not path.is_file():
         raise _missing_file(path)
+    with open(path, "rb") as fh:
+        magic = fh.read(4)
+    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):  # every .npz is a zip archive
+        raise InputError(f"{path}: not a readable .npz file (it is not a zip archive); write it with numpy.savez")
     try:
         with np.load(path, allow_pickle=False) as data:
             contents = {k: data[k] for k in data.files}

@@ -220,6 +220,9 @@ pub enum RefineError {
     /// The checks found an intersection (a bug: please report it with the input).
     #[error("internal error, please report: faces {0} and {1} intersect after {2}")]
     Intersection(u32, u32, &'static str),
+    /// Cancellation was requested ([`crate::cancel::request`]).
+    #[error("cancelled")]
+    Cancelled(#[from] crate::cancel::Cancelled),
 }
 
 /// What [`refine_crack`] did and how long each phase took.
@@ -417,6 +420,7 @@ pub fn refine_crack(
     // ψ at the vertices, resampled only where remeshing or the flow changed something.
     let mut samples = flow::Samples::default();
     for round in 0..options.iterations {
+        crate::cancel::check()?;
         // Coarse to fine: round r splits edges down to max_edge × 2^(rounds left − 1), so only
         // the last round flows on the finest mesh.
         let level = (options.iterations - 1 - round).min(30) as i32;
@@ -443,6 +447,7 @@ pub fn refine_crack(
             checks,
         )?;
         let insert = t.elapsed().as_secs_f64();
+        crate::cancel::check()?;
         stats.flips += remesh::flip_edges(&mut net, field, &mut samples, &lengths, checks)?;
         let remesh = t.elapsed().as_secs_f64();
         stats.split_seconds += split;

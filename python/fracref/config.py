@@ -31,7 +31,8 @@ class StrengthSettings:
     a preset multiple of the mean low-res crack edge ℓ (rock 2, clay 3, wood 1, marble 2,
     glass 0.5). Smaller makes the crack rougher, larger makes it follow broader features."""
     contrast: float = 1.0
-    """Sharpness of the weak features (> 0; weak-band width ∝ 1/contrast)."""
+    """Sharpness of the weak features, in (0, 1]: the weak bands' width ∝ 1/contrast, so lower
+    is softer and wider."""
     s_min: float = 0.0
     """The lowest strength, in (0, 1]; 0 takes the preset's own (rock 0.2, clay 0.3, wood 0.15,
     marble 0.1, glass 0.9; volumes 0.1). Lower makes the weak material pull harder."""

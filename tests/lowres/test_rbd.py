@@ -196,7 +196,7 @@ def assert_valid_rigid(m: dict) -> None:
 def test_voronoi_sphere_round_trip(tmp_path):
     mesh = trimesh.creation.icosphere(subdivisions=3)
     pieces = voronoi_pieces(mesh, 6, seed=3)
-    m = round_trip(tmp_path, pieces, throw(pieces), tets=4000)
+    m = round_trip(tmp_path, pieces, throw(pieces), tets=12000)
     assert_valid_rigid(m)
     assert len(m["bodies"].pieces) == 6
 
@@ -206,7 +206,7 @@ def test_voronoi_real_mesh_round_trip(tmp_path):
     mesh = trimesh.load(path, force="mesh")
     mesh.merge_vertices()
     pieces = voronoi_pieces(mesh, 8, seed=0)
-    m = round_trip(tmp_path, pieces, throw(pieces, frames=10), tets=4000, render=path)
+    m = round_trip(tmp_path, pieces, throw(pieces, frames=10), tets=16000, render=path)
     assert_valid_rigid(m)
     assert len(m["bodies"].pieces) == 8
 

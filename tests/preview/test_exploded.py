@@ -43,10 +43,16 @@ def test_rest_pieces_tile_the_object(three):
     anim, usd, _ = three
     pieces, up = read_rest_pieces(usd)
     assert up == "Z" and sorted(p.piece for p in pieces) == [0, 1, 2]
-    # The rest pose (not a deformed frame): the block [0, 2] × [0, 2] × [0, 1], volumes add up.
-    assert sum(p.volume for p in pieces) == pytest.approx(4.0, rel=1e-9)
+    # The rest pose (not a deformed frame): E, the block [0, 2] × [0, 2] × [0, 1] moved inward by
+    # the pipeline's inset, is what the pieces tile; volumes add up to E's.
+    from fracref.pipeline import CAGE_INSET, cage_surface
+
+    E = cage_surface(anim, inset=CAGE_INSET)
+    p = E.vertices[E.faces]
+    e_volume = float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6)
+    assert sum(p.volume for p in pieces) == pytest.approx(e_volume, rel=1e-6)  # float32 rest points
     pts = np.concatenate([p.points for p in pieces])
-    assert np.allclose(pts.min(0), [0, 0, 0]) and np.allclose(pts.max(0), [2, 2, 1])
+    assert np.allclose(pts.min(0), E.vertices.min(0)) and np.allclose(pts.max(0), E.vertices.max(0))
     low = lowres_rest_pieces(anim)
     assert [p.piece for p in low] == [0, 1, 2]
     assert sum(p.volume for p in low) == pytest.approx(4.0, rel=1e-9)

@@ -91,7 +91,7 @@ def check_settings(settings: Settings, flag) -> None:  # noqa: ANN001 - flag(sec
             raise InputError(f"{flag('strength', 'preset')} {not_a_file(preset)}")
     checks.number(flag("strength", "scale"), s.scale, low=0.0, meaning="0 = automatic")
     checks.number(flag("strength", "contrast"), s.contrast, low=0.0, high=1.0)
-    checks.number(flag("strength", "s_min"), s.s_min, low=0.0, high=1.0, low_open=True)
+    checks.number(flag("strength", "s_min"), s.s_min, low=0.0, high=1.0, meaning="0 = the preset's own")
     checks.integer(flag("strength", "seed"), s.seed, low=0, high=2**32 - 1)
     checks.number(flag("field", "band_width"), f.band_width, low=0.0, meaning="0 = automatic")
     checks.number(flag("refine", "target_edge"), r.target_edge, low=0.0, meaning="0 = from the vertex budget")

@@ -74,13 +74,18 @@ def test_missing_unknown_and_unreadable_files(tmp_path):
     ("name", "fragment"),
     [
         ("bunny_stanford_zipper.obj", "223 edge(s) have only one face"),
-        ("horse.ply", "point inward"),
         ("cow_viewpoint.obj", "single point"),
     ],
 )
 def test_real_meshes_with_known_defects(name, fragment):
-    with pytest.raises(SurfaceError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(SurfaceError, match=fragment.replace("(", r"\(").replace(")", r"\)") + ".*--repair"):
         load_surface(mesh_path(name))
+
+
+def test_an_inward_real_mesh_is_turned_outward_with_a_note():
+    s = load_surface(mesh_path("horse.ply"))
+    assert s.volume() > 0 and not s.problems()
+    assert len(s.notes) == 1 and "pointed inward" in s.notes[0]
 
 
 def test_real_watertight_bunny_loads():

@@ -190,12 +190,17 @@ def refine(
     surface: str | os.PathLike[str] | Surface | None = None,
     settings: Settings | None = None,
     progress: Progress | None = None,
+    repair: bool = False,
 ) -> Result:
     """Run stages ①–⑦ on a low-res animation and return everything, with a report.
 
     ``surface`` is the exterior (render) mesh E in the animation's material space (default: the
     low-res tet boundary). ``settings`` holds every knob (:class:`fracref.config.Settings`);
-    outputs named in ``settings.output`` are written atomically.
+    outputs named in ``settings.output`` are written atomically. E must be closed, manifold,
+    outward and free of self-intersections, checked before any work; with ``repair`` its
+    defects are repaired first (:meth:`fracref.surface.Surface.repair`; the same repair as
+    ``fracref.sim.simulate(..., repair=True)``, so the two agree), and ``report["surface"]``
+    says what was done.
     """
     from .assemble import assemble, validate_fragments
     from .export import write_fragments, write_sequence, write_usd
@@ -210,9 +215,9 @@ def refine(
     if surface is None:
         E = cage_surface(anim).validate()
     elif isinstance(surface, Surface):
-        E = surface.validate()
+        E = (surface.repair() if repair else surface.outward()).validate(self_intersections=True)
     else:
-        E = load_surface(surface)
+        E = load_surface(surface, repair=repair, self_intersections=True)
     _fit_check(anim, E)
     out = settings.output
     for key in ("usd", "obj_seq", "ply_seq", "fragments"):
@@ -243,7 +248,7 @@ def refine(
         )
         note["summary"] = f"{len(refined.vertices):,} crack vertices"
     with stage("assemble") as note:
-        fragments = assemble(E, refined, anim, crack=crack)
+        fragments = assemble(E, refined, anim, crack=crack, check_self_intersections=surface is None)
         note["summary"] = f"{len(fragments)} fragments, {fragments.vertex_count:,} vertices"
     with stage("bind") as note:
         rig = bind(fragments, refined, crack, anim)
@@ -295,6 +300,11 @@ def refine(
         "mean_strength": {
             "lowres": mean_strength(strength, E, crack.vertices, crack.faces),
             "refined": mean_strength(strength, E, refined.vertices, refined.faces),
+        },
+        "surface": {
+            "name": E.name,
+            "notes": list(E.notes),
+            "fill_faces": 0 if E.fill is None else int(E.fill.sum()),
         },
         "settings": settings.as_dict(),
         "outputs": {k: str(v) for k, v in outputs.items()},

@@ -22,6 +22,8 @@ __all__ = ["Surface", "SurfaceError", "load_surface", "BUILTINS"]
 
 
 SUFFIXES = (".obj", ".ply", ".stl", ".off")
+TET_SUFFIXES = (".msh", ".mesh", ".vtu", ".vtk")
+"""Tet mesh files whose boundary is read as a surface."""
 
 BUILTINS: dict[str, Callable[[], Surface]] = {}
 """Procedural surfaces available as ``builtin:NAME``; modules that generate shapes register here."""
@@ -45,9 +47,15 @@ class Surface:
     """(m, 3, 3) float64 normals per face corner, or None."""
     name: str = ""
     """Where it came from (a file name or ``builtin:NAME``), for messages."""
+    fill: np.ndarray | None = None
+    """(m,) bool: faces that :meth:`repair` added to close a hole (None: no face was added).
+    Fragments keep them as exterior faces; ``fill[fragment.face_source]`` finds them, so they
+    can be given the fracture material instead."""
+    notes: tuple[str, ...] = ()
+    """What was changed on reading or repairing, one line per kind (empty when untouched)."""
 
     @classmethod
-    def from_arrays(cls, vertices, faces, *, corner_uv=None, corner_normals=None, name: str = "") -> Surface:  # noqa: ANN001
+    def from_arrays(cls, vertices, faces, *, corner_uv=None, corner_normals=None, name: str = "", fill=None, notes=()) -> Surface:  # noqa: ANN001
         """Check shapes and build; raises :class:`SurfaceError`."""
         V = np.ascontiguousarray(vertices, dtype=np.float64)
         F = np.asarray(faces)
@@ -62,10 +70,14 @@ class Surface:
         if len(F) and (F.min() < 0 or F.max() >= len(V)):
             bad = int(np.flatnonzero(((F < 0) | (F >= len(V))).any(axis=1))[0])
             raise SurfaceError(f"{where}face {bad} {F[bad].tolist()} refers to a vertex outside 0..{len(V) - 1}")
-        for arr in (V, F, corner_uv, corner_normals):
+        if fill is not None:
+            fill = np.ascontiguousarray(fill, dtype=bool)
+            if fill.shape != (len(F),):
+                raise SurfaceError(f"{where}fill has shape {fill.shape}, expected ({len(F)},)")
+        for arr in (V, F, corner_uv, corner_normals, fill):
             if arr is not None:
                 arr.setflags(write=False)
-        return cls(V, F, corner_uv, corner_normals, name)
+        return cls(V, F, corner_uv, corner_normals, name, fill, tuple(notes))
 
     def problems(self, *, self_intersections: bool = False) -> list[str]:
         """What keeps this from being a closed, outward, manifold surface; empty when it is one.
@@ -81,7 +93,7 @@ class Surface:
                 problems.append(
                     f"{len(pairs)} pair(s) of faces intersect each other (first: faces {f} and {g}, "
                     f"near {np.round(self.vertices[self.faces[f]].mean(axis=0), 6).tolist()}); "
-                    "the surface must not intersect itself: remesh or boolean-union the overlapping parts"
+                    "the surface must not intersect itself: boolean-union the overlapping parts (or use --repair)"
                 )
         return problems
 
@@ -90,63 +102,79 @@ class Surface:
         problems = self.problems(self_intersections=self_intersections)
         if problems:
             where = self.name or "surface"
-            raise SurfaceError(f"{where}: " + "; ".join(problems))
+            raise SurfaceError(f"{where}: " + "; ".join(problems) + " (--repair, or repair=True in Python, fixes this)")
+        return self
+
+    def outward(self) -> Surface:
+        """This surface, or a copy with every face flipped when that is all that is wrong with
+        it (a closed, consistently wound manifold whose faces all point inward), with a note."""
+        problems = _core.surface_problems(self.vertices, self.faces)
+        if len(problems) == 1 and "point inward" in problems[0]:
+            note = f"{self.name or 'surface'}: every face pointed inward; turned them outward"
+            return Surface.from_arrays(
+                self.vertices,
+                self.faces[:, ::-1],
+                corner_uv=None if self.corner_uv is None else self.corner_uv[:, ::-1],
+                corner_normals=None if self.corner_normals is None else self.corner_normals[:, ::-1],
+                name=self.name,
+                fill=None if self.fill is None else self.fill,
+                notes=self.notes + (note,),
+            )
         return self
 
     def repair(self, *, merge_tolerance: float = 1e-9, validate: bool = True) -> Surface:
-        """A repaired copy for the common fixable defects, with trimesh.
+        """A repaired copy, or ``self`` when nothing is wrong (a sound surface is never touched).
 
-        Merges vertices closer than ``merge_tolerance`` × the bounding-box diagonal, drops faces
-        that become degenerate or duplicated, makes the winding consistent and outward, and fills
-        small holes. Corner UVs and normals follow their faces (flipped faces get their corners
-        reversed; faces filling holes get NaN). With ``validate`` a surface that is still not
-        closed and manifold raises :class:`SurfaceError` saying what is left.
+        Inconsistent winding is made consistent and outward; vertices and edges joining sheets
+        are split; holes are filled (the fill faces are marked in :attr:`fill`);
+        self-intersections are resolved (:func:`fracref.repair.repair_mesh` says how). Corner
+        UVs and normals follow their faces (fill faces get NaN). :attr:`notes` says what was
+        done, one line per kind. With ``validate`` a surface that is still not valid raises
+        :class:`SurfaceError` saying what is left.
         """
-        import trimesh
+        from .repair import repair_mesh
 
-        V = np.asarray(self.vertices, dtype=np.float64)
-        F = np.asarray(self.faces, dtype=np.int64)
-        lo, hi = V.min(axis=0), V.max(axis=0)
-        step = max(float(np.linalg.norm(hi - lo)) * merge_tolerance, np.finfo(float).tiny)
-        keys = np.round((V - lo) / step).astype(np.int64)
-        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-        V2 = V[first]
-        F2 = inverse.reshape(-1)[F]
-        keep = (F2[:, 0] != F2[:, 1]) & (F2[:, 1] != F2[:, 2]) & (F2[:, 0] != F2[:, 2])
-        area = np.linalg.norm(np.cross(V2[F2[:, 1]] - V2[F2[:, 0]], V2[F2[:, 2]] - V2[F2[:, 0]]), axis=1)
-        keep &= area > 0
-        idx = np.flatnonzero(keep)
-        _, unique_rows = np.unique(np.sort(F2[idx], axis=1), axis=0, return_index=True)
-        idx = idx[np.sort(unique_rows)]
-        F2 = F2[idx]
-        mesh = trimesh.Trimesh(V2, F2, process=False)
-        trimesh.repair.fix_winding(mesh)
-        trimesh.repair.fix_inversion(mesh)
-        trimesh.repair.fill_holes(mesh)
-        V3 = np.asarray(mesh.vertices, dtype=np.float64)
-        F3 = np.asarray(mesh.faces, dtype=np.int64)
-        if mesh.volume < 0:
-            F3 = F3[:, ::-1]
-        n = len(F2)
-        # trimesh flips faces in place and appends hole fillers, so face i < n is still F2[i].
-        aligned = len(F3) >= n and bool((np.sort(F3[:n], axis=1) == np.sort(F2, axis=1)).all())
+        if not self.problems(self_intersections=True):
+            return self
+        flipped = self.outward()
+        if flipped is not self and not flipped.problems(self_intersections=True):
+            return flipped
+        where = self.name or "surface"
+        out = repair_mesh(self.vertices, self.faces, merge_tolerance=merge_tolerance, name=where)
 
         def carry(corners: np.ndarray | None) -> np.ndarray | None:
-            if corners is None or not aligned:
+            if corners is None:
                 return None
-            out = np.full((len(F3),) + corners.shape[1:], np.nan)
-            src = corners[idx]
-            for i in range(n):
-                # Rotate the source corners onto the output face's vertex order.
-                a, b = F3[i], F2[i]
-                order = [int(np.flatnonzero(b == v)[0]) for v in a]
-                out[i] = src[i][order]
-            return out
+            result = np.full((len(out.faces),) + corners.shape[1:], np.nan)
+            rows = np.flatnonzero(out.origin >= 0)
+            src = out.origin[rows]
+            P = self.vertices[self.faces[src]]  # (r, 3, 3) source triangle
+            Q = out.vertices[out.faces[rows]]  # (r, 3, 3) output corners
+            e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+            d = Q - P[:, None, 0]
+            g11, g12, g22 = (np.einsum("ij,ij->i", x, y) for x, y in ((e1, e1), (e1, e2), (e2, e2)))
+            det = np.where(g11 * g22 - g12**2 > 0, g11 * g22 - g12**2, 1.0)
+            r1, r2 = np.einsum("icj,ij->ic", d, e1), np.einsum("icj,ij->ic", d, e2)
+            b1 = (g22[:, None] * r1 - g12[:, None] * r2) / det[:, None]
+            b2 = (g11[:, None] * r2 - g12[:, None] * r1) / det[:, None]
+            bary = np.stack([1.0 - b1 - b2, b1, b2], axis=2)  # (r, corner, source corner)
+            result[rows] = np.einsum("icj,ij...->ic...", bary, corners[src])
+            return result
 
         repaired = Surface.from_arrays(
-            V3, F3, corner_uv=carry(self.corner_uv), corner_normals=carry(self.corner_normals), name=self.name
+            out.vertices,
+            out.faces,
+            corner_uv=carry(self.corner_uv),
+            corner_normals=carry(self.corner_normals),
+            name=self.name,
+            fill=out.origin < 0,
+            notes=self.notes + tuple(f"{where}: repaired: {n}" for n in out.notes),
         )
-        return repaired.validate() if validate else repaired
+        if validate:
+            left = repaired.problems(self_intersections=True)
+            if left:
+                raise SurfaceError(f"{where}: could not be repaired: " + "; ".join(left))
+        return repaired
 
     def volume(self) -> float:
         """Signed enclosed volume (positive when outward)."""
@@ -157,13 +185,37 @@ class Surface:
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
 
-def load_surface(path: str | os.PathLike[str], *, validate: bool = True, repair: bool = False) -> Surface:
-    """Read a surface from OBJ/PLY/STL/OFF, or ``builtin:NAME`` (see :data:`BUILTINS`).
+def _finish(surface: Surface, validate: bool, repair: bool, self_intersections: bool) -> Surface:
+    if repair:
+        surface = surface.repair(validate=validate)
+    surface = surface.outward()
+    return surface.validate(self_intersections=self_intersections) if validate else surface
+
+
+def _tet_boundary(p: Path) -> Surface:
+    from .sim.mesh import load_tetmesh
+
+    V, T, _ = load_tetmesh(p)
+    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+    faces = T[:, local].reshape(-1, 3)
+    _, inverse, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
+    boundary = faces[counts[inverse.reshape(-1)] == 1]
+    used, compact = np.unique(boundary, return_inverse=True)
+    return Surface.from_arrays(V[used], compact.reshape(-1, 3), name=str(p))
+
+
+def load_surface(
+    path: str | os.PathLike[str], *, validate: bool = True, repair: bool = False, self_intersections: bool = False
+) -> Surface:
+    """Read a surface from OBJ/PLY/STL/OFF, the boundary of a tet mesh (``.msh``, ``.mesh``,
+    ``.vtu``, ``.vtk``), or ``builtin:NAME`` (see :data:`BUILTINS`).
 
     Vertices at the same position are merged (files often split them at UV seams); UVs and
-    normals are kept per face corner. With ``validate`` the surface must be closed, manifold
-    and outward, else :class:`SurfaceError` says what and where. With ``repair``, the common
-    fixable defects are repaired first (:meth:`Surface.repair`).
+    normals are kept per face corner. A closed, consistently wound surface whose faces all
+    point inward is turned outward (with a note in :attr:`Surface.notes`). With ``validate``
+    the surface must be closed, manifold and outward (and, with ``self_intersections``, must
+    not intersect itself), else :class:`SurfaceError` says what and where. With ``repair``,
+    the defects are repaired first (:meth:`Surface.repair`).
     """
     text = os.fspath(path)
     if text.startswith("builtin:"):
@@ -173,15 +225,14 @@ def load_surface(path: str | os.PathLike[str], *, validate: bool = True, repair:
         if name not in BUILTINS:
             known = ", ".join(f"builtin:{k}" for k in sorted(BUILTINS)) or "none registered"
             raise InputError(f"{text}: unknown built-in shape; choose one of {known}")
-        surface = BUILTINS[name]()
-        if repair:
-            surface = surface.repair(validate=validate)
-        return surface.validate() if validate else surface
+        return _finish(BUILTINS[name](), validate, repair, self_intersections)
     p = Path(text)
     if not p.is_file():
         raise InputError(f"{p}: no such file")
+    if p.suffix.lower() in TET_SUFFIXES:
+        return _finish(_tet_boundary(p), validate, repair, self_intersections)
     if p.suffix.lower() not in SUFFIXES:
-        raise InputError(f"{p}: unknown surface format {p.suffix!r}; use one of {', '.join(SUFFIXES)}")
+        raise InputError(f"{p}: unknown surface format {p.suffix!r}; use one of {', '.join(SUFFIXES + TET_SUFFIXES)}")
     import trimesh
 
     try:
@@ -202,6 +253,4 @@ def load_surface(path: str | os.PathLike[str], *, validate: bool = True, repair:
     surface = Surface.from_arrays(
         merged, inverse.reshape(-1)[F], corner_uv=corner_uv, corner_normals=corner_normals, name=str(p)
     )
-    if repair:
-        surface = surface.repair(validate=validate)
-    return surface.validate() if validate else surface
+    return _finish(surface, validate, repair, self_intersections)

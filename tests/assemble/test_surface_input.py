@@ -41,20 +41,18 @@ def test_repair_merges_split_vertices_fixes_winding_and_fills_a_hole():
     assert np.allclose(uv[known], fixed.vertices[fixed.faces[known]][:, :, :2], atol=1e-9)
 
 
-def test_repair_flips_an_inward_surface_and_load_surface_uses_it(tmp_path):
+def test_an_inward_surface_is_turned_outward_on_loading(tmp_path):
     s = sphere(uv=False)
     path = tmp_path / "inward.obj"
     lines = [f"v {x} {y} {z}" for x, y, z in s.vertices] + [f"f {a + 1} {c + 1} {b + 1}" for a, b, c in s.faces]
     path.write_text("\n".join(lines) + "\n")
-    with pytest.raises(SurfaceError, match="point inward.*repair"):
-        load_surface(path)
-    fixed = load_surface(path, repair=True)
-    assert fixed.volume() == pytest.approx(s.volume())
+    for fixed in (load_surface(path), load_surface(path, repair=True)):
+        assert fixed.volume() == pytest.approx(s.volume())
+        assert len(fixed.notes) == 1 and "pointed inward" in fixed.notes[0]
 
 
 def test_repair_says_what_it_could_not_fix():
-    s = sphere(uv=False)
-    # A big hole (a whole cap removed) is not a small hole.
-    keep = s.vertices[s.faces].mean(axis=1)[:, 2] < 0.6
-    with pytest.raises(SurfaceError, match="only one face"):
-        Surface.from_arrays(s.vertices, s.faces[keep], name="capless").repair()
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    # Two triangles of a tetrahedron: filled, the hole closes into a flat, zero-volume surface.
+    with pytest.raises(SurfaceError, match="flat: could not be repaired"):
+        Surface.from_arrays(V[:3], np.array([[0, 1, 2]]), name="flat").repair()

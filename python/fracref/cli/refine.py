@@ -30,6 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="shot.toml", help="a TOML file of settings (see --dump-config)")
     p.add_argument("--dump-config", action="store_true", help="print the default settings as TOML and exit")
     p.add_argument("--report", metavar="FILE.json", help="write the summary (times, counts, validation) as JSON")
+    p.add_argument("--repair", action="store_true", help="repair --surface first when it is open, non-manifold, inconsistently wound or self-intersecting (says what it did)")
     settings = Settings()
     for section, obj in settings.sections().items():
         group = p.add_argument_group(f"[{section}] settings")
@@ -75,9 +76,11 @@ def run(args: argparse.Namespace) -> int:
     from .progress import StageProgress
 
     with StageProgress() as progress:
-        result = refine(args.lowres, surface=args.surface, settings=settings, progress=progress)
+        result = refine(args.lowres, surface=args.surface, settings=settings, progress=progress, repair=args.repair)
     from .progress import print_report
 
+    for note in result.surface.notes:
+        print(note)
     print_report(result.report)
     if args.report:
         from ..atomic import atomic_file

@@ -57,6 +57,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--squash-speed", type=float, default=None, help="squash: plate speed, m/s (default: from --squash)")
     g.add_argument("--release", type=float, default=None, help="squash: when the plate lifts, s (default 0.7 × duration)")
     p.add_argument("--vtu", metavar="DIR", default=None, help="also write a PVD + VTU series into DIR, for ParaView")
+    p.add_argument("--repair", action="store_true", help="repair the mesh first when it is open, non-manifold, inconsistently wound or self-intersecting (says what it did); give fracref refine --repair too")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
@@ -115,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
             substeps=args.substeps,
             size=args.size,
             progress=report,
+            repair=args.repair,
             **given,
         )
     meta = dict(anim.meta, material=material_name)
@@ -136,5 +138,7 @@ def run(args: argparse.Namespace) -> int:
     table.add_row("wall time", f"{wall:.2f} s")
     if pvd is not None:
         table.add_row("ParaView", str(pvd))
+    for note in anim.meta.get("surface_notes", []):
+        print(note)
     Console(highlight=False).print(table)
     return 0

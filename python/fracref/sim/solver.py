@@ -193,24 +193,25 @@ def _scene(scenario: str, V: np.ndarray, params: dict[str, Any], duration: float
     return scene
 
 
-def _source(source: Any, tets: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
-    """(V, T, inside_fraction, name) from a surface, a path, ``builtin:NAME`` or (V, T)."""
+def _source(source: Any, tets: int | None, repair: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, str, tuple[str, ...]]:
+    """(V, T, inside_fraction, name, surface notes) from a surface, a path, ``builtin:NAME`` or (V, T)."""
     if isinstance(source, Surface):
-        V, T, frac = tetmesh(source, tets=tets)
-        return V, T, frac, source.name
+        surface = (source.repair() if repair else source.outward()).validate(self_intersections=True)
+        V, T, frac = tetmesh(surface, tets=tets)
+        return V, T, frac, source.name, surface.notes
     if isinstance(source, tuple) and len(source) in (2, 3):
         V = np.ascontiguousarray(source[0], dtype=np.float64)
         T = np.ascontiguousarray(source[1], dtype=np.int64)
         frac = np.ascontiguousarray(source[2] if len(source) == 3 else np.ones(len(T)), dtype=np.float64)
-        return V, T, frac, "tet mesh"
+        return V, T, frac, "tet mesh", ()
     if isinstance(source, (str, os.PathLike)):
         text = os.fspath(source)
         if Path(text).suffix.lower() in TET_SUFFIXES:
             V, T, frac = load_tetmesh(text)
-            return V, T, frac, text
-        surface = load_surface(text)
+            return V, T, frac, text, ()
+        surface = load_surface(text, repair=repair, self_intersections=True)
         V, T, frac = tetmesh(surface, tets=tets)
-        return V, T, frac, text
+        return V, T, frac, text, surface.notes
     raise InputError(f"cannot simulate a {type(source).__name__}; give a Surface, a path or builtin:NAME, or (V, T)")
 
 
@@ -228,6 +229,7 @@ def simulate(
     size: float | None = None,
     strength: Any = None,
     progress: Callable[[int, int], object] | None = None,
+    repair: bool = False,
     **params: Any,
 ) -> LowresAnimation:
     """Simulate ``source`` breaking and return the validated low-res animation.
@@ -246,6 +248,11 @@ def simulate(
     is simulated at 0.4 m (a 150-unit bunny in millimetres behaves like a 0.4 m one). Rest
     positions and frames stay in the mesh's units either way, so the animation matches the
     exterior surface E.
+
+    A surface must be closed, manifold and free of self-intersections (checked before any
+    work); with ``repair`` its defects are repaired first, the same way ``fracref refine
+    --repair`` repairs E (:meth:`fracref.surface.Surface.repair`), and ``meta["surface_notes"]``
+    says what was done.
 
     Raises :class:`~fracref.errors.InputError` for bad input or unstable parameters.
     """
@@ -274,7 +281,7 @@ def simulate(
         raise InputError("substeps and iterations must be at least 1")
     if not (0 <= int(seed) < 2**64):
         raise InputError(f"seed = {seed} must be a non-negative integer below 2**64")
-    V, T, frac, name = _source(source, tets)
+    V, T, frac, name, notes = _source(source, tets, repair)
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     if size is not None:
         if not (np.isfinite(size) and size > 0):
@@ -331,6 +338,8 @@ def simulate(
         "pieces": int(out["pieces"]),
         "separated_faces": int(out["separated_faces"]),
     }
+    if notes:
+        meta["surface_notes"] = list(notes)
     anim = LowresAnimation.from_arrays(
         V[out["node_origin"]],
         out["tets"],

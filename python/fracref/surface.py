@@ -18,7 +18,7 @@ import numpy as np
 from . import _core
 from .errors import InputError
 
-__all__ = ["Surface", "SurfaceError", "load_surface", "BUILTINS"]
+__all__ = ["Surface", "SurfaceError", "load_surface", "barycentric", "BUILTINS"]
 
 
 SUFFIXES = (".obj", ".ply", ".stl", ".off")
@@ -148,16 +148,7 @@ class Surface:
             result = np.full((len(out.faces),) + corners.shape[1:], np.nan)
             rows = np.flatnonzero(out.origin >= 0)
             src = out.origin[rows]
-            P = self.vertices[self.faces[src]]  # (r, 3, 3) source triangle
-            Q = out.vertices[out.faces[rows]]  # (r, 3, 3) output corners
-            e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
-            d = Q - P[:, None, 0]
-            g11, g12, g22 = (np.einsum("ij,ij->i", x, y) for x, y in ((e1, e1), (e1, e2), (e2, e2)))
-            det = np.where(g11 * g22 - g12**2 > 0, g11 * g22 - g12**2, 1.0)
-            r1, r2 = np.einsum("icj,ij->ic", d, e1), np.einsum("icj,ij->ic", d, e2)
-            b1 = (g22[:, None] * r1 - g12[:, None] * r2) / det[:, None]
-            b2 = (g11[:, None] * r2 - g12[:, None] * r1) / det[:, None]
-            bary = np.stack([1.0 - b1 - b2, b1, b2], axis=2)  # (r, corner, source corner)
+            bary = barycentric(self.vertices[self.faces[src]], out.vertices[out.faces[rows]])
             result[rows] = np.einsum("icj,ij...->ic...", bary, corners[src])
             return result
 
@@ -183,6 +174,20 @@ class Surface:
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """``(min, max)`` corners of the bounding box."""
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+
+def barycentric(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """(r, k, 3) barycentric coordinates of the points ``Q`` (r, k, 3) in the triangles ``P``
+    (r, 3, 3), from their projections on each triangle's plane."""
+    e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+    d = Q - P[:, None, 0]
+    g11, g12, g22 = (np.einsum("ij,ij->i", x, y) for x, y in ((e1, e1), (e1, e2), (e2, e2)))
+    det = g11 * g22 - g12**2
+    det = np.where(det > 0, det, 1.0)
+    r1, r2 = np.einsum("icj,ij->ic", d, e1), np.einsum("icj,ij->ic", d, e2)
+    b1 = (g22[:, None] * r1 - g12[:, None] * r2) / det[:, None]
+    b2 = (g11[:, None] * r2 - g12[:, None] * r1) / det[:, None]
+    return np.stack([1.0 - b1 - b2, b1, b2], axis=2)
 
 
 def _finish(surface: Surface, validate: bool, repair: bool, self_intersections: bool) -> Surface:

@@ -46,7 +46,7 @@ def test_the_unrefined_crack_of_a_split_block_halves_a_sphere():
     check(frags, e, refined)
     # Piece 1 is the half with x > 1 (split_block's default labels).
     assert frags[1].vertices[:, 0].mean() > frags[0].vertices[:, 0].mean()
-    assert np.linalg.norm(frags.crack_offset) < 1e-8  # at most a tiny general-position shift
+    assert np.linalg.norm(frags.crack_offset) < 1e-4  # at most a tiny general-position shift (1e-5 × diagonal per attempt)
 
 
 def test_a_slit_of_the_low_res_crack_is_kept_on_both_sides():
@@ -69,7 +69,7 @@ def test_e_may_be_the_cage_itself():
     refined = RefinedCrack.unrefined(anim)
     frags = assemble(e, refined, anim)
     check(frags, e, refined)
-    assert [round(f.volume(), 6) for f in frags] == [1.0, 1.0]
+    assert [f.volume() for f in frags] == pytest.approx([1.0, 1.0], abs=1e-4)  # the crack may be shifted by 1e-5 × diagonal
     with pytest.raises(AssembleError, match="says piece"):
         assemble(e, refined, anim, boundary_extension=0.0)
 

@@ -17,7 +17,7 @@ from ..errors import InputError
 from ..lowres.animation import LowresAnimation
 from ..lowres.crack import Crack, extract_crack
 from ..refine.crack import RefinedCrack
-from ..surface import Surface
+from ..surface import Surface, barycentric
 from .fragments import Fragment, Fragments
 
 __all__ = ["AssembleError", "FragmentReport", "assemble", "validate_fragments"]
@@ -41,15 +41,96 @@ def _interpolate(per_corner: np.ndarray, source: np.ndarray, bary: np.ndarray, e
     return out
 
 
+SLIVER = 1e-10
+"""A face is a sliver when twice its area, with the vertices rounded to float32 as USD stores
+them, is at most this × the square of its fragment's largest extent (100 × below what
+downstream tools count as zero-area, 1e-12)."""
+
+
+def _areas2(V32: np.ndarray, F: np.ndarray) -> np.ndarray:
+    p = V32[F]
+    return np.linalg.norm(np.cross(p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 0, :]), axis=-1)
+
+
+def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """Flip away the slivers of one closed fragment (in place); returns the faces changed.
+
+    A sliver (a, b, c) whose vertex c lies almost on its longest edge ab is replaced, with the
+    face (b, a, d) across ab, by (c, a, d) and (c, d, b): no vertex moves, the surface stays
+    closed and manifold (a flip that would repeat an edge is not done), and when both faces
+    come from one source face the geometry is exactly the same. The two new faces take the
+    kind and source of the larger face. Slivers cut by the crack close to an E vertex or
+    where two points of the cut nearly coincide are the usual ones.
+    """
+    V32 = V.astype(np.float32).astype(np.float64)
+    ext = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
+    tol = SLIVER * ext * ext
+    area = _areas2(V32, F)
+    if not (area <= tol).any():
+        return np.zeros(0, dtype=np.int64)
+    he = {(int(F[f, k]), int(F[f, (k + 1) % 3])): f for f in range(len(F)) for k in range(3)}
+    changed: set[int] = set()
+    for _ in range(8):
+        bad = np.flatnonzero(_areas2(V32, F) <= tol)
+        progress = False
+        for f in bad.tolist():
+            tri = F[f].tolist()
+            if _areas2(V32, np.array(tri)) > tol:
+                continue
+            lengths = [np.linalg.norm(V[tri[(k + 1) % 3]] - V[tri[k]]) for k in range(3)]
+            for k in np.argsort(lengths)[::-1].tolist():
+                a, b, c = tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]
+                g = he.get((b, a))
+                if g is None or g == f:
+                    continue
+                d = next(int(x) for x in F[g] if x != a and x != b)
+                if d == c or (c, d) in he or (d, c) in he:
+                    continue
+                new = np.array([[c, a, d], [c, d, b]])
+                if (_areas2(V32, new) <= tol).any():
+                    continue
+                pg = V[F[g]]
+                ng = np.cross(pg[1] - pg[0], pg[2] - pg[0])
+                pn = V[new]
+                nn = np.cross(pn[:, 1] - pn[:, 0], pn[:, 2] - pn[:, 0])
+                if (nn @ ng <= 0).any():
+                    continue  # would fold over
+                for t in ((a, b), (b, c), (c, a)):
+                    he.pop(t, None)
+                for t in ((b, a), (a, d), (d, b)):
+                    he.pop(t, None)
+                F[f], F[g] = new[0], new[1]
+                kind[f], source[f] = kind[g], source[g]
+                for h in (f, g):
+                    for j in range(3):
+                        he[(int(F[h, j]), int(F[h, (j + 1) % 3]))] = h
+                changed.update((f, g))
+                progress = True
+                break
+        if not progress:
+            break
+    return np.array(sorted(changed), dtype=np.int64)
+
+
+def _zero_area_faces(V: np.ndarray, F: np.ndarray) -> int:
+    """Faces whose area is zero as downstream tools see it: twice the area, with the vertices
+    rounded to float32, at most 1e-12 × the squared largest extent of the fragment."""
+    if len(F) == 0:
+        return 0
+    V32 = V.astype(np.float32).astype(np.float64)
+    ext = float(np.ptp(V32, axis=0).max())
+    return int((_areas2(V32, F) <= 1e-12 * ext * ext).sum())
+
+
 def assemble(
     surface: Surface,
     refined: RefinedCrack,
     anim: LowresAnimation,
     *,
     crack: Crack | None = None,
-    perturbation: float = 1e-9,
+    perturbation: float = 1e-5,
     max_attempts: int = 6,
-    boundary_extension: float = 1e-7,
+    boundary_extension: float = 1e-4,
     validate: bool = True,
     check_self_intersections: bool = True,
 ) -> Fragments:
@@ -101,10 +182,16 @@ def assemble(
     )
     fragments = []
     for d in out["fragments"]:
-        kind = d["face_kind"]
+        kind = np.array(d["face_kind"])
+        source = np.array(d["face_source"])
+        faces = np.array(d["faces"])
+        bary = np.array(d["corner_bary"])
+        changed = _flip_slivers(d["vertices"], faces, kind, source)
+        ext = changed[kind[changed] == 0]
+        if len(ext):
+            bary[ext] = barycentric(surface.vertices[surface.faces[source[ext]]], d["vertices"][faces[ext]])
+        d["faces"], d["face_kind"], d["face_source"] = faces, kind, source
         exterior = kind == 0
-        source = d["face_source"]
-        bary = d["corner_bary"]
         uv = _interpolate(surface.corner_uv, source, bary, exterior) if surface.corner_uv is not None else None
         normals = None
         if surface.corner_normals is not None:
@@ -159,7 +246,8 @@ class FragmentReport:
 
 def validate_fragments(fragments: Fragments, surface: Surface | None = None, *, raise_on_error: bool = False) -> FragmentReport:
     """Check a fragment set: each fragment closed, edge- and vertex-manifold, consistently
-    oriented, of positive volume, without zero-area triangles; the volumes summing to E's (of
+    oriented, of positive volume, without zero-area triangles (also as exported: vertices in
+    float32, twice the area at most 1e-12 × the fragment's squared extent); the volumes summing to E's (of
     ``surface``, else ``fragments.exterior_volume`` when set) to a relative 1e-6.
 
     Returns a :class:`FragmentReport`; with ``raise_on_error`` an invalid set raises
@@ -171,6 +259,10 @@ def validate_fragments(fragments: Fragments, surface: Surface | None = None, *, 
         for f in fragments
     ]
     problems = list(_core.validate_fragments(meshes, expected))
+    for i, (piece, V, F) in enumerate(meshes):
+        zero = _zero_area_faces(V, F)
+        if zero:
+            problems.append(f"fragment {i} (piece {piece}): {zero} zero-area face(s) (as exported in float32)")
     report = FragmentReport(problems=problems, volumes=[f.volume() for f in fragments], expected_volume=expected)
     if raise_on_error and problems:
         raise AssembleError("invalid fragments: " + "; ".join(problems))

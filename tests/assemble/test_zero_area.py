@@ -1,0 +1,59 @@
+"""Assembly never emits zero-area faces: slivers of the cut are flipped away, and the
+validation reports any that are left (as exported: vertices rounded to float32)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from assemble_cases import plane_crack, single_piece_block, sphere
+from fracref.assemble import Fragments, assemble, validate_fragments
+from fracref.assemble.assemble import _flip_slivers, _zero_area_faces
+from fracref.assemble.fragments import Fragment
+
+BLOCK = single_piece_block()
+
+
+def zero_area(frags: Fragments) -> int:
+    return sum(_zero_area_faces(f.vertices, f.faces) for f in frags)
+
+
+@pytest.mark.parametrize("offset", [3e-12, 2e-10, 1e-8])
+def test_a_cut_passing_a_hair_from_e_vertices_leaves_no_zero_area_face(offset):
+    e = sphere(centre=(1.0, 0.5, 0.5))
+    # The plane runs `offset` beside an E vertex: its cut triangles have a corner almost on the cut.
+    x = e.vertices[np.argmin(np.abs(e.vertices[:, 0] - 1.05)), 0] + offset
+    frags = assemble(e, plane_crack((x, 0.5, 0.5), (1.0, 0.0, 0.0)), BLOCK)
+    report = validate_fragments(frags, e)
+    assert report.ok, report.problems
+    assert zero_area(frags) == 0
+    assert report.total_volume == pytest.approx(e.volume(), rel=1e-9)
+    # UVs are the corners' (x, y) on E: still true on the faces the flips touched.
+    for f in frags:
+        ext = f.face_kind == 0
+        assert np.allclose(f.corner_uv[ext], f.vertices[f.faces[ext]][:, :, :2], atol=1e-6)
+
+
+def test_a_sliver_is_flipped_without_moving_a_vertex():
+    # A square pyramid whose base is split through a point a hair from the base diagonal.
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5 - 1e-12, 0], [0.5, 0.5, 1.0]])
+    # The base faces down; (2, 4, 0) is a sliver along the diagonal 0–2; then the four sides.
+    F = np.array([[0, 4, 1], [1, 4, 2], [2, 4, 0], [0, 3, 2], [0, 1, 5], [1, 2, 5], [2, 3, 5], [3, 0, 5]])
+    frag = Fragment(0, V, F, np.zeros(len(F), np.uint8), np.arange(len(F)), np.full(len(V), -1))
+    before = frag.volume()
+    assert _zero_area_faces(V, F) == 1
+    kind, source, faces = frag.face_kind.copy(), frag.face_source.copy(), F.copy()
+    changed = _flip_slivers(V, faces, kind, source)
+    assert len(changed) == 2 and _zero_area_faces(V, faces) == 0
+    flipped = Fragments([Fragment(0, V, faces, kind, source, frag.vertex_crack_face)])
+    assert validate_fragments(flipped).ok
+    assert flipped[0].volume() == pytest.approx(before, rel=1e-12)
+
+
+def test_the_validation_reports_zero_area_faces():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5, 0.5 + 1e-13, 0]])
+    # A tetrahedron whose bottom face is split at a point on its edge: two faces, one a sliver.
+    F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 4, 3], [4, 2, 3], [1, 2, 4]])
+    frags = Fragments([Fragment(0, V, F, np.zeros(6, np.uint8), np.arange(6), np.full(5, -1))])
+    problems = validate_fragments(frags).problems
+    assert any("zero-area face" in p for p in problems)

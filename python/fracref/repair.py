@@ -378,13 +378,13 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray, *, merge_tolerance: flo
     F, counts["shells_flipped"] = _orient_shells(V, F, pairs)
     total_pairs = len(pairs)
     cut_counts = dict(counts)  # re-filling the cut-out crossings is not reported as filling holes
-    rings = 1
+    rings = 0
     while len(pairs):
         shell = _shells(F)
         inner = pairs[shell[pairs[:, 0]] == shell[pairs[:, 1]]]
         if not len(inner):
             break
-        if rings > 4:
+        if rings > 5:
             raise InputError(f"{name}: {len(inner)} pair(s) of faces still intersect after cutting out the crossings; remesh the surface")
         cut = _ring(F, np.unique(inner), rings)
         keep = np.ones(len(F), dtype=bool)

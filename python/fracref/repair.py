@@ -401,7 +401,9 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray, *, merge_tolerance: flo
     V, F = _compact(V, F)
     notes = []
     if merged or dropped:
-        notes.append(f"merged {merged} duplicate vertex(es), dropped {dropped} degenerate or repeated face(s)")
+        parts = [f"merged {merged} coincident vertex(es)"] if merged else []
+        parts += [f"dropped {dropped} degenerate or repeated face(s)"] if dropped else []
+        notes.append(", ".join(parts))
     if counts["split"] or counts["nm_edges"]:
         notes.append(f"split {counts['split']} vertex(es) joining sheets ({counts['nm_edges']} edge(s) had three or more faces), so the surface is a manifold")
     if counts["flipped"] or counts["shells_flipped"]:

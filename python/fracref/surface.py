@@ -93,7 +93,7 @@ class Surface:
                 problems.append(
                     f"{len(pairs)} pair(s) of faces intersect each other (first: faces {f} and {g}, "
                     f"near {np.round(self.vertices[self.faces[f]].mean(axis=0), 6).tolist()}); "
-                    "the surface must not intersect itself: boolean-union the overlapping parts (or use --repair)"
+                    "the surface must not intersect itself: boolean-union the overlapping parts"
                 )
         return problems
 

@@ -105,8 +105,11 @@ def run(path: Path, tets: int, budget: int, folder: Path) -> dict:
             max_gap_before_fracture=v["max_gap_before_fracture"],
             crack_intersecting_pairs=v["crack_intersecting_pairs"],
         )
-        check = subprocess.run([sys.executable, str(TOOLS / "verify_usd.py"), settings.output.usd], capture_output=True, text=True, check=False)
-        verified = json.loads(check.stdout) if check.returncode == 0 and check.stdout.strip() else {"problems": [check.stderr.strip()[-300:]]}
+        check = subprocess.run([sys.executable, str(TOOLS / "verify_usd.py"), settings.output.usd, "--min-fragments", "1"], capture_output=True, text=True, check=False)
+        try:  # it prints its JSON and exits 1 when it found problems
+            verified = json.loads(check.stdout)
+        except json.JSONDecodeError:
+            verified = {"problems": [check.stderr.strip()[-300:] or "verify_usd.py printed nothing"]}
         row["verify_usd"] = {k: verified.get(k) for k in ("problems", "degenerate_faces", "fragments", "volume_sum") if k in verified}
         row["zero_area_faces"] = int(verified.get("degenerate_faces", 0) or 0)
         row["valid"] = not v["problems"] and v["max_gap_before_fracture"] == 0.0 and v["crack_intersecting_pairs"] == 0 and not verified.get("problems")

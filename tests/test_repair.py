@@ -235,3 +235,27 @@ def test_simulate_refuses_a_self_intersecting_mesh_before_any_work_and_repairs_i
     assert "\n" not in str(err.value)
     anim = simulate(s, tets=300, duration=0.05, fps=20, repair=True)
     assert any("united exactly" in n for n in anim.meta["surface_notes"])
+
+
+def test_cli_refuses_in_one_line_before_any_work_and_repairs_with_the_flag(tmp_path, capsys):
+    from fracref.cli import main
+    from fracref.lowres import save_lowres
+
+    V, F = _inner_box([0.2, 0.2, 0.2], [1.7, 1.7, 0.8])
+    mesh = tmp_path / "open.obj"
+    mesh.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in V) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F[:-3]))
+    out = tmp_path / "o.lowres.npz"
+    assert main(["simulate", "--mesh", str(mesh), "--tets", "200", "--duration", "0.05", "-o", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "only one face" in err and "--repair" in err and not out.exists()
+    assert main(["simulate", "--mesh", str(mesh), "--tets", "200", "--duration", "0.05", "-o", str(out), "--quiet", "--repair"]) == 0
+    assert "repaired: filled 1 hole(s)" in capsys.readouterr().out
+    anim, _ = _scene()
+    lowres = save_lowres(anim, tmp_path / "block.lowres.npz")
+    usd = tmp_path / "out.usda"
+    base = ["refine", str(lowres), "--surface", str(mesh), "--vertex-budget", "1500", "--refine-iterations", "2", "-o", str(usd)]
+    assert main(base) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "only one face" in err and not usd.exists()
+    assert main(base + ["--repair"]) == 0
+    assert "repaired: filled 1 hole(s)" in capsys.readouterr().out and usd.exists()

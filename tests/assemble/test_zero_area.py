@@ -8,7 +8,7 @@ import pytest
 
 from assemble_cases import plane_crack, single_piece_block, sphere
 from fracref.assemble import Fragments, assemble, validate_fragments
-from fracref.assemble.assemble import _flip_slivers, _zero_area_faces
+from fracref.assemble.assemble import _collapse_needles, _flip_slivers, _zero_area_faces
 from fracref.assemble.fragments import Fragment
 
 BLOCK = single_piece_block()
@@ -57,3 +57,20 @@ def test_the_validation_reports_zero_area_faces():
     frags = Fragments([Fragment(0, V, F, np.zeros(6, np.uint8), np.arange(6), np.full(5, -1))])
     problems = validate_fragments(frags).problems
     assert any("zero-area face" in p for p in problems)
+
+
+def test_a_needle_is_collapsed_keeping_the_crack_vertex():
+    # An octahedron with one vertex doubled a hair away: the faces between the two are needles.
+    V = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [0, 0, 1 - 1e-11]], dtype=float)
+    # The faces 1-3-4 and 3-0-4 of the upper half use the double 6; the needles 1-6-4, 6-0-4 close it.
+    F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 6], [3, 0, 6], [1, 6, 4], [6, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    crack_face = np.array([-1, -1, -1, -1, -1, -1, 7])  # vertex 6 is a crack vertex, 4 an E vertex
+    frag = Fragment(0, V, F, np.zeros(len(F), np.uint8), np.arange(len(F)), crack_face)
+    assert validate_fragments(Fragments([frag])).problems == ["fragment 0 (piece 0): 2 zero-area face(s) (as exported in float32)"]
+    kind, source = frag.face_kind.copy(), frag.face_source.copy()
+    V2, F2, kind2, source2, crack2, alive, touched = _collapse_needles(V, F.copy(), kind, source, crack_face)
+    assert len(V2) == 6 and len(F2) == 8 and alive.sum() == 8 and touched.sum() == 2
+    assert crack2.tolist().count(7) == 1 and [0, 0, 1 - 1e-11] in V2.tolist()  # the crack vertex stayed
+    out = Fragments([Fragment(0, V2, F2, kind2, source2, crack2)])
+    assert validate_fragments(out).ok
+    assert out[0].volume() == pytest.approx(4 / 3, rel=1e-9)

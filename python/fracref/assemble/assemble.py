@@ -58,8 +58,8 @@ def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.nda
     A sliver (a, b, c) whose vertex c lies almost on its longest edge ab is replaced, with the
     face (b, a, d) across ab, by (c, a, d) and (c, d, b): no vertex moves, the surface stays
     closed and manifold (a flip that would repeat an edge is not done), and when both faces
-    come from one source face the geometry is exactly the same. The two new faces take the
-    kind and source of the larger face. Slivers cut by the crack close to an E vertex or
+    come from one source face the geometry is exactly the same. Only faces of one kind are
+    flipped together (never across a cut curve); the new faces take the source of the larger. Slivers cut by the crack close to an E vertex or
     where two points of the cut nearly coincide are the usual ones.
     """
     V32 = V.astype(np.float32).astype(np.float64)
@@ -81,8 +81,8 @@ def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.nda
             for k in np.argsort(lengths)[::-1].tolist():
                 a, b, c = tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]
                 g = he.get((b, a))
-                if g is None or g == f:
-                    continue
+                if g is None or g == f or kind[g] != kind[f]:
+                    continue  # across a cut curve: fracture faces keep only crack vertices
                 d = next(int(x) for x in F[g] if x != a and x != b)
                 if d == c or (c, d) in he or (d, c) in he:
                     continue
@@ -110,6 +110,74 @@ def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.nda
         if not progress:
             break
     return np.array(sorted(changed), dtype=np.int64)
+
+
+def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.ndarray, crack_face: np.ndarray):  # noqa: ANN202
+    """Collapse the short edges of the slivers a flip cannot mend (two points of the cut a
+    hair apart, such as a crack edge crossing E right beside an E vertex).
+
+    The edge's two faces go and one end takes the other's place; the end kept is a crack
+    vertex when there is one, so the copies of crack vertices in neighbouring fragments stay
+    where they are (an E vertex moves by the edge's length, far below float32 resolution).
+    Collapses that would pinch the surface (link condition), fold a face over or make another
+    sliver are not done. Returns (V, F, kind, source, crack_face, the input faces kept, the
+    kept faces whose corners moved).
+    """
+    V32 = V.astype(np.float32).astype(np.float64)
+    ext = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
+    tol = SLIVER * ext * ext
+    bad = np.flatnonzero(_areas2(V32, F) <= tol)
+    touched = np.zeros(len(F), dtype=bool)
+    if not len(bad):
+        return V, F, kind, source, crack_face, np.ones(len(F), dtype=bool), touched
+    F = F.copy()
+    alive = np.ones(len(F), dtype=bool)
+    faces_of: dict[int, set[int]] = {}
+    for f, row in enumerate(F.tolist()):
+        for v in row:
+            faces_of.setdefault(v, set()).add(f)
+
+    def normal(row: np.ndarray) -> np.ndarray:
+        p = V[row]
+        return np.cross(p[1] - p[0], p[2] - p[0])
+
+    for f in bad.tolist():
+        if not alive[f] or _areas2(V32, F[f]) > tol:
+            continue
+        tri = F[f].tolist()
+        lengths = [np.linalg.norm(V[tri[(k + 1) % 3]] - V[tri[k]]) for k in range(3)]
+        for k in np.argsort(lengths).tolist():
+            a, b = tri[k], tri[(k + 1) % 3]
+            if crack_face[a] < 0 <= crack_face[b]:
+                a, b = b, a  # keep the crack vertex, remove the other
+            shared = faces_of[a] & faces_of[b]
+            if len(shared) != 2:
+                continue
+            ring = lambda v: {int(x) for g in faces_of[v] for x in F[g]} - {v}  # noqa: E731
+            opposite = {int(x) for g in shared for x in F[g]} - {a, b}
+            if (ring(a) & ring(b)) != opposite:
+                continue
+            moved = []
+            for g in faces_of[b] - shared:
+                row = F[g].copy()
+                row[row == b] = a
+                if normal(row) @ normal(F[g]) <= 0 or _areas2(V32, row) <= tol:
+                    break
+                moved.append((g, row))
+            else:
+                for g in shared:
+                    alive[g] = False
+                    for v in F[g].tolist():
+                        faces_of[v].discard(g)
+                for g, row in moved:
+                    F[g] = row
+                    faces_of[a].add(g)
+                    touched[g] = True
+                faces_of[b] = set()
+                break
+    F, kind, source, touched = F[alive], kind[alive], source[alive], touched[alive]
+    used, inverse = np.unique(F, return_inverse=True)
+    return V[used], inverse.reshape(-1, 3), kind, source, crack_face[used], alive, touched
 
 
 def _zero_area_faces(V: np.ndarray, F: np.ndarray) -> int:
@@ -186,11 +254,14 @@ def assemble(
         source = np.array(d["face_source"])
         faces = np.array(d["faces"])
         bary = np.array(d["corner_bary"])
-        changed = _flip_slivers(d["vertices"], faces, kind, source)
-        ext = changed[kind[changed] == 0]
-        if len(ext):
-            bary[ext] = barycentric(surface.vertices[surface.faces[source[ext]]], d["vertices"][faces[ext]])
-        d["faces"], d["face_kind"], d["face_source"] = faces, kind, source
+        changed = np.zeros(len(faces), dtype=bool)
+        changed[_flip_slivers(d["vertices"], faces, kind, source)] = True
+        V, faces, kind, source, crack_face, alive, touched = _collapse_needles(d["vertices"], faces, kind, source, d["vertex_crack_face"])
+        bary = bary[alive]
+        redo = np.flatnonzero((changed[alive] | touched) & (kind == 0))
+        if len(redo):
+            bary[redo] = barycentric(surface.vertices[surface.faces[source[redo]]], V[faces[redo]])
+        d["vertices"], d["faces"], d["face_kind"], d["face_source"], d["vertex_crack_face"] = V, faces, kind, source, crack_face
         exterior = kind == 0
         uv = _interpolate(surface.corner_uv, source, bary, exterior) if surface.corner_uv is not None else None
         normals = None

@@ -44,7 +44,14 @@ def _interpolate(per_corner: np.ndarray, source: np.ndarray, bary: np.ndarray, e
 SLIVER = 1e-10
 """A face is a sliver when twice its area, with the vertices rounded to float32 as USD stores
 them, is at most this × the square of its fragment's largest extent (100 × below what
-downstream tools count as zero-area, 1e-12)."""
+downstream tools count as zero-area, 1e-12). A flip or collapse is done only when every face
+it makes is above ``FLOOR`` × the squared extent (10 × above zero-area)."""
+
+FLOOR = 1e-11
+
+ZERO = 1e-12
+"""Twice the area, float32 vertices, over the squared extent, at or below which a face counts
+as zero-area (what downstream tools, and :func:`validate_fragments`, count)."""
 
 
 def _areas2(V32: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -64,7 +71,7 @@ def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.nda
     """
     V32 = V.astype(np.float32).astype(np.float64)
     ext = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
-    tol = SLIVER * ext * ext
+    tol, floor = SLIVER * ext * ext, FLOOR * ext * ext
     area = _areas2(V32, F)
     if not (area <= tol).any():
         return np.zeros(0, dtype=np.int64)
@@ -87,7 +94,7 @@ def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.nda
                 if d == c or (c, d) in he or (d, c) in he:
                     continue
                 new = np.array([[c, a, d], [c, d, b]])
-                if (_areas2(V32, new) <= tol).any():
+                if (_areas2(V32, new) <= floor).any():
                     continue
                 pg = V[F[g]]
                 ng = np.cross(pg[1] - pg[0], pg[2] - pg[0])
@@ -125,7 +132,8 @@ def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np
     """
     V32 = V.astype(np.float32).astype(np.float64)
     ext = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
-    tol = SLIVER * ext * ext
+    # Only faces that are (nearly) zero-area are collapsed: this moves a vertex, a flip does not.
+    tol, floor = FLOOR * ext * ext, 2 * ZERO * ext * ext
     bad = np.flatnonzero(_areas2(V32, F) <= tol)
     touched = np.zeros(len(F), dtype=bool)
     if not len(bad):
@@ -141,40 +149,46 @@ def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np
         p = V[row]
         return np.cross(p[1] - p[0], p[2] - p[0])
 
-    for f in bad.tolist():
-        if not alive[f] or _areas2(V32, F[f]) > tol:
-            continue
-        tri = F[f].tolist()
-        lengths = [np.linalg.norm(V[tri[(k + 1) % 3]] - V[tri[k]]) for k in range(3)]
-        for k in np.argsort(lengths).tolist():
-            a, b = tri[k], tri[(k + 1) % 3]
-            if crack_face[a] < 0 <= crack_face[b]:
-                a, b = b, a  # keep the crack vertex, remove the other
-            shared = faces_of[a] & faces_of[b]
-            if len(shared) != 2:
+    for _ in range(4):  # a collapse can unblock its neighbours' (link condition)
+        progress = False
+        for f in bad.tolist():
+            if not alive[f] or _areas2(V32, F[f]) > tol:
                 continue
-            ring = lambda v: {int(x) for g in faces_of[v] for x in F[g]} - {v}  # noqa: E731
-            opposite = {int(x) for g in shared for x in F[g]} - {a, b}
-            if (ring(a) & ring(b)) != opposite:
-                continue
-            moved = []
-            for g in faces_of[b] - shared:
-                row = F[g].copy()
-                row[row == b] = a
-                if normal(row) @ normal(F[g]) <= 0 or _areas2(V32, row) <= tol:
+            tri = F[f].tolist()
+            lengths = [np.linalg.norm(V[tri[(k + 1) % 3]] - V[tri[k]]) for k in range(3)]
+            for k in np.argsort(lengths).tolist():
+                a, b = tri[k], tri[(k + 1) % 3]
+                if crack_face[a] < 0 <= crack_face[b]:
+                    a, b = b, a  # keep the crack vertex, remove the other
+                shared = faces_of[a] & faces_of[b]
+                if len(shared) != 2:
+                    continue
+                ring = lambda v: {int(x) for g in faces_of[v] for x in F[g]} - {v}  # noqa: E731
+                opposite = {int(x) for g in shared for x in F[g]} - {a, b}
+                if (ring(a) & ring(b)) != opposite:
+                    continue
+                moved = []
+                for g in faces_of[b] - shared:
+                    row = F[g].copy()
+                    row[row == b] = a
+                    if normal(row) @ normal(F[g]) <= 0 or _areas2(V32, row) <= floor:
+                        break
+                    moved.append((g, row))
+                else:
+                    for g in shared:
+                        alive[g] = False
+                        for v in F[g].tolist():
+                            faces_of[v].discard(g)
+                    for g, row in moved:
+                        F[g] = row
+                        faces_of[a].add(g)
+                        touched[g] = True
+                    faces_of[b] = set()
+                    progress = True
                     break
-                moved.append((g, row))
-            else:
-                for g in shared:
-                    alive[g] = False
-                    for v in F[g].tolist():
-                        faces_of[v].discard(g)
-                for g, row in moved:
-                    F[g] = row
-                    faces_of[a].add(g)
-                    touched[g] = True
-                faces_of[b] = set()
-                break
+        if not progress:
+            break
+        bad = np.flatnonzero(alive & (_areas2(V32, F) <= tol))
     F, kind, source, touched = F[alive], kind[alive], source[alive], touched[alive]
     used, inverse = np.unique(F, return_inverse=True)
     return V[used], inverse.reshape(-1, 3), kind, source, crack_face[used], alive, touched
@@ -187,7 +201,7 @@ def _zero_area_faces(V: np.ndarray, F: np.ndarray) -> int:
         return 0
     V32 = V.astype(np.float32).astype(np.float64)
     ext = float(np.ptp(V32, axis=0).max())
-    return int((_areas2(V32, F) <= 1e-12 * ext * ext).sum())
+    return int((_areas2(V32, F) <= ZERO * ext * ext).sum())
 
 
 def assemble(

@@ -88,7 +88,10 @@ def run(path: Path, tets: int, budget: int, folder: Path) -> dict:
             row["repaired_volume"] = repaired.volume()
             row["union_relative_difference"] = None if ref is None else abs(repaired.volume() - ref) / abs(ref)
         lowres = folder / (path.stem + ".lowres.npz")
-        anim = simulate(str(path), scenario="drop", tets=tets, repair=True)
+        # A tet mesh is simulated as it is (--tets does not apply); its small tets need more substeps.
+        substeps = 80 if path.suffix.lower() in TET_SUFFIXES else None
+        anim = simulate(str(path), scenario="drop", tets=tets, repair=True, substeps=substeps)
+        row["substeps"] = substeps
         save_lowres(anim, lowres)
         row["tets"] = anim.tet_count
         settings = Settings()
@@ -149,6 +152,15 @@ def main() -> None:
                 ["mesh", "input", "fragments", "valid", "zero-area", "vs union", "untouched", "s"], table)
     valid = sum(r["valid"] for r in rows)
     print(f"{valid}/{len(rows)} valid; zero-area faces in all: {sum(r.get('zero_area_faces', 0) for r in rows)}")
+    if args.only:  # update those rows of an earlier full run
+        from common import RESULTS
+
+        try:
+            earlier = json.loads((RESULTS / "meshes.json").read_text())["meshes"]
+        except (OSError, ValueError, KeyError):
+            earlier = []
+        redone = {r["mesh"] for r in rows}
+        rows = sorted([r for r in earlier if r["mesh"] not in redone] + rows, key=lambda r: r["mesh"])
     out = write_json("meshes", {"tets": args.tets, "vertex_budget": args.budget, "strength": "rock", "scenario": "drop", "meshes": rows})
     print(f"wrote {out}")
 

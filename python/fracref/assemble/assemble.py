@@ -17,7 +17,7 @@ from ..errors import InputError
 from ..lowres.animation import LowresAnimation
 from ..lowres.crack import Crack, extract_crack
 from ..refine.crack import RefinedCrack
-from ..surface import Surface
+from ..surface import Surface, barycentric
 from .fragments import Fragment, Fragments
 
 __all__ = ["AssembleError", "FragmentReport", "assemble", "validate_fragments"]
@@ -41,15 +41,178 @@ def _interpolate(per_corner: np.ndarray, source: np.ndarray, bary: np.ndarray, e
     return out
 
 
+SLIVER = 1e-10
+"""A face is a sliver when twice its area, with the vertices rounded to float32 as USD stores
+them, is at most this × the square of its fragment's largest extent (100 × below what
+downstream tools count as zero-area, 1e-12). A flip or collapse is done only when every face
+it makes is above ``FLOOR`` × the squared extent (10 × above zero-area)."""
+
+FLOOR = 1e-11
+
+ZERO = 1e-12
+"""Twice the area, float32 vertices, over the squared extent, at or below which a face counts
+as zero-area (what downstream tools, and :func:`validate_fragments`, count)."""
+
+
+def _areas2(V32: np.ndarray, F: np.ndarray) -> np.ndarray:
+    p = V32[F]
+    return np.linalg.norm(np.cross(p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 0, :]), axis=-1)
+
+
+def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """Flip away the slivers of one closed fragment (in place); returns the faces changed.
+
+    A sliver (a, b, c) whose vertex c lies almost on its longest edge ab is replaced, with the
+    face (b, a, d) across ab, by (c, a, d) and (c, d, b): no vertex moves, the surface stays
+    closed and manifold (a flip that would repeat an edge is not done), and when both faces
+    come from one source face the geometry is exactly the same. Only faces of one kind are
+    flipped together (never across a cut curve); the new faces take the source of the larger. Slivers cut by the crack close to an E vertex or
+    where two points of the cut nearly coincide are the usual ones.
+    """
+    V32 = V.astype(np.float32).astype(np.float64)
+    ext = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
+    tol, floor = SLIVER * ext * ext, FLOOR * ext * ext
+    area = _areas2(V32, F)
+    if not (area <= tol).any():
+        return np.zeros(0, dtype=np.int64)
+    he = {(int(F[f, k]), int(F[f, (k + 1) % 3])): f for f in range(len(F)) for k in range(3)}
+    changed: set[int] = set()
+    for _ in range(8):
+        bad = np.flatnonzero(_areas2(V32, F) <= tol)
+        progress = False
+        for f in bad.tolist():
+            tri = F[f].tolist()
+            if _areas2(V32, np.array(tri)) > tol:
+                continue
+            lengths = [np.linalg.norm(V[tri[(k + 1) % 3]] - V[tri[k]]) for k in range(3)]
+            for k in np.argsort(lengths)[::-1].tolist():
+                a, b, c = tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]
+                g = he.get((b, a))
+                if g is None or g == f or kind[g] != kind[f]:
+                    continue  # across a cut curve: fracture faces keep only crack vertices
+                d = next(int(x) for x in F[g] if x != a and x != b)
+                if d == c or (c, d) in he or (d, c) in he:
+                    continue
+                new = np.array([[c, a, d], [c, d, b]])
+                if (_areas2(V32, new) <= floor).any():
+                    continue
+                pg = V[F[g]]
+                ng = np.cross(pg[1] - pg[0], pg[2] - pg[0])
+                pn = V[new]
+                nn = np.cross(pn[:, 1] - pn[:, 0], pn[:, 2] - pn[:, 0])
+                if (nn @ ng <= 0).any():
+                    continue  # would fold over
+                for t in ((a, b), (b, c), (c, a)):
+                    he.pop(t, None)
+                for t in ((b, a), (a, d), (d, b)):
+                    he.pop(t, None)
+                F[f], F[g] = new[0], new[1]
+                kind[f], source[f] = kind[g], source[g]
+                for h in (f, g):
+                    for j in range(3):
+                        he[(int(F[h, j]), int(F[h, (j + 1) % 3]))] = h
+                changed.update((f, g))
+                progress = True
+                break
+        if not progress:
+            break
+    return np.array(sorted(changed), dtype=np.int64)
+
+
+def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.ndarray, crack_face: np.ndarray):  # noqa: ANN202
+    """Collapse the short edges of the slivers a flip cannot mend (two points of the cut a
+    hair apart, such as a crack edge crossing E right beside an E vertex).
+
+    The edge's two faces go and one end takes the other's place; the end kept is a crack
+    vertex when there is one, so the copies of crack vertices in neighbouring fragments stay
+    where they are (an E vertex moves by the edge's length, far below float32 resolution).
+    Collapses that would pinch the surface (link condition), fold a face over or make another
+    sliver are not done. Returns (V, F, kind, source, crack_face, the input faces kept, the
+    kept faces whose corners moved).
+    """
+    V32 = V.astype(np.float32).astype(np.float64)
+    ext = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
+    # Only faces that are (nearly) zero-area are collapsed: this moves a vertex, a flip does not.
+    tol, floor = FLOOR * ext * ext, 2 * ZERO * ext * ext
+    bad = np.flatnonzero(_areas2(V32, F) <= tol)
+    touched = np.zeros(len(F), dtype=bool)
+    if not len(bad):
+        return V, F, kind, source, crack_face, np.ones(len(F), dtype=bool), touched
+    F = F.copy()
+    alive = np.ones(len(F), dtype=bool)
+    faces_of: dict[int, set[int]] = {}
+    for f, row in enumerate(F.tolist()):
+        for v in row:
+            faces_of.setdefault(v, set()).add(f)
+
+    def normal(row: np.ndarray) -> np.ndarray:
+        p = V[row]
+        return np.cross(p[1] - p[0], p[2] - p[0])
+
+    for _ in range(4):  # a collapse can unblock its neighbours' (link condition)
+        progress = False
+        for f in bad.tolist():
+            if not alive[f] or _areas2(V32, F[f]) > tol:
+                continue
+            tri = F[f].tolist()
+            lengths = [np.linalg.norm(V[tri[(k + 1) % 3]] - V[tri[k]]) for k in range(3)]
+            for k in np.argsort(lengths).tolist():
+                a, b = tri[k], tri[(k + 1) % 3]
+                if crack_face[a] < 0 <= crack_face[b]:
+                    a, b = b, a  # keep the crack vertex, remove the other
+                shared = faces_of[a] & faces_of[b]
+                if len(shared) != 2:
+                    continue
+                ring = lambda v: {int(x) for g in faces_of[v] for x in F[g]} - {v}  # noqa: E731
+                opposite = {int(x) for g in shared for x in F[g]} - {a, b}
+                if (ring(a) & ring(b)) != opposite:
+                    continue
+                moved = []
+                for g in faces_of[b] - shared:
+                    row = F[g].copy()
+                    row[row == b] = a
+                    if normal(row) @ normal(F[g]) <= 0 or _areas2(V32, row) <= floor:
+                        break
+                    moved.append((g, row))
+                else:
+                    for g in shared:
+                        alive[g] = False
+                        for v in F[g].tolist():
+                            faces_of[v].discard(g)
+                    for g, row in moved:
+                        F[g] = row
+                        faces_of[a].add(g)
+                        touched[g] = True
+                    faces_of[b] = set()
+                    progress = True
+                    break
+        if not progress:
+            break
+        bad = np.flatnonzero(alive & (_areas2(V32, F) <= tol))
+    F, kind, source, touched = F[alive], kind[alive], source[alive], touched[alive]
+    used, inverse = np.unique(F, return_inverse=True)
+    return V[used], inverse.reshape(-1, 3), kind, source, crack_face[used], alive, touched
+
+
+def _zero_area_faces(V: np.ndarray, F: np.ndarray) -> int:
+    """Faces whose area is zero as downstream tools see it: twice the area, with the vertices
+    rounded to float32, at most 1e-12 × the squared largest extent of the fragment."""
+    if len(F) == 0:
+        return 0
+    V32 = V.astype(np.float32).astype(np.float64)
+    ext = float(np.ptp(V32, axis=0).max())
+    return int((_areas2(V32, F) <= ZERO * ext * ext).sum())
+
+
 def assemble(
     surface: Surface,
     refined: RefinedCrack,
     anim: LowresAnimation,
     *,
     crack: Crack | None = None,
-    perturbation: float = 1e-9,
+    perturbation: float = 1e-5,
     max_attempts: int = 6,
-    boundary_extension: float = 1e-7,
+    boundary_extension: float = 1e-4,
     validate: bool = True,
     check_self_intersections: bool = True,
 ) -> Fragments:
@@ -101,10 +264,19 @@ def assemble(
     )
     fragments = []
     for d in out["fragments"]:
-        kind = d["face_kind"]
+        kind = np.array(d["face_kind"])
+        source = np.array(d["face_source"])
+        faces = np.array(d["faces"])
+        bary = np.array(d["corner_bary"])
+        changed = np.zeros(len(faces), dtype=bool)
+        changed[_flip_slivers(d["vertices"], faces, kind, source)] = True
+        V, faces, kind, source, crack_face, alive, touched = _collapse_needles(d["vertices"], faces, kind, source, d["vertex_crack_face"])
+        bary = bary[alive]
+        redo = np.flatnonzero((changed[alive] | touched) & (kind == 0))
+        if len(redo):
+            bary[redo] = barycentric(surface.vertices[surface.faces[source[redo]]], V[faces[redo]])
+        d["vertices"], d["faces"], d["face_kind"], d["face_source"], d["vertex_crack_face"] = V, faces, kind, source, crack_face
         exterior = kind == 0
-        source = d["face_source"]
-        bary = d["corner_bary"]
         uv = _interpolate(surface.corner_uv, source, bary, exterior) if surface.corner_uv is not None else None
         normals = None
         if surface.corner_normals is not None:
@@ -159,7 +331,8 @@ class FragmentReport:
 
 def validate_fragments(fragments: Fragments, surface: Surface | None = None, *, raise_on_error: bool = False) -> FragmentReport:
     """Check a fragment set: each fragment closed, edge- and vertex-manifold, consistently
-    oriented, of positive volume, without zero-area triangles; the volumes summing to E's (of
+    oriented, of positive volume, without zero-area triangles (also as exported: vertices in
+    float32, twice the area at most 1e-12 × the fragment's squared extent); the volumes summing to E's (of
     ``surface``, else ``fragments.exterior_volume`` when set) to a relative 1e-6.
 
     Returns a :class:`FragmentReport`; with ``raise_on_error`` an invalid set raises
@@ -171,6 +344,10 @@ def validate_fragments(fragments: Fragments, surface: Surface | None = None, *, 
         for f in fragments
     ]
     problems = list(_core.validate_fragments(meshes, expected))
+    for i, (piece, V, F) in enumerate(meshes):
+        zero = _zero_area_faces(V, F)
+        if zero:
+            problems.append(f"fragment {i} (piece {piece}): {zero} zero-area face(s) (as exported in float32)")
     report = FragmentReport(problems=problems, volumes=[f.volume() for f in fragments], expected_volume=expected)
     if raise_on_error and problems:
         raise AssembleError("invalid fragments: " + "; ".join(problems))

@@ -31,6 +31,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dump-config", action="store_true", help="print the default settings as TOML and exit")
     p.add_argument("--report", metavar="FILE.json", help="write the summary (times, counts, validation) as JSON")
     p.add_argument("--force", action="store_true", help="write into existing non-empty output folders, replacing only files of the names fracref writes (nothing else is touched)")
+    p.add_argument("--repair", action="store_true", help="repair --surface first when it is open, non-manifold, inconsistently wound or self-intersecting (says what it did)")
     settings = Settings()
     for section, obj in settings.sections().items():
         group = p.add_argument_group(f"[{section}] settings")
@@ -176,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
     if settings.output.usd:
         stage_settings(anim, settings.output.up_axis or None, settings.output.meters_per_unit or None)
     if args.surface:
-        surface = load_surface(args.surface)
+        surface = load_surface(args.surface, repair=args.repair, self_intersections=True)
         checks.surface_fits(anim, surface)
     else:
         surface = cage_surface(anim, inset=CAGE_INSET).validate()
@@ -185,9 +186,11 @@ def run(args: argparse.Namespace) -> int:
     from .progress import StageProgress
 
     with protect(inputs), allow_merge(args.force), StageProgress() as progress:
-        result = refine(anim, surface=surface, settings=settings, progress=progress)
+        result = refine(anim, surface=surface, settings=settings, progress=progress, repair=args.repair)
         from .progress import print_report
 
+        for note in result.surface.notes:
+            print(note)
         print_report(result.report)
         if args.report:
             from ..atomic import atomic_file

@@ -1,6 +1,7 @@
 # Typed signatures of the native module `fracref._core` (crates/fracref-py).
 # tests/test_core_stub.py keeps this file and the module in step.
 from collections.abc import Callable
+import os
 from typing import Any
 
 import numpy as np
@@ -188,4 +189,21 @@ class Rig:
     ) -> None: ...
     def evaluate(self, frame: F64, time: float) -> F64: ...
     def evaluate_f32(self, frame: F64, time: float, out: npt.NDArray[np.float32], offsets: I64) -> npt.NDArray[np.float32]: ...
+    def __len__(self) -> int: ...
+
+class SequenceWriter:
+    """The static parts of an OBJ or PLY frame sequence; writes batches of frames in parallel
+    (see crates/fracref-py/src/export.rs)."""
+
+    def __init__(
+        self,
+        format: str,
+        offsets: I64,
+        face_offsets: I64,
+        faces: I64,
+        face_kind: npt.NDArray[np.uint8],
+        corner_uv: F64 | None = None,
+        names: list[str] | None = None,
+    ) -> None: ...
+    def write(self, rig: Rig, frames: F64, times: F64, folder: str | os.PathLike[str], files: list[str], headers: list[str]) -> list[int]: ...
     def __len__(self) -> int: ...

@@ -128,3 +128,26 @@ def test_bad_paths_and_formats_are_clear_errors(tmp_path, scene):
     with pytest.raises(InputError):
         write_fragments(tmp_path / "taken" / "rest", scene.fragments)
     assert [p.name for p in tmp_path.iterdir()] == ["taken"]
+
+
+def test_native_sequences_match_the_python_reference_writer(tmp_path, scene):
+    anim, frags, rig = scene.anim, scene.fragments, scene.rig
+    for fmt in ("ply", "obj"):
+        fast = write_sequence(tmp_path / f"native_{fmt}", frags, rig, anim, format=fmt)
+        slow = write_sequence(tmp_path / f"python_{fmt}", frags, rig, anim, format=fmt, native=False)
+        assert sorted(p.name for p in fast.iterdir()) == sorted(p.name for p in slow.iterdir())
+        assert (fast / "frames.json").read_text() == (slow / "frames.json").read_text()
+        for k in range(anim.frame_count):
+            a, b = fast / f"frame_{k:04d}.{fmt}", slow / f"frame_{k:04d}.{fmt}"
+            if fmt == "ply":
+                assert a.read_bytes() == b.read_bytes()  # float32 positions, same records
+                continue
+            (va, ga), (vb, gb) = read_obj(a), read_obj(b)
+            assert ga == gb
+            # The native writer prints the float32 position (what USD holds), exactly.
+            x32 = rig.evaluate(anim.frames[k], anim.times[k]).astype(np.float32)
+            assert np.array_equal(va.astype(np.float32), x32)
+            assert np.allclose(va, vb, rtol=1e-6, atol=1e-7)
+            ta = [ln for ln in a.read_text().splitlines() if ln.startswith("vt ")]
+            tb = [ln for ln in b.read_text().splitlines() if ln.startswith("vt ")]
+            assert np.allclose(np.array([ln.split()[1:] for ln in ta], float), np.array([ln.split()[1:] for ln in tb], float), atol=1e-7)

@@ -14,6 +14,7 @@
 //! - [`refine`]: stage ③, the refined crack network.
 //! - [`assemble`]: stage ④, cutting the exterior surface with the crack into closed fragments.
 //! - [`rig`]: stages ⑤ and ⑥, binding output vertices to the low-res tets and evaluating frames.
+//! - [`export`]: stage ⑦'s OBJ/PLY sequences, written in parallel over frames.
 //! - [`sim`]: the built-in low-res fracture simulator (XPBD, fracture by node duplication) and
 //!   its embedding mesh (a body-centred-cubic lattice clipped to a surface).
 //!
@@ -24,6 +25,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod assemble;
+pub mod export;
 pub mod field;
 pub mod lowres;
 pub mod mesh;

@@ -12,6 +12,7 @@ use pyo3::prelude::*;
 mod assemble;
 mod convert;
 mod errors;
+mod export;
 mod field;
 mod lowres;
 mod mesh;
@@ -29,5 +30,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     refine::register(m)?;
     rig::register(m)?;
     sim::register(m)?;
+    export::register(m)?;
     Ok(())
 }

@@ -110,7 +110,7 @@ fn weights(
 /// A bound rig, evaluated in Rust (stage ⑥).
 #[pyclass(name = "Rig", module = "fracref._core", frozen)]
 pub struct PyRig {
-    inner: Rig,
+    pub(crate) inner: Rig,
 }
 
 impl PyRig {

@@ -20,6 +20,7 @@ from typing import IO
 
 import numpy as np
 
+from .. import _core
 from ..assemble import Fragments
 from ..atomic import atomic_dir
 from ..errors import InputError
@@ -129,35 +130,74 @@ def write_sequence(
     *,
     format: str = "obj",  # noqa: A002
     progress: Callable[[int, int], None] | None = None,
+    native: bool = True,
 ) -> Path:
     """Write one ``format`` file per frame into ``folder`` (created, or replaced whole once the
-    new one is complete). A failure or an interruption leaves ``folder`` as it was."""
+    new one is complete). A failure or an interruption leaves ``folder`` as it was.
+
+    The native core formats and writes the frames in parallel (a batch of frames per call,
+    ``progress`` after each batch); ``native=False`` is the reference writer in Python, one
+    frame at a time (kept for comparison: the same files, positions to float32 precision).
+    """
     fmt = _format(format, SEQUENCE_FORMATS)
     check_scene(fragments, rig, anim)
     st = corner_st(fragments)
     names = [f"fragment_{i:03d}" for i in range(len(fragments))]
-    files = []
-    if fmt == "obj":
-        static = _obj_static([(names[i], len(f.vertices), f.faces, np.asarray(f.face_kind), st[i]) for i, f in enumerate(fragments)])
+    files = [{"file": f"frame_{k:04d}.{fmt}", "frame": k, "time": float(t)} for k, t in enumerate(anim.times)]
     with atomic_dir(folder) as tmp:
         if fmt == "obj":
             (tmp / "fracref.mtl").write_text(_MTL)
-        for k, t, x in rig.frames(anim):
-            name = f"frame_{k:04d}.{fmt}"
-            header = f"fracref frame {k} time {t:.9g}"
-            pos = rig.split(x)
-            if fmt == "obj":
-                with open(tmp / name, "w") as fh:
-                    _write_obj(fh, pos, static, header)
-            else:
-                with open(tmp / name, "wb") as fh:
-                    _write_ply(fh, [(i, pos[i], f.faces, f.face_kind) for i, f in enumerate(fragments)], header)
-            files.append({"file": name, "frame": k, "time": t})
-            if progress is not None:
-                progress(k + 1, anim.frame_count)
+        if native:
+            _native_frames(tmp, fmt, fragments, rig, anim, st, names, files, progress)
+        else:
+            _python_frames(tmp, fmt, fragments, rig, anim, st, names, files, progress)
         meta = {"format": fmt, "fps": anim.fps, "fragments": names, "frames": files}
         (tmp / "frames.json").write_text(json.dumps(meta, indent=1))
     return Path(folder)
+
+
+def _header(entry: dict) -> str:
+    return f"fracref frame {entry['frame']} time {entry['time']:.9g}"
+
+
+def _native_frames(tmp: Path, fmt: str, fragments: Fragments, rig: Rig, anim: LowresAnimation, st: list[np.ndarray], names: list[str], files: list[dict], progress: Callable[[int, int], None] | None) -> None:
+    """The frames, formatted and written by the native core, parallel over each batch."""
+    offsets = np.ascontiguousarray(rig.offsets, dtype=np.int64)
+    face_offsets = np.concatenate([[0], np.cumsum([len(f.faces) for f in fragments])]).astype(np.int64)
+    faces = np.ascontiguousarray(np.concatenate([np.asarray(f.faces, dtype=np.int64).reshape(-1, 3) for f in fragments]))
+    kind = np.ascontiguousarray(np.concatenate([np.asarray(f.face_kind, dtype=np.uint8) for f in fragments]))
+    if fmt == "obj":
+        uv = np.ascontiguousarray(np.concatenate([u.reshape(-1, 3, 2) for u in st]), dtype=np.float64)
+        writer = _core.SequenceWriter(fmt, offsets, face_offsets, faces, kind, uv, names)
+    else:
+        writer = _core.SequenceWriter(fmt, offsets, face_offsets, faces, kind)
+    batch = 2 * (os.cpu_count() or 1)
+    for start in range(0, anim.frame_count, batch):
+        chunk = files[start : start + batch]
+        stop = start + len(chunk)
+        frames = np.ascontiguousarray(anim.frames[start:stop], dtype=np.float64)
+        times = np.ascontiguousarray(anim.times[start:stop], dtype=np.float64)
+        writer.write(rig._native, frames, times, tmp, [e["file"] for e in chunk], [_header(e) for e in chunk])  # type: ignore[attr-defined]
+        if progress is not None:
+            for k in range(start, stop):
+                progress(k + 1, anim.frame_count)
+
+
+def _python_frames(tmp: Path, fmt: str, fragments: Fragments, rig: Rig, anim: LowresAnimation, st: list[np.ndarray], names: list[str], files: list[dict], progress: Callable[[int, int], None] | None) -> None:
+    """The reference writer: each frame formatted in Python."""
+    if fmt == "obj":
+        static = _obj_static([(names[i], len(f.vertices), f.faces, np.asarray(f.face_kind), st[i]) for i, f in enumerate(fragments)])
+    for k, _t, x in rig.frames(anim):
+        entry = files[k]
+        pos = rig.split(x)
+        if fmt == "obj":
+            with open(tmp / entry["file"], "w") as fh:
+                _write_obj(fh, pos, static, _header(entry))
+        else:
+            with open(tmp / entry["file"], "wb") as fh:
+                _write_ply(fh, [(i, pos[i], f.faces, f.face_kind) for i, f in enumerate(fragments)], _header(entry))
+        if progress is not None:
+            progress(k + 1, anim.frame_count)
 
 
 def fragment_properties(V: np.ndarray, F: np.ndarray) -> dict:

@@ -1,0 +1,162 @@
+//! Bindings of `fracref_core::export`: a `SequenceWriter` holds the static parts of an OBJ or
+//! PLY sequence and writes batches of frames, evaluated by a bound `Rig`, without the GIL.
+
+use std::path::PathBuf;
+
+use fracref_core::export::{write_frames, FrameJob, SequenceMesh, Topology};
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use crate::convert::index_rows;
+use crate::rig::PyRig;
+
+fn export_error(e: fracref_core::export::ExportError) -> PyErr {
+    Python::attach(|py| crate::errors::input_error(py, &e))
+}
+
+fn offsets(name: &str, a: &PyReadonlyArray1<'_, i64>) -> PyResult<Vec<usize>> {
+    a.as_array()
+        .iter()
+        .map(|&o| {
+            usize::try_from(o)
+                .map_err(|_| PyValueError::new_err(format!("{name}: {o} is negative")))
+        })
+        .collect()
+}
+
+/// The static parts of an OBJ or PLY sequence (topology, UVs, groups, materials).
+#[pyclass(name = "SequenceWriter", module = "fracref._core", frozen)]
+pub struct PySequenceWriter {
+    inner: SequenceMesh,
+}
+
+#[pymethods]
+impl PySequenceWriter {
+    /// `format` "obj" or "ply"; `offsets` / `face_offsets` (P + 1,) int64; `faces` (m, 3)
+    /// int64 local to their fragment; `face_kind` (m,) uint8; for OBJ `corner_uv` (m, 3, 2)
+    /// float64 and `names` (P group names).
+    #[new]
+    #[pyo3(signature = (format, offsets, face_offsets, faces, face_kind, corner_uv=None, names=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        format: &str,
+        offsets: PyReadonlyArray1<'_, i64>,
+        face_offsets: PyReadonlyArray1<'_, i64>,
+        faces: PyReadonlyArray2<'_, i64>,
+        face_kind: PyReadonlyArray1<'_, u8>,
+        corner_uv: Option<PyReadonlyArray3<'_, f64>>,
+        names: Option<Vec<String>>,
+    ) -> PyResult<Self> {
+        let off = self::offsets("offsets", &offsets)?;
+        let foff = self::offsets("face_offsets", &face_offsets)?;
+        let faces = index_rows::<3>("faces", &faces)?;
+        let kind: Vec<u8> = face_kind.as_array().iter().copied().collect();
+        let topo = Topology {
+            offsets: &off,
+            face_offsets: &foff,
+            faces: &faces,
+            face_kind: &kind,
+        };
+        let inner = match format {
+            "obj" => {
+                let uv = corner_uv.ok_or_else(|| PyValueError::new_err("obj needs corner_uv"))?;
+                if uv.shape()[1..] != [3, 2] {
+                    return Err(PyValueError::new_err(format!(
+                        "corner_uv: expected shape (m, 3, 2), got {:?}",
+                        uv.shape()
+                    )));
+                }
+                let flat = uv
+                    .as_slice()
+                    .map_err(|_| PyValueError::new_err("corner_uv: not C-contiguous"))?;
+                let uv: Vec<[[f64; 2]; 3]> = flat
+                    .chunks_exact(6)
+                    .map(|c| [[c[0], c[1]], [c[2], c[3]], [c[4], c[5]]])
+                    .collect();
+                let names = names.ok_or_else(|| PyValueError::new_err("obj needs names"))?;
+                py.detach(|| SequenceMesh::obj(topo, &uv, &names))
+            }
+            "ply" => py.detach(|| SequenceMesh::ply(topo)),
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "format {other:?}: use obj or ply"
+                )))
+            }
+        }
+        .map_err(export_error)?;
+        Ok(PySequenceWriter { inner })
+    }
+
+    /// Write frames: `frames` (k, N, 3) float64 node positions at `times` (k,), evaluated by
+    /// `rig` and written to `folder/files[j]` with comment `headers[j]`, in parallel over
+    /// frames. Returns the bytes written per file.
+    #[allow(clippy::too_many_arguments)]
+    fn write(
+        &self,
+        py: Python<'_>,
+        rig: &Bound<'_, PyRig>,
+        frames: PyReadonlyArray3<'_, f64>,
+        times: PyReadonlyArray1<'_, f64>,
+        folder: PathBuf,
+        files: Vec<String>,
+        headers: Vec<String>,
+    ) -> PyResult<Vec<u64>> {
+        let rig = &rig.get().inner;
+        let shape = frames.shape().to_vec();
+        let k = shape[0];
+        if shape[2] != 3
+            || shape[1] != rig.node_count
+            || times.len() != k
+            || files.len() != k
+            || headers.len() != k
+        {
+            return Err(PyValueError::new_err(format!(
+                "frames {:?}, {} times, {} files, {} headers: expected ({k}, {}, 3) and {k} of each",
+                shape,
+                times.len(),
+                files.len(),
+                headers.len(),
+                rig.node_count
+            )));
+        }
+        if rig.len() != self.inner.vertex_count() {
+            return Err(PyValueError::new_err(format!(
+                "the rig binds {} vertices but the fragments have {}",
+                rig.len(),
+                self.inner.vertex_count()
+            )));
+        }
+        let flat = frames
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("frames: not C-contiguous"))?;
+        let nodes: Vec<[f64; 3]> = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let times: Vec<f64> = times.as_array().iter().copied().collect();
+        let jobs: Vec<FrameJob> = files
+            .into_iter()
+            .zip(headers)
+            .map(|(file, header)| FrameJob { file, header })
+            .collect();
+        let n = rig.node_count;
+        let mesh = &self.inner;
+        py.detach(|| {
+            write_frames(mesh, &folder, &jobs, |j, out| {
+                rig.evaluate_with(&nodes[j * n..(j + 1) * n], times[j], out, |x| {
+                    x.map(|c| c as f32)
+                })
+            })
+        })
+        .map_err(export_error)
+    }
+
+    /// Number of vertices per frame.
+    fn __len__(&self) -> usize {
+        self.inner.vertex_count()
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PySequenceWriter>()?;
+    Ok(())
+}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fracref import InputError
-from fracref.export import NEVER, usd_problems, write_usd
+from fracref.export import NEVER, MaterialOptions, usd_problems, write_usd
 from fracref.export.uv import corner_st
 
 pxr = pytest.importorskip("pxr")
@@ -130,3 +130,100 @@ def test_usd_problems_catches_a_stale_extent(tmp_path, scene):
     stage.GetRootLayer().Save()
     problems = usd_problems(path)
     assert len(problems) == 1 and "extent does not bound points at time 5" in problems[0]
+
+
+def _bound(prim):  # noqa: ANN001, ANN202
+    from pxr import UsdShade
+
+    mat, _rel = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    return mat
+
+
+def test_subsets_are_bound_to_two_preview_surface_materials(tmp_path, scene):
+    from pxr import UsdShade
+
+    path = write_usd(tmp_path / "m.usda", scene.fragments, scene.rig, scene.anim, materials=MaterialOptions(fracture_color=(0.1, 0.2, 0.3)))
+    assert usd_problems(path) == []
+    stage = Usd.Stage.Open(str(path))
+    assert stage.GetPrimAtPath("/fracref/materials").IsA(UsdGeom.Scope)
+    colors = {}
+    for label in ("exterior", "fracture"):
+        mat = UsdShade.Material(stage.GetPrimAtPath(f"/fracref/materials/{label}"))
+        shader = mat.ComputeSurfaceSource()[0]
+        assert shader.GetIdAttr().Get() == "UsdPreviewSurface"
+        colors[label] = tuple(shader.GetInput("diffuseColor").Get())
+    assert colors["fracture"] == pytest.approx((0.1, 0.2, 0.3))
+    meshes = [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
+    assert len(meshes) == len(scene.fragments)
+    for prim, frag in zip(meshes, scene.fragments):
+        mesh = UsdGeom.Mesh(prim)
+        for label in ("exterior", "fracture"):
+            subset = stage.GetPrimAtPath(prim.GetPath().AppendChild(label))
+            assert _bound(subset).GetPath() == f"/fracref/materials/{label}"
+        ok, why = UsdGeom.Mesh.ValidateTopology(mesh.GetFaceVertexIndicesAttr().Get(), mesh.GetFaceVertexCountsAttr().Get(), len(frag.vertices))
+        assert ok, why
+        dc = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("displayColor")
+        assert dc.GetInterpolation() == "uniform"
+        per_face = np.asarray(dc.ComputeFlattened())
+        assert len(per_face) == len(frag.faces)
+        assert np.allclose(per_face[frag.face_kind == 1], (0.1, 0.2, 0.3))
+        assert np.allclose(per_face[frag.face_kind == 0], colors["exterior"])
+
+
+def test_existing_material_prims_are_bound_instead(tmp_path, scene):
+    from pxr import Sdf, UsdShade
+
+    path = write_usd(tmp_path / "m.usdc", scene.fragments, scene.rig, scene.anim, materials=MaterialOptions(exterior="/Looks/stone", fracture="/Looks/rough"))
+    stage = Usd.Stage.Open(str(path))
+    assert not stage.GetPrimAtPath("/fracref/materials/exterior")  # not written when bound elsewhere
+    looks = Usd.Stage.CreateNew(str(tmp_path / "looks.usda"))
+    for name in ("stone", "rough"):
+        UsdShade.Material.Define(looks, f"/Looks/{name}")
+    looks.GetRootLayer().Save()
+    shot = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
+    shot.GetRootLayer().subLayerPaths = [str(path), str(tmp_path / "looks.usda")]
+    mesh = next(p for p in shot.Traverse() if p.IsA(UsdGeom.Mesh))
+    assert _bound(mesh.GetChild("exterior")).GetPath() == Sdf.Path("/Looks/stone")
+    assert _bound(mesh.GetChild("fracture")).GetPath() == Sdf.Path("/Looks/rough")
+    with pytest.raises(InputError, match="material exterior"):
+        write_usd(tmp_path / "bad.usdc", scene.fragments, scene.rig, scene.anim, materials=MaterialOptions(exterior="Looks stone"))
+    with pytest.raises(InputError, match="colour"):
+        write_usd(tmp_path / "bad.usdc", scene.fragments, scene.rig, scene.anim, materials=MaterialOptions(exterior_color=(2, 0, 0)))
+
+
+def test_normals_are_face_varying_sharp_at_cracks_and_follow_the_motion(tmp_path, scene):
+    anim, frags, rig = scene.anim, scene.fragments, scene.rig
+    path = write_usd(tmp_path / "n.usdc", frags, rig, anim)
+    stage = Usd.Stage.Open(str(path))
+    last = float(anim.frame_count - 1)
+    for i, frag in enumerate(frags):
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(f"/fracref/object/fragment_{i:03d}"))
+        nv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
+        assert nv.GetInterpolation() == "faceVarying"
+        assert list(nv.GetAttr().GetTimeSamples()) == [float(k) for k in range(anim.frame_count)]
+        for t in (0.0, last):
+            n = np.asarray(nv.ComputeFlattened(t)).reshape(-1, 3, 3)
+            assert n.shape == (len(frag.faces), 3, 3)
+            assert np.allclose(np.linalg.norm(n, axis=2), 1.0, atol=1e-5)
+            p = np.asarray(mesh.GetPointsAttr().Get(t), dtype=np.float64)[frag.faces]
+            fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+            fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+            # Every corner normal leans the face's way (blocks: flat faces, so they agree).
+            assert np.all(np.einsum("fj,fcj->fc", fn, n) > 0.5)
+    # Even with no crease angle (everything smooth), a vertex on a crack edge keeps one normal
+    # for its exterior faces and another for its fracture faces; a flat exterior side is smooth.
+    stage = Usd.Stage.Open(str(write_usd(tmp_path / "s.usdc", frags, rig, anim, crease_degrees=180.0)))
+    checked = 0
+    for i, frag in enumerate(frags):
+        nv = UsdGeom.PrimvarsAPI(stage.GetPrimAtPath(f"/fracref/object/fragment_{i:03d}")).GetPrimvar("normals")
+        n0 = np.asarray(nv.ComputeFlattened(0.0)).reshape(-1, 3, 3)
+        kind = np.asarray(frag.face_kind)
+        for v in np.unique(frag.faces[kind == 1]):
+            rows, cols = np.nonzero(frag.faces == v)
+            ext = kind[rows] == 0
+            if ext.any() and (~ext).any():
+                a, b = n0[rows[ext], cols[ext]], n0[rows[~ext], cols[~ext]]
+                assert np.ptp(a, axis=0).max() < 1e-6 and np.ptp(b, axis=0).max() < 1e-6
+                assert np.abs(a[0] @ b[0]) < 0.99
+                checked += 1
+    assert checked > 0

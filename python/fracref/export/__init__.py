@@ -11,10 +11,11 @@ Every writer is atomic: a failure or an interruption leaves nothing behind.
 """
 
 from .files import SEQUENCE_FORMATS, REST_FORMATS, write_fragments, write_sequence
-from .usd import NEVER, USD_EXTENSIONS, usd_problems, write_usd
+from .usd import NEVER, USD_EXTENSIONS, MaterialOptions, usd_problems, write_usd
 
 __all__ = [
     "NEVER",
+    "MaterialOptions",
     "REST_FORMATS",
     "SEQUENCE_FORMATS",
     "USD_EXTENSIONS",

@@ -3,23 +3,31 @@
 Layout (standard ``UsdGeom`` schemas only, so usdview, Houdini and Blender read it)::
 
     /fracref                      Xform, the default prim
+      /materials                  Scope: UsdPreviewSurface materials exterior, fracture
+                                  (and one per material group of E, when E has several)
       /<name>                     Xform, one per object
         /fragment_000             Mesh: static topology, points + extent at every frame
-          /exterior  /fracture    GeomSubset, family "materialBind", type "partition"
+          /exterior  /fracture    GeomSubset, family "materialBind", type "partition",
+                                  bound to its material (UsdShade.MaterialBindingAPI)
         /fragment_001 ...
 
 Per mesh: ``subdivisionScheme = "none"``; primvars ``rest`` (point3f[], vertex: the material
 position, to texture the interior in 3-D), ``fracture_time`` (float[], vertex: the vertex's
 switch time in seconds, :data:`NEVER` when it never switches, the first frame's time when it
 follows its own piece from the start), ``st`` (texCoord2f[], faceVarying: E's UVs on exterior
-faces, a box projection in material space elsewhere) and ``piece`` (int, constant); optionally
-``velocities`` at every frame. Time code = time × fps, so ``timeCodesPerSecond`` is the fps.
+faces, a box projection in material space elsewhere), ``piece`` (int, constant),
+``displayColor`` (uniform, indexed: each face the colour of its material, for viewers without
+shading) and ``normals`` (faceVarying, indexed, at every frame: E's normals where E has them,
+else smooth within each face kind with crack edges and creases kept sharp; see
+:mod:`.normals`); optionally ``velocities`` at every frame. Time code = time × fps, so ``timeCodesPerSecond`` is the fps.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -29,9 +37,10 @@ from ..atomic import atomic_file
 from ..errors import InputError
 from ..lowres import LowresAnimation
 from ..rig import Rig
+from .normals import DEFAULT_CREASE_DEGREES, CornerNormals
 from .uv import corner_st
 
-__all__ = ["NEVER", "USD_EXTENSIONS", "usd_problems", "write_usd"]
+__all__ = ["NEVER", "USD_EXTENSIONS", "MaterialOptions", "parse_color", "usd_problems", "write_usd"]
 
 NEVER = -1.0
 """``fracture_time`` of a vertex that never switches (it lies in a tet of its own piece)."""
@@ -50,6 +59,109 @@ def _pxr():  # noqa: ANN202
     except ImportError as exc:  # pragma: no cover - usd-core is a dependency
         raise InputError("USD export needs usd-core: pip install usd-core") from exc
     return Sdf, Usd, UsdGeom, Vt
+
+
+MATERIALS_SCOPE = "/fracref/materials"
+
+EXTERIOR_COLOR = (0.8, 0.8, 0.8)
+FRACTURE_COLOR = (0.8, 0.35, 0.2)
+
+
+def parse_color(text: str | tuple[float, float, float], what: str = "color") -> tuple[float, float, float]:
+    """``"r g b"`` / ``"r,g,b"`` (0..1) or ``"#rrggbb"`` as a linear RGB triple."""
+    if not isinstance(text, str):
+        rgb = tuple(float(c) for c in text)
+    elif text.strip().startswith("#") and len(text.strip()) == 7:
+        h = text.strip()[1:]
+        try:
+            rgb = tuple(int(h[i : i + 2], 16) / 255.0 for i in (0, 2, 4))
+        except ValueError:
+            rgb = ()
+    else:
+        try:
+            rgb = tuple(float(c) for c in re.split(r"[,\s]+", text.strip()) if c)
+        except ValueError:
+            rgb = ()
+    if len(rgb) != 3 or not all(0.0 <= c <= 1.0 for c in rgb):
+        raise InputError(f"{what} = {text!r}: give three numbers 0..1 (\"0.8 0.35 0.2\") or #rrggbb")
+    return rgb  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class MaterialOptions:
+    """The materials bound to the fragments' subsets."""
+
+    exterior_color: tuple[float, float, float] = EXTERIOR_COLOR
+    """Base colour of the ``exterior`` UsdPreviewSurface (and of E's material groups)."""
+    fracture_color: tuple[float, float, float] = FRACTURE_COLOR
+    """Base colour of the ``fracture`` UsdPreviewSurface."""
+    exterior: str = ""
+    """Path of an existing material prim to bind to the exterior faces instead (e.g. from a
+    layer the user sublayers); empty writes and binds ``/fracref/materials/exterior``."""
+    fracture: str = ""
+    """The same for the fracture faces."""
+    groups: tuple[str, ...] = ()
+    """Names of E's material groups (OBJ ``usemtl``), when it has several."""
+    face_group: np.ndarray | None = field(default=None, compare=False)
+    """(E faces,) index into ``groups`` per E face, -1 for none; exterior faces from a group
+    form a subset (and material) of that name."""
+
+    @classmethod
+    def from_surface(cls, surface, **kw) -> MaterialOptions:  # noqa: ANN001
+        """Options with E's material groups (``Surface.material_names`` / ``face_material``)."""
+        names = tuple(getattr(surface, "material_names", ()) or ())
+        fm = getattr(surface, "face_material", None)
+        if fm is None or len(names) < 2:
+            return cls(**kw)
+        return cls(groups=names, face_group=np.asarray(fm), **kw)
+
+
+def _identifier(name: str, taken: set[str]) -> str:
+    """A prim name from a material name: letters, digits and _, unique among ``taken``."""
+    base = re.sub(r"[^A-Za-z0-9_]", "_", name) or "material"
+    if base[0].isdigit():
+        base = "_" + base
+    out, k = base, 1
+    while out in taken:
+        out, k = f"{base}_{k}", k + 1
+    taken.add(out)
+    return out
+
+
+def _check_material_path(path: str, what: str) -> str:
+    Sdf = _pxr()[0]
+    if path and not (Sdf.Path.IsValidPathString(path) and Sdf.Path(path).IsAbsolutePath() and Sdf.Path(path).IsPrimPath()):
+        raise InputError(f"{what} = {path!r}: give the absolute path of a material prim, e.g. /Looks/stone")
+    return path
+
+
+def _define_materials(stage, specs: list[tuple[str, tuple[float, float, float]]]) -> dict[str, object]:  # noqa: ANN001
+    """UsdPreviewSurface materials under :data:`MATERIALS_SCOPE`, by prim name."""
+    from pxr import Gf, Sdf, UsdGeom, UsdShade
+
+    UsdGeom.Scope.Define(stage, MATERIALS_SCOPE)
+    out = {}
+    for name, rgb in specs:
+        mat = UsdShade.Material.Define(stage, f"{MATERIALS_SCOPE}/{name}")
+        shader = UsdShade.Shader.Define(stage, f"{MATERIALS_SCOPE}/{name}/PreviewSurface")
+        shader.CreateIdAttr("UsdPreviewSurface")
+        shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*rgb))
+        shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.6 if name != "fracture" else 0.85)
+        shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+        mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+        out[name] = mat
+    return out
+
+
+def _bind(prim, target) -> None:  # noqa: ANN001
+    """Bind ``target`` (a UsdShade.Material, or the path of a material prim) to ``prim``."""
+    from pxr import Sdf, UsdShade
+
+    api = UsdShade.MaterialBindingAPI.Apply(prim)
+    if isinstance(target, str):
+        api.GetDirectBindingRel().SetTargets([Sdf.Path(target)])
+    else:
+        api.Bind(target)
 
 
 def stage_settings(anim: LowresAnimation, up_axis: str | None, meters_per_unit: float | None) -> tuple[str, float, float]:
@@ -123,12 +235,18 @@ def write_usd(
     up_axis: str | None = None,
     meters_per_unit: float | None = None,
     velocities: bool = False,
+    materials: MaterialOptions | None = None,
+    normals: bool = True,
+    crease_degrees: float = DEFAULT_CREASE_DEGREES,
     progress: Progress | None = None,
 ) -> Path:
     """Write the animated ``fragments`` (driven by ``rig`` over ``anim``) to ``path`` atomically.
 
     The format follows the extension (``.usda`` text, ``.usd`` / ``.usdc`` binary crate). A
     failure or an interruption leaves nothing at ``path`` (nor a temporary file).
+    ``materials`` chooses the bound materials (default: the two UsdPreviewSurfaces);
+    ``normals`` writes face-varying normals at every frame, with edges sharper than
+    ``crease_degrees`` kept sharp.
     """
     Sdf, Usd, UsdGeom, Vt = _pxr()
     target = Path(path)
@@ -138,9 +256,19 @@ def write_usd(
     if not Sdf.Path.IsValidIdentifier(name):
         raise InputError(f"name = {name!r}: a USD prim name is letters, digits and _, not starting with a digit")
     check_scene(fragments, rig, anim)
+    mo = materials or MaterialOptions()
+    ext_target = _check_material_path(mo.exterior, "material exterior")
+    frac_target = _check_material_path(mo.fracture, "material fracture")
+    exterior_rgb = parse_color(mo.exterior_color, "exterior colour")
+    fracture_rgb = parse_color(mo.fracture_color, "fracture colour")
     axis, mpu, fps = stage_settings(anim, up_axis, meters_per_unit)
     codes = [time_code(float(t), fps) for t in anim.times]
     st_all = corner_st(fragments)
+    corner_normals = CornerNormals.build(fragments, rig.offsets, crease_degrees=crease_degrees) if normals else None
+    # Subsets: 0 exterior, 1 fracture, 2 + g E's material group g.
+    taken = {"exterior", "fracture"}
+    group_names = [_identifier(g, taken) for g in mo.groups]
+    subset_colors = np.array([exterior_rgb, fracture_rgb] + [exterior_rgb] * len(group_names), dtype=np.float32)
     with atomic_file(target, suffix=ext) as tmp:
         layer = Sdf.Layer.CreateNew(str(tmp))
         if layer is None:
@@ -155,8 +283,12 @@ def write_usd(
             stage.SetEndTimeCode(codes[-1])
             root = UsdGeom.Xform.Define(stage, "/fracref")
             stage.SetDefaultPrim(root.GetPrim())
+            own = [("exterior", exterior_rgb)] * (not ext_target) + [("fracture", fracture_rgb)] * (not frac_target)
+            defined = _define_materials(stage, own + [(g, exterior_rgb) for g in group_names])
+            targets = [ext_target or defined["exterior"], frac_target or defined["fracture"]] + [defined[g] for g in group_names]
+            labels = ["exterior", "fracture", *group_names]
             UsdGeom.Xform.Define(stage, f"/fracref/{name}")
-            points_attrs, extent_attrs, vel_attrs, slices = [], [], [], []
+            points_attrs, extent_attrs, vel_attrs, slices, normal_attrs = [], [], [], [], []
             # Prims are defined through the Usd API (which needs change notices); the bulk
             # value writes below go in Sdf.ChangeBlocks.
             for i, frag in enumerate(fragments):
@@ -166,17 +298,24 @@ def write_usd(
                 mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
                 mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(faces), 3, dtype=np.int32)))
                 mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(faces.ravel()))
-                kind = np.asarray(frag.face_kind)
-                for code, label in enumerate(("exterior", "fracture")):
-                    UsdGeom.Subset.CreateGeomSubset(
-                        mesh,
-                        label,
-                        UsdGeom.Tokens.face,
-                        Vt.IntArray.FromNumpy(np.flatnonzero(kind == code).astype(np.int32)),
-                        "materialBind",
-                        UsdGeom.Tokens.partition,
+                code = _face_subset(frag, mo)
+                for c, label in enumerate(labels):
+                    rows = np.flatnonzero(code == c).astype(np.int32)
+                    if c >= 2 and not len(rows):
+                        continue
+                    subset = UsdGeom.Subset.CreateGeomSubset(
+                        mesh, label, UsdGeom.Tokens.face, Vt.IntArray.FromNumpy(rows), "materialBind", UsdGeom.Tokens.partition
                     )
+                    _bind(subset.GetPrim(), targets[c])
                 pv = UsdGeom.PrimvarsAPI(mesh)
+                used, local = np.unique(code, return_inverse=True)
+                dc = pv.CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.uniform)
+                dc.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(subset_colors[used])))
+                dc.SetIndices(Vt.IntArray.FromNumpy(local.reshape(-1).astype(np.int32)))
+                if corner_normals is not None:
+                    nv = pv.CreatePrimvar("normals", Sdf.ValueTypeNames.Normal3fArray, UsdGeom.Tokens.faceVarying)
+                    nv.SetIndices(Vt.IntArray.FromNumpy(corner_normals.fragment_indices[i]))
+                    normal_attrs.append(nv.GetAttr())
                 rest = np.ascontiguousarray(frag.vertices, dtype=np.float32)
                 pv.CreatePrimvar("rest", Sdf.ValueTypeNames.Point3fArray, UsdGeom.Tokens.vertex).Set(Vt.Vec3fArray.FromNumpy(rest))
                 s = rig.switch_time[rig.fragment_slice(i)]
@@ -200,8 +339,10 @@ def write_usd(
             # resolution per call; the arrays are copied into Vt arrays, so reusing the
             # evaluation buffer is safe.
             paths = [(a.GetPath(), e.GetPath(), v.GetPath() if v is not None else None) for a, e, v in zip(points_attrs, extent_attrs, vel_attrs)]
+            n_paths = [a.GetPath() for a in normal_attrs]
             for k, _t, x32, extents, v32 in stream:
                 tc = codes[k]
+                nvals = corner_normals.values(x32) if corner_normals is not None else None
                 with Sdf.ChangeBlock():
                     for i, sl in enumerate(slices):
                         p_path, e_path, v_path = paths[i]
@@ -209,6 +350,8 @@ def write_usd(
                         layer.SetTimeSample(e_path, tc, Vt.Vec3fArray.FromNumpy(extents[i]))
                         if v32 is not None:
                             layer.SetTimeSample(v_path, tc, Vt.Vec3fArray.FromNumpy(v32[sl]))
+                        if nvals is not None:
+                            layer.SetTimeSample(n_paths[i], tc, Vt.Vec3fArray.FromNumpy(nvals[corner_normals.fragment_values[i]]))
                 if progress is not None:
                     progress(k + 1, anim.frame_count)
             if not layer.Save():
@@ -217,6 +360,19 @@ def write_usd(
             stage = None
             layer = None
     return target
+
+
+def _face_subset(frag, mo: MaterialOptions) -> np.ndarray:  # noqa: ANN001
+    """Per face its subset: 0 exterior, 1 fracture, 2 + g for an exterior face of E's group g."""
+    kind = np.asarray(frag.face_kind).astype(np.int64)
+    code = kind.copy()
+    if mo.face_group is not None and mo.groups:
+        fg = np.asarray(mo.face_group)
+        ext = kind == 0
+        src = np.asarray(frag.face_source)[ext]
+        g = np.where((src >= 0) & (src < len(fg)), fg[np.clip(src, 0, len(fg) - 1)], -1)
+        code[ext] = np.where(g >= 0, 2 + g, 0)
+    return code
 
 
 def _extent(p: np.ndarray) -> np.ndarray:

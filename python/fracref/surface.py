@@ -45,9 +45,13 @@ class Surface:
     """(m, 3, 3) float64 normals per face corner, or None."""
     name: str = ""
     """Where it came from (a file name or ``builtin:NAME``), for messages."""
+    face_material: np.ndarray | None = None
+    """(m,) int64 index into :attr:`material_names` per face (OBJ ``usemtl`` groups), or None."""
+    material_names: tuple[str, ...] = ()
+    """The file's material names, when it has several."""
 
     @classmethod
-    def from_arrays(cls, vertices, faces, *, corner_uv=None, corner_normals=None, name: str = "") -> Surface:  # noqa: ANN001
+    def from_arrays(cls, vertices, faces, *, corner_uv=None, corner_normals=None, name: str = "", face_material=None, material_names=()) -> Surface:  # noqa: ANN001
         """Check shapes and build; raises :class:`SurfaceError`."""
         V = np.ascontiguousarray(vertices, dtype=np.float64)
         F = np.asarray(faces)
@@ -62,10 +66,14 @@ class Surface:
         if len(F) and (F.min() < 0 or F.max() >= len(V)):
             bad = int(np.flatnonzero(((F < 0) | (F >= len(V))).any(axis=1))[0])
             raise SurfaceError(f"{where}face {bad} {F[bad].tolist()} refers to a vertex outside 0..{len(V) - 1}")
-        for arr in (V, F, corner_uv, corner_normals):
+        if face_material is not None:
+            face_material = np.ascontiguousarray(face_material, dtype=np.int64)
+            if face_material.shape != (len(F),):
+                raise SurfaceError(f"{where}face_material has shape {face_material.shape}, expected ({len(F)},)")
+        for arr in (V, F, corner_uv, corner_normals, face_material):
             if arr is not None:
                 arr.setflags(write=False)
-        return cls(V, F, corner_uv, corner_normals, name)
+        return cls(V, F, corner_uv, corner_normals, name, face_material, tuple(material_names))
 
     def problems(self, *, self_intersections: bool = False) -> list[str]:
         """What keeps this from being a closed, outward, manifold surface; empty when it is one.
@@ -143,8 +151,10 @@ class Surface:
                 out[i] = src[i][order]
             return out
 
+        groups = None if self.face_material is None or not aligned else np.r_[self.face_material[idx], np.full(len(F3) - n, -1)]
         repaired = Surface.from_arrays(
-            V3, F3, corner_uv=carry(self.corner_uv), corner_normals=carry(self.corner_normals), name=self.name
+            V3, F3, corner_uv=carry(self.corner_uv), corner_normals=carry(self.corner_normals), name=self.name,
+            face_material=groups, material_names=self.material_names if groups is not None else (),
         )
         return repaired.validate() if validate else repaired
 
@@ -185,9 +195,17 @@ def load_surface(path: str | os.PathLike[str], *, validate: bool = True, repair:
     import trimesh
 
     try:
-        mesh = trimesh.load(p, force="mesh", process=False, maintain_order=True)
+        # What trimesh.load(force="mesh") does (load_scene().to_mesh()), keeping which part
+        # (OBJ usemtl group) each face came from.
+        parts = [g for g in trimesh.load_scene(p, process=False, maintain_order=True).dump() if isinstance(g, trimesh.Trimesh)]
+        mesh = trimesh.util.concatenate(parts)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise InputError(f"{p}: could not be read as a triangle mesh ({exc})") from None
+    part_names = [getattr(getattr(g.visual, "material", None), "name", None) for g in parts]
+    face_material, material_names = None, ()
+    if isinstance(mesh, trimesh.Trimesh) and len(set(part_names)) > 1 and None not in part_names:
+        material_names = tuple(dict.fromkeys(part_names))
+        face_material = np.concatenate([np.full(len(g.faces), material_names.index(nm)) for g, nm in zip(parts, part_names)])
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InputError(f"{p}: contains no triangles")
     V = np.asarray(mesh.vertices, dtype=np.float64)
@@ -200,7 +218,8 @@ def load_surface(path: str | os.PathLike[str], *, validate: bool = True, repair:
         corner_normals = np.asarray(mesh.vertex_normals, dtype=np.float64)[F]
     merged, inverse = np.unique(V, axis=0, return_inverse=True)
     surface = Surface.from_arrays(
-        merged, inverse.reshape(-1)[F], corner_uv=corner_uv, corner_normals=corner_normals, name=str(p)
+        merged, inverse.reshape(-1)[F], corner_uv=corner_uv, corner_normals=corner_normals, name=str(p),
+        face_material=face_material, material_names=material_names,
     )
     if repair:
         surface = surface.repair(validate=validate)

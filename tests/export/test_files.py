@@ -10,6 +10,7 @@ import pytest
 import trimesh
 
 import fracref.export.files as files
+from regions import thirds
 from fracref import InputError
 from fracref.export import write_fragments, write_sequence
 
@@ -151,3 +152,44 @@ def test_native_sequences_match_the_python_reference_writer(tmp_path, scene):
             ta = [ln for ln in a.read_text().splitlines() if ln.startswith("vt ")]
             tb = [ln for ln in b.read_text().splitlines() if ln.startswith("vt ")]
             assert np.allclose(np.array([ln.split()[1:] for ln in ta], float), np.array([ln.split()[1:] for ln in tb], float), atol=1e-7)
+
+
+def test_rest_fragments_come_with_a_gltf_that_loads_back(tmp_path, scene):
+    anim, frags, rig = scene.anim, scene.fragments, scene.rig
+    out = write_fragments(tmp_path / "rest", frags, rig=rig, anim=anim)
+    meta = json.loads((out / "fragments.json").read_text())
+    # Region L of the block starts moving at 0.2 (L = 0), 0.4, 0.6: a face between two regions
+    # opens at the first frame after the earlier of the two starts. Region 0 is free once its
+    # faces open (t0); 1 and 2 share a face that opens at t1.
+    t0, t1 = (float(anim.times[anim.times > s][0]) for s in (0.2, 0.4))
+    want = {0: (t0, t0), 1: (t0, t1), 2: (t0, t1)}
+    region = {f.piece: int(thirds(np.asarray(f.vertices).mean(axis=0)[None])[0]) for f in frags}
+    for e in meta["fragments"]:
+        assert (e["first_crack_time"], e["separation_time"]) == pytest.approx(want[region[e["piece"]]])
+    loaded = trimesh.load(out / "fragments.glb")
+    assert isinstance(loaded, trimesh.Scene)
+    by_node = {}
+    for node in loaded.graph.nodes_geometry:
+        transform, geom = loaded.graph[node]
+        assert np.allclose(transform, np.eye(4))  # rest pose, no transform
+        # trimesh loads each primitive as a child of its glTF node
+        by_node.setdefault(loaded.graph.transforms.parents[node], []).append(loaded.geometry[geom])
+    assert sorted(by_node) == [f"fragment_{i:03d}" for i in range(len(frags))]
+    mats = {g.visual.material.name for gs in by_node.values() for g in gs}
+    assert mats == {"exterior", "fracture"}
+    mpu = 0.01  # the scene's meta says cm; glTF is metres
+    for i, frag in enumerate(frags):
+        parts = by_node[f"fragment_{i:03d}"]
+        assert sorted(g.visual.material.name for g in parts) == ["exterior", "fracture"]
+        mesh = trimesh.util.concatenate(parts)
+        mesh.merge_vertices(merge_tex=True, merge_norm=True)
+        assert mesh.is_watertight
+        assert len(mesh.faces) == len(frag.faces)
+        assert mesh.volume == pytest.approx(frag.volume() * mpu**3, rel=1e-5)
+        assert np.allclose(np.linalg.norm(np.concatenate([g.vertex_normals for g in parts]), axis=1), 1.0, atol=1e-5)
+    import pygltflib
+
+    gl = pygltflib.GLTF2().load(str(out / "fragments.glb"))
+    assert [n.name for n in gl.nodes] == [f"fragment_{i:03d}" for i in range(len(frags))]
+    assert [len(gl.meshes[n.mesh].primitives) for n in gl.nodes] == [2] * len(frags)
+    assert [n.extras["piece"] for n in gl.nodes] == [f.piece for f in frags]

@@ -7,7 +7,8 @@ PLY (binary) has no groups or materials, so every face carries two properties in
 ``fragment`` (int) and ``material`` (uchar: 0 exterior, 1 fracture; named in header comments).
 
 Rest-pose fragments: ``fragment_000.obj`` … (one closed mesh each, in material space) plus
-``fragments.json``: per fragment its file, piece, volume, centroid and bounding box.
+``fragments.json``: per fragment its file, piece, separation time, volume, centroid and
+bounding box; and ``fragments.glb`` (glTF 2.0, one node per fragment, see :mod:`.gltf`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from ..atomic import atomic_dir
 from ..errors import InputError
 from ..lowres import LowresAnimation
 from ..rig import Rig
-from .usd import check_scene
+from .gltf import write_glb
+from .usd import MaterialOptions, check_scene, stage_settings
 from .uv import corner_st
 
 __all__ = ["REST_FORMATS", "SEQUENCE_FORMATS", "write_fragments", "write_sequence"]
@@ -213,11 +215,67 @@ def fragment_properties(V: np.ndarray, F: np.ndarray) -> dict:
     }
 
 
-def write_fragments(folder: str | os.PathLike[str], fragments: Fragments, *, format: str = "obj") -> Path:  # noqa: A002
-    """Write the rest-pose fragments, one closed mesh each, plus ``fragments.json`` into
-    ``folder`` (created, or replaced whole once the new one is complete)."""
+def separation_times(fragments: Fragments, rig: Rig, start: float = float("-inf")) -> list[dict]:
+    """Per fragment, when its cracks open: over its crack vertices, the time each separates
+    from its copy in the neighbouring fragment (the first finite switch time of the copies at
+    that material position), its last (``separation_time``: the fragment is free) and its
+    first (``first_crack_time``); None when no crack of it opens during the animation. A
+    vertex that follows its piece from the start counts at ``start``."""
+    rows, keys = [], []
+    for i, f in enumerate(fragments):
+        on = np.flatnonzero(np.asarray(f.vertex_crack_face) >= 0)
+        rows.append(on + rig.fragment_slice(i).start)
+        keys.append(np.asarray(f.vertices)[on])
+    rows_all = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+    out = [{"separation_time": None, "first_crack_time": None} for _ in fragments]
+    if not len(rows_all):
+        return out
+    _, group = np.unique(np.concatenate(keys), axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    t = np.asarray(rig.switch_time, dtype=np.float64)[rows_all]
+    t = np.where(np.isneginf(t), start, t)
+    t = np.where(np.isfinite(t), t, np.inf)
+    first = np.full(group.max() + 1, np.inf)
+    np.minimum.at(first, group, t)
+    at = first[group]
+    pos = 0
+    for i, r in enumerate(rows):
+        mine = at[pos : pos + len(r)]
+        pos += len(r)
+        mine = mine[np.isfinite(mine)]
+        if len(mine):
+            out[i] = {"separation_time": float(mine.max()), "first_crack_time": float(mine.min())}
+    return out
+
+
+def write_fragments(
+    folder: str | os.PathLike[str],
+    fragments: Fragments,
+    *,
+    format: str = "obj",  # noqa: A002
+    rig: Rig | None = None,
+    anim: LowresAnimation | None = None,
+    gltf: bool = True,
+    materials: MaterialOptions | None = None,
+    up_axis: str | None = None,
+    meters_per_unit: float | None = None,
+) -> Path:
+    """Write the rest-pose fragments, one closed mesh each, plus ``fragments.json`` and (with
+    ``gltf``) ``fragments.glb`` into ``folder`` (created, or replaced whole once the new one is
+    complete). With ``rig``, ``fragments.json`` gives each fragment's separation time and
+    first crack time (:func:`separation_times`); with ``anim``, the
+    glTF takes its up axis and units (else Y up, 1 unit = 1 m, or the given ones)."""
     fmt = _format(format, REST_FORMATS)
     st = corner_st(fragments)
+    if anim is not None:
+        axis, mpu, _ = stage_settings(anim, up_axis, meters_per_unit)
+    else:
+        axis, mpu = (up_axis or "Y").upper(), float(meters_per_unit or 1.0)
+    if axis not in ("Y", "Z"):
+        raise InputError(f"up_axis = {axis!r}: use 'Y' or 'Z'")
+    if rig is not None and rig.fragment_count != len(fragments):
+        raise InputError(f"the rig has {rig.fragment_count} fragments but {len(fragments)} were given; bind these fragments")
+    sep = separation_times(fragments, rig, float(anim.times[0]) if anim is not None else float("-inf")) if rig is not None else None
     entries = []
     with atomic_dir(folder) as tmp:
         if fmt == "obj":
@@ -237,7 +295,12 @@ def write_fragments(folder: str | os.PathLike[str], fragments: Fragments, *, for
             else:
                 with open(tmp / file, "wb") as fh:
                     _write_stl(fh, V, F, header)
-            entries.append({"name": name, "file": file, "piece": int(f.piece), "vertices": len(V), "faces": len(F), **fragment_properties(V, F)})
+            times = sep[i] if sep else {}
+            entries.append({"name": name, "file": file, "piece": int(f.piece), **times, "vertices": len(V), "faces": len(F), **fragment_properties(V, F)})
         meta = {"format": fmt, "exterior_volume": float(fragments.exterior_volume), "fragments": entries}
+        if gltf:
+            extras = [{k: e[k] for k in ("piece", "separation_time", "first_crack_time") if k in e} for e in entries]
+            write_glb(tmp / "fragments.glb", fragments, materials=materials, extras=extras, up_axis=axis, meters_per_unit=mpu)
+            meta["gltf"] = {"file": "fragments.glb", "up_axis": "Y", "meters_per_unit": 1.0, "from_up_axis": axis, "scale": mpu}
         (tmp / "fragments.json").write_text(json.dumps(meta, indent=1))
     return Path(folder)

@@ -78,6 +78,15 @@ class OutputSettings:
     """USD up axis, Y or Z; empty takes the animation's (the built-in simulator's is Y), else Z."""
     meters_per_unit: float = 0.0
     """USD scene scale; 0 takes the animation's (meta meters_per_unit or units), else 1."""
+    material_exterior: str = ""
+    """Path of an existing material prim (e.g. /Looks/stone, from a layer you sublayer) to bind
+    to the exterior faces instead of the written /fracref/materials/exterior."""
+    material_fracture: str = ""
+    """The same for the fracture (crack) faces."""
+    exterior_color: str = "0.8 0.8 0.8"
+    """Base colour of the exterior material: three numbers 0..1 or #rrggbb."""
+    fracture_color: str = "0.8 0.35 0.2"
+    """Base colour of the fracture material: three numbers 0..1 or #rrggbb."""
 
 
 @dataclass
@@ -107,6 +116,8 @@ FLAGS: dict[str, tuple[str, str]] = {
     "--obj-seq": ("output", "obj_seq"),
     "--ply-seq": ("output", "ply_seq"),
     "--fragments": ("output", "fragments"),
+    "--material-exterior": ("output", "material_exterior"),
+    "--material-fracture": ("output", "material_fracture"),
 }
 """Short command-line forms of the most used keys (every key also has ``--section-key``)."""
 

@@ -198,7 +198,8 @@ def refine(
     outputs named in ``settings.output`` are written atomically.
     """
     from .assemble import assemble, validate_fragments
-    from .export import write_fragments, write_sequence, write_usd
+    from .export import MaterialOptions, write_fragments, write_sequence, write_usd
+    from .export.usd import check_material_paths, parse_color
     from .field import separation_field
     from .refine import crack_intersections, refine_crack
     from .rig import bind
@@ -219,6 +220,15 @@ def refine(
         target = getattr(out, key)
         if target and not Path(target).resolve().parent.is_dir():
             raise InputError(f"{target}: the folder {Path(target).parent} does not exist; create it first")
+
+    materials = MaterialOptions.from_surface(
+        E,
+        exterior_color=parse_color(out.exterior_color, "[output] exterior_color"),
+        fracture_color=parse_color(out.fracture_color, "[output] fracture_color"),
+        exterior=out.material_exterior,
+        fracture=out.material_fracture,
+    )
+    check_material_paths(materials)
 
     with stage("extract") as note:
         crack = extract_crack(anim)
@@ -259,13 +269,13 @@ def refine(
     with stage("export") as note:
         outputs: dict[str, Path] = {}
         if out.usd:
-            outputs["usd"] = write_usd(out.usd, fragments, rig, anim, up_axis=out.up_axis or None, meters_per_unit=out.meters_per_unit or None)
+            outputs["usd"] = write_usd(out.usd, fragments, rig, anim, up_axis=out.up_axis or None, meters_per_unit=out.meters_per_unit or None, materials=materials)
         if out.obj_seq:
             outputs["obj_seq"] = write_sequence(out.obj_seq, fragments, rig, anim, format="obj")
         if out.ply_seq:
             outputs["ply_seq"] = write_sequence(out.ply_seq, fragments, rig, anim, format="ply")
         if out.fragments:
-            outputs["fragments"] = write_fragments(out.fragments, fragments)
+            outputs["fragments"] = write_fragments(out.fragments, fragments, rig=rig, anim=anim, materials=materials, up_axis=out.up_axis or None, meters_per_unit=out.meters_per_unit or None)
         note["summary"] = ", ".join(str(p) for p in outputs.values()) or "nothing requested"
 
     check = validate_fragments(fragments, E)

@@ -27,7 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="simulate, refine, export and preview a built-in object (needs nothing else)",
         description=(
             "Build a procedural object, simulate it breaking at low resolution, refine its cracks, "
-            "export USD and an OBJ sequence, and render a preview (with the preview extra). "
+            "export USD (with materials) and the rest-pose fragments (OBJ + glTF), and render a "
+            "preview (with the preview extra); OBJ/PLY frame sequences only with --obj-seq / --ply-seq. "
             + " ".join(f"{k}: {v['about']}." for k, v in SCENES.items())
         ),
     )
@@ -39,6 +40,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulation and the refinement (default 0)")
     p.add_argument("--no-preview", action="store_true", help="skip the PNG/MP4 preview")
+    p.add_argument("--obj-seq", action="store_true", help="also write one OBJ per frame (OUTPUT/obj; large)")
+    p.add_argument("--ply-seq", action="store_true", help="also write one binary PLY per frame (OUTPUT/ply)")
     p.set_defaults(run=run)
 
 
@@ -80,7 +83,9 @@ def run(args: argparse.Namespace) -> int:
     settings.refine.seed = args.seed
     settings.refine.vertex_budget = args.vertex_budget
     settings.output.usd = str(out / f"{args.scene}.usdc")
-    settings.output.obj_seq = str(out / "obj")
+    settings.output.fragments = str(out / "fragments")
+    settings.output.obj_seq = str(out / "obj") if args.obj_seq else ""
+    settings.output.ply_seq = str(out / "ply") if args.ply_seq else ""
     with StageProgress() as progress:
         result = refine(anim, surface=surface, settings=settings, progress=progress)
     print_report(result.report)

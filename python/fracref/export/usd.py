@@ -135,6 +135,12 @@ def _check_material_path(path: str, what: str) -> str:
     return path
 
 
+def check_material_paths(mo: MaterialOptions) -> None:
+    """Raise :class:`InputError` for a material path that is not an absolute prim path."""
+    _check_material_path(mo.exterior, "material exterior")
+    _check_material_path(mo.fracture, "material fracture")
+
+
 def _define_materials(stage, specs: list[tuple[str, tuple[float, float, float]]]) -> dict[str, object]:  # noqa: ANN001
     """UsdPreviewSurface materials under :data:`MATERIALS_SCOPE`, by prim name."""
     from pxr import Gf, Sdf, UsdGeom, UsdShade

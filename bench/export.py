@@ -1,0 +1,99 @@
+"""Export speed and size on the bunny case: USD, rest fragments (+ glTF), OBJ/PLY sequences by
+the old Python writer and the native one, in the same run. Writes bench/results/export.json.
+
+    python bench/export.py [--budget 58000] [--cache /tmp/fracref-export-scene.pkl] [--no-python]
+
+The scene (bunny drop, 3000 tets, 2 s at 30 fps, rock strength) is built once with the
+pipeline; ``--cache`` keeps it between runs (pickle), so re-measuring the writers is quick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import MESHES, machine, write_json  # noqa: E402
+
+from fracref.config import Settings  # noqa: E402
+from fracref.export import write_fragments, write_sequence, write_usd  # noqa: E402
+from fracref.export.normals import CornerNormals  # noqa: E402
+from fracref.pipeline import refine  # noqa: E402
+from fracref.sim import simulate  # noqa: E402
+from fracref.surface import load_surface  # noqa: E402
+
+
+def scene(budget: int, cache: Path | None):  # noqa: ANN201
+    if cache and cache.is_file():
+        return pickle.loads(cache.read_bytes())
+    surface = load_surface(MESHES / "bunny_watertight_quartet.obj")
+    anim = simulate(surface, scenario="drop", material="brittle", tets=3000, duration=2.0, fps=30.0, seed=0)
+    settings = Settings()
+    settings.refine.vertex_budget = budget
+    r = refine(anim, surface=surface, settings=settings)
+    out = (r.fragments, r.rig, r.anim, r.report["stages"])
+    if cache:
+        cache.write_bytes(pickle.dumps(out))
+    return out
+
+
+def size(path: Path) -> int:
+    return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def timed(fn, path: Path) -> dict:  # noqa: ANN001
+    t = time.perf_counter()
+    fn()
+    s = time.perf_counter() - t
+    b = size(path)
+    return {"seconds": s, "mib": b / 2**20, "mb_per_s": b / 1e6 / s}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--budget", type=int, default=58_000)
+    ap.add_argument("--cache", type=Path, default=None)
+    ap.add_argument("--no-python", action="store_true", help="skip the (slow) Python sequence writer")
+    args = ap.parse_args()
+    if not (MESHES / "bunny_watertight_quartet.obj").is_file():
+        sys.exit(f"no {MESHES / 'bunny_watertight_quartet.obj'}: set FRACREF_MESHES")
+    fragments, rig, anim, stages = scene(args.budget, args.cache)
+    out: dict = {
+        "machine": machine(),
+        "case": {"mesh": "bunny_watertight_quartet.obj", "vertex_budget": args.budget, "fragments": len(fragments),
+                 "vertices": fragments.vertex_count, "faces": fragments.face_count, "frames": anim.frame_count},
+        "pipeline_stages": stages,
+    }
+    t = time.perf_counter()
+    CornerNormals.build(fragments, rig.offsets)
+    out["normals_grouping_seconds"] = time.perf_counter() - t
+    tmp = Path(tempfile.mkdtemp(prefix="fracref-export-"))
+    try:
+        out["usd"] = timed(lambda: write_usd(tmp / "a.usdc", fragments, rig, anim), tmp / "a.usdc")
+        out["usd_without_normals"] = timed(lambda: write_usd(tmp / "b.usdc", fragments, rig, anim, normals=False), tmp / "b.usdc")
+        out["rest_fragments_obj_glb"] = timed(lambda: write_fragments(tmp / "rest", fragments, rig=rig, anim=anim), tmp / "rest")
+        out["rest_glb_mib"] = size(tmp / "rest" / "fragments.glb") / 2**20
+        for fmt in ("obj", "ply"):
+            out[f"{fmt}_sequence_native"] = timed(lambda: write_sequence(tmp / f"n_{fmt}", fragments, rig, anim, format=fmt), tmp / f"n_{fmt}")
+            shutil.rmtree(tmp / f"n_{fmt}")
+            if not args.no_python:
+                out[f"{fmt}_sequence_python"] = timed(lambda: write_sequence(tmp / f"p_{fmt}", fragments, rig, anim, format=fmt, native=False), tmp / f"p_{fmt}")
+                shutil.rmtree(tmp / f"p_{fmt}")
+                out[f"{fmt}_native_speedup"] = out[f"{fmt}_sequence_python"]["seconds"] / out[f"{fmt}_sequence_native"]["seconds"]
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    for k, v in out.items():
+        if isinstance(v, dict) and "seconds" in v:
+            print(f"{k:28s} {v['seconds']:7.2f} s {v['mib']:9.1f} MiB {v['mb_per_s']:8.1f} MB/s")
+        elif k.endswith("speedup") or k.endswith("seconds"):
+            print(f"{k:28s} {v:7.2f}")
+    print(write_json("export", out))
+
+
+if __name__ == "__main__":
+    main()

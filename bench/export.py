@@ -1,10 +1,10 @@
 """Export speed and size on the bunny case: USD, rest fragments (+ glTF), OBJ/PLY sequences by
 the old Python writer and the native one, in the same run. Writes bench/results/export.json.
 
-    python bench/export.py [--budget 58000] [--cache /tmp/fracref-export-scene.pkl] [--no-python]
+    python bench/export.py [--budget 58000] [--cache /tmp/fracref-export-scene] [--no-python]
 
 The scene (bunny drop, 3000 tets, 2 s at 30 fps, rock strength) is built once with the
-pipeline; ``--cache`` keeps it between runs (pickle), so re-measuring the writers is quick.
+pipeline; ``--cache DIR`` keeps it between runs, so re-measuring the writers is quick.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import MESHES, machine, write_json  # noqa: E402
+from common import MESHES, write_json  # noqa: E402
 
 from fracref.config import Settings  # noqa: E402
 from fracref.export import write_fragments, write_sequence, write_usd  # noqa: E402
@@ -29,17 +29,24 @@ from fracref.surface import load_surface  # noqa: E402
 
 
 def scene(budget: int, cache: Path | None):  # noqa: ANN201
-    if cache and cache.is_file():
-        return pickle.loads(cache.read_bytes())
+    """(fragments, rig, anim, pipeline stage seconds), from ``cache`` (a folder) when it has them."""
+    from fracref.lowres import load_animation, save_lowres
+    from fracref.rig import load_rig
+
+    if cache and (cache / "fragments.pkl").is_file():
+        frags, stages = pickle.loads((cache / "fragments.pkl").read_bytes())
+        return frags, load_rig(cache / "scene.rig.npz"), load_animation(cache / "scene.lowres.npz"), stages
     surface = load_surface(MESHES / "bunny_watertight_quartet.obj")
     anim = simulate(surface, scenario="drop", material="brittle", tets=3000, duration=2.0, fps=30.0, seed=0)
     settings = Settings()
     settings.refine.vertex_budget = budget
     r = refine(anim, surface=surface, settings=settings)
-    out = (r.fragments, r.rig, r.anim, r.report["stages"])
     if cache:
-        cache.write_bytes(pickle.dumps(out))
-    return out
+        cache.mkdir(parents=True, exist_ok=True)
+        save_lowres(r.anim, cache / "scene.lowres.npz")
+        r.rig.save(cache / "scene.rig.npz")
+        (cache / "fragments.pkl").write_bytes(pickle.dumps((r.fragments, r.report["stages"])))
+    return r.fragments, r.rig, r.anim, r.report["stages"]
 
 
 def size(path: Path) -> int:
@@ -64,7 +71,6 @@ def main() -> None:
         sys.exit(f"no {MESHES / 'bunny_watertight_quartet.obj'}: set FRACREF_MESHES")
     fragments, rig, anim, stages = scene(args.budget, args.cache)
     out: dict = {
-        "machine": machine(),
         "case": {"mesh": "bunny_watertight_quartet.obj", "vertex_budget": args.budget, "fragments": len(fragments),
                  "vertices": fragments.vertex_count, "faces": fragments.face_count, "frames": anim.frame_count},
         "pipeline_stages": stages,

@@ -51,8 +51,7 @@ def write_glb(
     mo = materials or MaterialOptions()
     offsets = np.concatenate([[0], np.cumsum([len(f.vertices) for f in fragments])]).astype(np.int64)
     normals = CornerNormals.build(fragments, offsets)
-    rest = np.concatenate([np.asarray(f.vertices) for f in fragments]) if len(fragments) else np.zeros((0, 3))
-    values = normals.values(rest)
+    values = normals.rest
     if up_axis == "Z":
         values = np.stack([values[:, 0], values[:, 2], -values[:, 1]], axis=1)
     st = corner_st(fragments)

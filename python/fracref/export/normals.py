@@ -3,12 +3,14 @@
 Corners are grouped once, at rest, into **smooth fans**: two faces around a vertex share a
 normal when they meet along an edge of the same face kind whose dihedral angle is below the
 crease angle, so the crack edges (where an exterior face meets a fracture face) and E's own
-sharp features stay sharp. Each fan's normal is the area-weighted mean of its faces' normals,
-recomputed from the positions of every frame.
+sharp features stay sharp. Each fan's rest normal is the area-weighted mean of its faces'
+normals; where E gave normals (``Fragment.corner_normals`` on exterior faces), those are kept
+instead.
 
-Where E gave normals (``Fragment.corner_normals`` on exterior faces), those are kept instead:
-each is expressed in its face's own frame (edge, in-plane perpendicular, face normal) at rest
-and carried with that frame as the face moves, so a rotating fragment keeps E's shading.
+Every frame, each rest normal moves with the deformation that moves its vertex: the rig maps
+a vertex affinely through one low-res tet (before or after its switch time), whose deformation
+gradient F turns a normal into cof(F) n (= det F · F⁻ᵀ n). That is exact for the rig's motion,
+costs one 3 × 3 product per normal, and carries E's normals along too.
 
 The result is an indexed, face-varying primvar: ``values`` (k, 3) per frame and static
 ``indices`` (3m,) per fragment, so a frame costs about one normal per vertex rather than one
@@ -23,7 +25,7 @@ import numpy as np
 
 from ..assemble import Fragments
 
-__all__ = ["CornerNormals", "DEFAULT_CREASE_DEGREES"]
+__all__ = ["CornerNormals", "DEFAULT_CREASE_DEGREES", "NormalMotion"]
 
 DEFAULT_CREASE_DEGREES = 60.0
 """Edges whose faces meet at more than this angle are kept sharp."""
@@ -35,7 +37,7 @@ def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(x, axis=-1, keepdims=True)
+    n = np.sqrt(np.einsum("...i,...i->...", x, x))[..., None]
     return x / np.where(n > 0, n, 1.0)
 
 
@@ -48,7 +50,11 @@ def _components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         new = label.copy()
         np.minimum.at(new, a, lo)
         np.minimum.at(new, b, lo)
-        new = new[new]  # pointer jumping
+        while True:  # pointer jumping to the root
+            jumped = new[new]
+            if np.array_equal(jumped, new):
+                break
+            new = jumped
         if np.array_equal(new, label):
             break
         label = new
@@ -56,45 +62,51 @@ def _components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return dense.reshape(-1)
 
 
+def _cofactors(D: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) cofactor matrices of (k, 3, 3) ``D`` (columns a, b, c → b×c, c×a, a×b), with
+    the sign of det D taken out so an inverted tet still maps outward to outward."""
+    a, b, c = D[:, :, 0], D[:, :, 1], D[:, :, 2]
+    C = np.stack([np.cross(b, c), np.cross(c, a), np.cross(a, b)], axis=2)
+    det = np.einsum("ij,ij->i", a, C[:, :, 0])
+    return C * np.where(det < 0, -1.0, 1.0)[:, None, None]
+
+
 @dataclass(frozen=True)
 class CornerNormals:
-    """The static grouping of every corner of every fragment, over the concatenated fragments."""
+    """The normals of every corner of every fragment, grouped; over the concatenated fragments."""
 
-    faces: np.ndarray
-    """(M, 3) faces of all fragments, global vertex ids."""
+    rest: np.ndarray
+    """(k, 3) float64 unit rest normal of each value."""
     fan: np.ndarray
     """(3M,) the value each corner takes (global over all fragments)."""
-    value_count: int
-    smooth_values: np.ndarray
-    """Values computed as smooth fans (their ids)."""
-    given_values: np.ndarray
-    """Values that carry E's normal (their ids)."""
-    given_face: np.ndarray
-    """Per given value: the face whose frame carries it."""
-    given_coeff: np.ndarray
-    """Per given value: (3,) E's normal in that face's rest frame."""
+    value_vertex: np.ndarray
+    """(k,) the (global) vertex each value belongs to."""
     fragment_values: list[np.ndarray]
     """Per fragment: the global value ids it uses, in the order of its local values."""
     fragment_indices: list[np.ndarray]
     """Per fragment: (3m,) int32 index of each corner into its local values."""
 
+    @property
+    def value_count(self) -> int:
+        return len(self.rest)
+
     @classmethod
     def build(cls, fragments: Fragments, offsets: np.ndarray, *, crease_degrees: float = DEFAULT_CREASE_DEGREES) -> CornerNormals:
         """Group the corners of ``fragments`` (vertex runs ``offsets``, as the rig's)."""
         V = np.concatenate([np.asarray(f.vertices, dtype=np.float64) for f in fragments]) if len(fragments) else np.zeros((0, 3))
-        Fs, kinds, given, face_base = [], [], [], [0]
+        Fs, kinds, given, counts = [], [], [], []
         for i, f in enumerate(fragments):
             Fs.append(np.asarray(f.faces, dtype=np.int64) + int(offsets[i]))
             kinds.append(np.asarray(f.face_kind, dtype=np.int64))
             cn = f.corner_normals
-            g = np.full((len(f.faces), 3, 3), np.nan) if cn is None else np.asarray(cn, dtype=np.float64)
-            given.append(g)
-            face_base.append(face_base[-1] + len(f.faces))
+            given.append(np.full((len(f.faces), 3, 3), np.nan) if cn is None else np.asarray(cn, dtype=np.float64))
+            counts.append(len(f.faces))
         F = np.concatenate(Fs) if Fs else np.zeros((0, 3), dtype=np.int64)
         kind = np.concatenate(kinds) if kinds else np.zeros(0, dtype=np.int64)
         G = np.concatenate(given) if given else np.zeros((0, 3, 3))
         m = len(F)
-        fn = _unit(_face_normals(V, F))
+        fn_area = _face_normals(V, F)
+        fn = _unit(fn_area)
         has_given = (kind[:, None] == 0) & np.all(np.isfinite(G), axis=2) & (np.linalg.norm(np.nan_to_num(G), axis=2) > 0)
 
         # Smooth edges: the two faces of an edge, same kind, angle below the crease.
@@ -119,54 +131,72 @@ class CornerNormals:
         ub = np.concatenate([np.where(a[h2] == x, corner_a[h2], corner_b[h2]), np.where(a[h2] == y, corner_a[h2], corner_b[h2])])
         fan = _components(3 * m, ua, ub) if m else np.zeros(0, dtype=np.int64)
 
-        # Corners with E's normal: one value per (vertex, normal), apart from the fans.
+        # Corners with E's normal get one value per (vertex, normal), apart from the fans.
         flat_given = has_given.reshape(-1)
-        smooth_ids = np.unique(fan[~flat_given])
-        remap = np.full(fan.max() + 1 if m else 0, -1, dtype=np.int64)
-        remap[smooth_ids] = np.arange(len(smooth_ids))
-        fan_out = np.empty(3 * m, dtype=np.int64)
-        fan_out[~flat_given] = remap[fan[~flat_given]]
         gi = np.flatnonzero(flat_given)
         Gn = _unit(G.reshape(-1, 3)[gi])
-        gkey = np.column_stack([a[gi].astype(np.float64), np.round(Gn, 6)])
-        _, first, inv = np.unique(gkey, axis=0, return_index=True, return_inverse=True)
-        fan_out[gi] = len(smooth_ids) + inv.reshape(-1)
-        gface = face_of[gi[first]]
-        u, v, w = _frame(V, F[gface])
-        n_rest = Gn[first]
-        coeff = np.stack([np.einsum("ij,ij->i", u, n_rest), np.einsum("ij,ij->i", v, n_rest), np.einsum("ij,ij->i", w, n_rest)], axis=1)
-        count = len(smooth_ids) + len(first)
+        if len(gi):
+            gkey = np.column_stack([a[gi].astype(np.float64), np.round(Gn, 6)])
+            _, first, inv = np.unique(gkey, axis=0, return_index=True, return_inverse=True)
+            fan = fan.copy()
+            fan[gi] = fan.max() + 1 + inv.reshape(-1)
+        # Dense value ids, and rest normals: fans average their faces (by area); E's as given.
+        _, fan = np.unique(fan, return_inverse=True)
+        fan = fan.reshape(-1)
+        k = int(fan.max()) + 1 if m else 0
+        rest = np.zeros((k, 3))
+        smooth_c = ~flat_given
+        for c in range(3):
+            rest[:, c] = np.bincount(fan[smooth_c], weights=fn_area[face_of[smooth_c], c], minlength=k)
+        if len(gi):
+            rest[fan[gi]] = Gn
+        rest = _unit(rest)
+        value_vertex = np.zeros(k, dtype=np.int64)
+        value_vertex[fan] = a
 
-        frag_vals, frag_idx = [], []
-        for i in range(len(fragments)):
-            c = fan_out[3 * face_base[i] : 3 * face_base[i + 1]]
-            vals, local = np.unique(c, return_inverse=True)
-            frag_vals.append(vals)
-            frag_idx.append(local.reshape(-1).astype(np.int32))
-        return cls(F, fan_out, count, np.arange(len(smooth_ids)), np.arange(len(smooth_ids), count), gface, coeff, frag_vals, frag_idx)
-
-    def values(self, positions: np.ndarray) -> np.ndarray:
-        """(value_count, 3) float32 unit normals for all-fragment ``positions`` (n, 3)."""
-        P = np.asarray(positions, dtype=np.float64)
-        fn = _face_normals(P, self.faces)
-        out = np.zeros((self.value_count, 3))
-        ns = len(self.smooth_values)
-        if ns:
-            corner_face = np.repeat(np.arange(len(self.faces)), 3)
-            mask = self.fan < ns
-            idx, src = self.fan[mask], fn[corner_face[mask]]
-            for k in range(3):
-                out[:ns, k] = np.bincount(idx, weights=src[:, k], minlength=ns)
-        if len(self.given_values):
-            u, v, w = _frame(P, self.faces[self.given_face])
-            c = self.given_coeff
-            out[ns:] = c[:, :1] * u + c[:, 1:2] * v + c[:, 2:] * w
-        return _unit(out).astype(np.float32)
+        # Per fragment: its values in increasing order and each corner's index among them.
+        frag_of_corner = np.repeat(np.arange(len(counts)), 3 * np.asarray(counts, dtype=np.int64))
+        combo = frag_of_corner * max(k, 1) + fan
+        uniq, local = np.unique(combo, return_inverse=True)
+        local = local.reshape(-1)
+        uniq_frag = uniq // max(k, 1)
+        starts = np.searchsorted(uniq_frag, np.arange(len(counts) + 1))
+        frag_vals, frag_idx, c0 = [], [], 0
+        for i, n in enumerate(counts):
+            frag_vals.append(uniq[starts[i] : starts[i + 1]] % max(k, 1))
+            frag_idx.append((local[c0 : c0 + 3 * n] - starts[i]).astype(np.int32))
+            c0 += 3 * n
+        return cls(rest, fan, value_vertex, frag_vals, frag_idx)
 
 
-def _frame(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per face an orthonormal frame: first edge, in-plane perpendicular, unit normal."""
-    c = V[F]
-    u = _unit(c[:, 1] - c[:, 0])
-    w = _unit(np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]))
-    return u, np.cross(w, u), w
+class NormalMotion:
+    """Moves rest normals with the rig: each value through the tet its vertex follows."""
+
+    def __init__(self, normals: CornerNormals, rig, anim) -> None:  # noqa: ANN001
+        rows = normals.value_vertex
+        quads = np.concatenate([np.asarray(rig.before_nodes)[rows], np.asarray(rig.after_nodes)[rows]])
+        self.quads, inv = np.unique(quads, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        self.before, self.after = inv[: len(rows)], inv[len(rows) :]
+        self.switch = np.asarray(rig.switch_time)[rows]
+        X = np.asarray(anim.rest_positions, dtype=np.float64)
+        Dm = self._edges(X)
+        det = np.linalg.det(Dm)
+        # n' ∝ cof(Ds) · cof(Dm)⁻¹ n, and cof(Dm)⁻¹ = Dmᵀ / det Dm.
+        sign = np.where(det < 0, -1.0, 1.0)
+        m_before = np.einsum("kji,kj->ki", Dm[self.before], normals.rest) * sign[self.before, None]
+        m_after = np.einsum("kji,kj->ki", Dm[self.after], normals.rest) * sign[self.after, None]
+        # Both sides in one table: value i reads row i before its switch, row k + i after.
+        self.m = np.concatenate([m_before, m_after]).astype(np.float32)
+        self.q = np.concatenate([self.before, self.after])
+        self.rows = np.arange(len(rows))
+
+    def _edges(self, X: np.ndarray) -> np.ndarray:
+        q = self.quads
+        return np.stack([X[q[:, 1]] - X[q[:, 0]], X[q[:, 2]] - X[q[:, 0]], X[q[:, 3]] - X[q[:, 0]]], axis=2)
+
+    def values(self, frame: np.ndarray, time: float) -> np.ndarray:
+        """(k, 3) float32 unit normals at ``time`` for node positions ``frame`` (N, 3)."""
+        C = _cofactors(self._edges(np.asarray(frame, dtype=np.float64))).astype(np.float32)
+        pick = self.rows + np.where(time >= self.switch, len(self.rows), 0)
+        return _unit(np.einsum("kij,kj->ki", C[self.q[pick]], self.m[pick]))

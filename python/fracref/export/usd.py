@@ -37,7 +37,7 @@ from ..atomic import atomic_file
 from ..errors import InputError
 from ..lowres import LowresAnimation
 from ..rig import Rig
-from .normals import DEFAULT_CREASE_DEGREES, CornerNormals
+from .normals import DEFAULT_CREASE_DEGREES, CornerNormals, NormalMotion
 from .uv import corner_st
 
 __all__ = ["NEVER", "USD_EXTENSIONS", "MaterialOptions", "parse_color", "usd_problems", "write_usd"]
@@ -271,6 +271,7 @@ def write_usd(
     codes = [time_code(float(t), fps) for t in anim.times]
     st_all = corner_st(fragments)
     corner_normals = CornerNormals.build(fragments, rig.offsets, crease_degrees=crease_degrees) if normals else None
+    motion = NormalMotion(corner_normals, rig, anim) if corner_normals is not None else None
     # Subsets: 0 exterior, 1 fracture, 2 + g E's material group g.
     taken = {"exterior", "fracture"}
     group_names = [_identifier(g, taken) for g in mo.groups]
@@ -314,10 +315,12 @@ def write_usd(
                     )
                     _bind(subset.GetPrim(), targets[c])
                 pv = UsdGeom.PrimvarsAPI(mesh)
-                used, local = np.unique(code, return_inverse=True)
+                used = np.flatnonzero(np.bincount(code, minlength=len(labels)))
+                lookup = np.zeros(len(labels), dtype=np.int32)
+                lookup[used] = np.arange(len(used), dtype=np.int32)
                 dc = pv.CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.uniform)
                 dc.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(subset_colors[used])))
-                dc.SetIndices(Vt.IntArray.FromNumpy(local.reshape(-1).astype(np.int32)))
+                dc.SetIndices(Vt.IntArray.FromNumpy(lookup[code]))
                 if corner_normals is not None:
                     nv = pv.CreatePrimvar("normals", Sdf.ValueTypeNames.Normal3fArray, UsdGeom.Tokens.faceVarying)
                     nv.SetIndices(Vt.IntArray.FromNumpy(corner_normals.fragment_indices[i]))
@@ -348,7 +351,7 @@ def write_usd(
             n_paths = [a.GetPath() for a in normal_attrs]
             for k, _t, x32, extents, v32 in stream:
                 tc = codes[k]
-                nvals = corner_normals.values(x32) if corner_normals is not None else None
+                nvals = motion.values(anim.frames[k], anim.times[k]) if motion is not None else None
                 with Sdf.ChangeBlock():
                     for i, sl in enumerate(slices):
                         p_path, e_path, v_path = paths[i]

@@ -96,13 +96,13 @@ def write_glb(
             if not len(rows):
                 continue
             # One glTF vertex per distinct (normal, uv) at a corner; a normal fan names its vertex.
-            key = np.column_stack([fan[rows].reshape(-1).astype(np.float64), uv[rows].reshape(-1, 2)])
-            uniq, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+            cfan = fan[rows].reshape(-1)
+            cuv = np.ascontiguousarray(uv[rows].reshape(-1, 2), dtype=np.float32)
+            first, idx = _distinct(cfan, cuv.view(np.uint64).reshape(-1))
             corner_vertex = np.asarray(frag.faces)[rows].reshape(-1)[first]
             pos = _to_gltf(np.asarray(frag.vertices)[corner_vertex], up_axis, meters_per_unit).astype(np.float32)
-            nrm = values[uniq[:, 0].astype(np.int64)].astype(np.float32)
-            tex = np.column_stack([uniq[:, 1], 1.0 - uniq[:, 2]]).astype(np.float32)
-            idx = inv.reshape(-1).astype(np.uint32)
+            nrm = values[cfan[first]].astype(np.float32)
+            tex = np.column_stack([cuv[first, 0], 1.0 - cuv[first, 1]]).astype(np.float32)
             attrs = g.Attributes(
                 POSITION=accessor(pos, g.VEC3, g.ARRAY_BUFFER, bounds=True),
                 NORMAL=accessor(nrm, g.VEC3, g.ARRAY_BUFFER),
@@ -118,6 +118,18 @@ def write_glb(
     gl.set_binary_blob(bytes(blob))
     gl.save_binary(str(path))
     return path
+
+
+def _distinct(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct pairs (a[i], b[i]): the first row of each, in sorted order, and each row's
+    index among them (uint32)."""
+    order = np.lexsort((b, a))
+    sa, sb = a[order], b[order]
+    new = np.r_[True, (sa[1:] != sa[:-1]) | (sb[1:] != sb[:-1])]
+    group = np.cumsum(new) - 1
+    inverse = np.empty(len(a), dtype=np.uint32)
+    inverse[order] = group
+    return order[new], inverse
 
 
 def _face_start(fragments: Fragments, i: int) -> int:

@@ -43,7 +43,24 @@ def _unit(x: np.ndarray) -> np.ndarray:
 
 def _components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Labels 0..k-1 of the connected components of ``count`` nodes joined by pairs (a, b),
-    numbered in order of their smallest node (deterministic)."""
+    numbered in order of their smallest node (deterministic). SciPy's union-find when it is
+    installed, else label propagation with pointer jumping (the same labels)."""
+    try:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+    except ImportError:
+        return _components_numpy(count, a, b)
+    graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(count, count))
+    _, label = connected_components(graph, directed=False)
+    # Renumber by smallest node: the first occurrence of each label in node order.
+    _, first, inverse = np.unique(label, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank[inverse.reshape(-1)]
+
+
+def _components_numpy(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`_components` without SciPy."""
     label = np.arange(count)
     while True:
         lo = np.minimum(label[a], label[b])

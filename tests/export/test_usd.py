@@ -132,6 +132,17 @@ def test_usd_problems_catches_a_stale_extent(tmp_path, scene):
     assert len(problems) == 1 and "extent does not bound points at time 5" in problems[0]
 
 
+def test_usd_problems_catches_an_unbound_subset(tmp_path, scene):
+    from pxr import UsdShade
+
+    path = write_usd(tmp_path / "a.usda", scene.fragments, scene.rig, scene.anim)
+    stage = Usd.Stage.Open(str(path))
+    subset = stage.GetPrimAtPath("/fracref/object/fragment_001/fracture")
+    UsdShade.MaterialBindingAPI(subset).UnbindDirectBinding()
+    stage.GetRootLayer().Save()
+    assert usd_problems(path) == ["/fracref/object/fragment_001/fracture: binds no material"]
+
+
 def _bound(prim):  # noqa: ANN001, ANN202
     from pxr import UsdShade
 

@@ -394,9 +394,11 @@ def _extent(p: np.ndarray) -> np.ndarray:
 
 def usd_problems(path: str | os.PathLike[str]) -> list[str]:
     """Every problem of a fracref USD file: mesh topology (``UsdGeom.Mesh.ValidateTopology``),
-    subset families (``UsdGeom.Subset.ValidateFamily``), and ``extent`` matching ``points`` at
-    every time sample. Empty when valid."""
+    subset families (``UsdGeom.Subset.ValidateFamily``), every material subset bound (to a
+    Material, when the target is on the stage), normals indexed per face corner, and
+    ``extent`` matching ``points`` at every time sample. Empty when valid."""
     _, Usd, UsdGeom, _ = _pxr()
+    from pxr import UsdShade
     stage = Usd.Stage.Open(str(path))
     if stage is None:
         return [f"{path}: not a USD file"]
@@ -418,6 +420,20 @@ def usd_problems(path: str | os.PathLike[str]) -> list[str]:
         ok, why = UsdGeom.Subset.ValidateFamily(mesh, UsdGeom.Tokens.face, "materialBind")
         if not ok:
             problems.append(f"{prim.GetPath()}: subsets: {why}")
+        for subset in UsdGeom.Subset.GetGeomSubsets(mesh, UsdGeom.Tokens.face, "materialBind"):
+            targets = UsdShade.MaterialBindingAPI(subset.GetPrim()).GetDirectBindingRel().GetTargets()
+            if not targets:
+                problems.append(f"{subset.GetPath()}: binds no material")
+            elif stage.GetPrimAtPath(targets[0]) and not stage.GetPrimAtPath(targets[0]).IsA(UsdShade.Material):
+                problems.append(f"{subset.GetPath()}: bound to {targets[0]}, which is not a Material")
+        nv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
+        if nv and nv.IsDefined():
+            ind = nv.GetIndices()
+            if nv.GetInterpolation() != UsdGeom.Tokens.faceVarying or len(ind) != len(idx):
+                problems.append(f"{prim.GetPath()}: normals must be faceVarying with one index per face corner")
+            for t in nv.GetAttr().GetTimeSamples()[:1] + nv.GetAttr().GetTimeSamples()[-1:]:
+                if len(ind) and int(np.max(ind)) >= len(nv.Get(t)):
+                    problems.append(f"{prim.GetPath()}: normals indices exceed the values at time {t}")
         ext = mesh.GetExtentAttr()
         if list(ext.GetTimeSamples()) != list(pts.GetTimeSamples()):
             problems.append(f"{prim.GetPath()}: extent is not sampled at every points sample")

@@ -150,6 +150,41 @@ impl PySequenceWriter {
         .map_err(export_error)
     }
 
+    /// Write one file `folder/file` from given positions (n, 3) float64 (e.g. the rest pose),
+    /// with comment `header`. Returns the bytes written.
+    fn write_positions(
+        &self,
+        py: Python<'_>,
+        positions: PyReadonlyArray2<'_, f64>,
+        folder: PathBuf,
+        file: String,
+        header: String,
+    ) -> PyResult<u64> {
+        let p = positions.as_array();
+        if p.ncols() != 3 || p.nrows() != self.inner.vertex_count() {
+            return Err(PyValueError::new_err(format!(
+                "positions: expected shape ({}, 3), got {:?}",
+                self.inner.vertex_count(),
+                p.shape()
+            )));
+        }
+        let rows: Vec<[f32; 3]> = p
+            .rows()
+            .into_iter()
+            .map(|r| [r[0] as f32, r[1] as f32, r[2] as f32])
+            .collect();
+        let jobs = [FrameJob { file, header }];
+        let mesh = &self.inner;
+        py.detach(|| {
+            write_frames(mesh, &folder, &jobs, |_, out| {
+                out.copy_from_slice(&rows);
+                Ok::<(), String>(())
+            })
+        })
+        .map(|b| b[0])
+        .map_err(export_error)
+    }
+
     /// Number of vertices per frame.
     fn __len__(&self) -> usize {
         self.inner.vertex_count()

@@ -287,8 +287,12 @@ def write_fragments(
             F = np.asarray(f.faces, dtype=np.int64)
             header = f"fracref {name} piece {f.piece}"
             if fmt == "obj":
-                with open(tmp / file, "w") as fh:
-                    _write_obj(fh, [V], _obj_static([(name, len(V), F, np.asarray(f.face_kind), st[i])]), header)
+                # The native sequence writer, for one frame: the rest pose.
+                writer = _core.SequenceWriter(
+                    "obj", np.array([0, len(V)]), np.array([0, len(F)]), F, np.ascontiguousarray(f.face_kind, dtype=np.uint8),
+                    np.ascontiguousarray(st[i], dtype=np.float64), [name],
+                )
+                writer.write_positions(V, tmp, file, header)
             elif fmt == "ply":
                 with open(tmp / file, "wb") as fh:
                     _write_ply(fh, [(i, V, F, np.asarray(f.face_kind))], header)

@@ -317,9 +317,8 @@ pub fn write_frames<E: std::fmt::Display>(
         .collect()
 }
 
-/// Append the shortest decimal that reads back as `x` (`f32`), without an exponent for the
-/// magnitudes of scene coordinates; `nan`/`inf` never occur in a valid frame but are spelled
-/// as OBJ readers expect (`nan`, `inf`, `-inf`).
+/// Append the shortest decimal that reads back as `x` (`f32`), by Ryū; `nan`/`inf` never
+/// occur in a valid frame but are spelled as OBJ readers expect (`nan`, `inf`, `-inf`).
 pub fn push_f32(out: &mut Vec<u8>, x: f32) {
     if x == 0.0 {
         out.push(b'0');
@@ -327,10 +326,11 @@ pub fn push_f32(out: &mut Vec<u8>, x: f32) {
         out.extend_from_slice(b"nan");
     } else if x.is_infinite() {
         out.extend_from_slice(if x > 0.0 { b"inf" } else { b"-inf" });
-    } else if x.abs() >= 1e-5 && x.abs() < 1e9 {
-        let _ = write!(out, "{x}");
     } else {
-        let _ = write!(out, "{x:e}");
+        let mut buf = ryu::Buffer::new();
+        let text = buf.format_finite(x).as_bytes();
+        // "2.0" → "2": shorter, and the same number.
+        out.extend_from_slice(text.strip_suffix(b".0").unwrap_or(text));
     }
 }
 

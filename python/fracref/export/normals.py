@@ -19,6 +19,7 @@ per corner.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,9 @@ __all__ = ["CornerNormals", "DEFAULT_CREASE_DEGREES", "NormalMotion"]
 
 DEFAULT_CREASE_DEGREES = 60.0
 """Edges whose faces meet at more than this angle are kept sharp."""
+
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""Fragments → {(offsets, crease): CornerNormals}."""
 
 
 def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -109,7 +113,16 @@ class CornerNormals:
 
     @classmethod
     def build(cls, fragments: Fragments, offsets: np.ndarray, *, crease_degrees: float = DEFAULT_CREASE_DEGREES) -> CornerNormals:
-        """Group the corners of ``fragments`` (vertex runs ``offsets``, as the rig's)."""
+        """Group the corners of ``fragments`` (vertex runs ``offsets``, as the rig's); kept
+        while ``fragments`` lives, so the USD and the glTF of one result group once."""
+        key = (tuple(int(o) for o in np.asarray(offsets)), float(crease_degrees))
+        per = _CACHE.setdefault(fragments, {})
+        if key not in per:
+            per[key] = cls._build(fragments, offsets, crease_degrees)
+        return per[key]
+
+    @classmethod
+    def _build(cls, fragments: Fragments, offsets: np.ndarray, crease_degrees: float) -> CornerNormals:
         V = np.concatenate([np.asarray(f.vertices, dtype=np.float64) for f in fragments]) if len(fragments) else np.zeros((0, 3))
         Fs, kinds, given, counts = [], [], [], []
         for i, f in enumerate(fragments):
@@ -192,8 +205,15 @@ class NormalMotion:
     def __init__(self, normals: CornerNormals, rig, anim) -> None:  # noqa: ANN001
         rows = normals.value_vertex
         quads = np.concatenate([np.asarray(rig.before_nodes)[rows], np.asarray(rig.after_nodes)[rows]])
-        self.quads, inv = np.unique(quads, axis=0, return_inverse=True)
+        # A tet's node quadruple is the same for every vertex bound to it: group by (side,
+        # tet) (1-D, fast) and check that, else group by the quadruples themselves.
+        tets = np.concatenate([np.asarray(rig.before_tet)[rows] * 2, np.asarray(rig.after_tet)[rows] * 2 + 1])
+        _, first, inv = np.unique(tets, return_index=True, return_inverse=True)
         inv = inv.reshape(-1)
+        self.quads = quads[first]
+        if not np.array_equal(self.quads[inv], quads):
+            self.quads, inv = np.unique(quads, axis=0, return_inverse=True)
+            inv = inv.reshape(-1)
         self.before, self.after = inv[: len(rows)], inv[len(rows) :]
         self.switch = np.asarray(rig.switch_time)[rows]
         X = np.asarray(anim.rest_positions, dtype=np.float64)

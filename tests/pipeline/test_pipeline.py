@@ -144,14 +144,16 @@ def test_default_surface_is_the_tet_boundary(scene):
 def test_demo_end_to_end(tmp_path, capsys):
     out = tmp_path / "demo"
     code = main(["demo", "-o", str(out), "--scene", "clay", "--tets", "400", "--vertex-budget", "3000",
-                 "--duration", "0.5", "--fps", "12", "--no-preview"])
+                 "--duration", "0.5", "--fps", "12", "--no-preview", "--obj-seq"])
     assert code == 0, capsys.readouterr().err
     report = json.loads((out / "report.json").read_text())
     v = report["validation"]
     assert v["all_closed"] and v["all_manifold"] and v["volume_relative_error"] < 1e-6
     assert v["max_gap_before_fracture"] == 0.0
     assert usd_problems(out / "clay.usdc") == []
-    assert len(list((out / "obj").glob("frame_*.obj"))) == report["lowres"]["frames"]
+    assert len(list((out / "obj").glob("frame_*.obj"))) == report["lowres"]["frames"]  # asked for
+    assert not (out / "ply").exists()  # not asked for
+    assert (out / "fragments" / "fragments.glb").is_file() and (out / "fragments" / "fragments.json").is_file()
     printed = capsys.readouterr().out
     assert str(out) in printed and "clay.usdc" in printed
 

@@ -238,3 +238,14 @@ def test_normals_are_face_varying_sharp_at_cracks_and_follow_the_motion(tmp_path
                 assert np.abs(a[0] @ b[0]) < 0.99
                 checked += 1
     assert checked > 0
+
+
+def test_usd_core_validators_find_nothing(tmp_path, scene):
+    """Every validator usd-core ships (UsdGeom subsets and extents, UsdShade bindings and
+    shader ids, stage metadata, …) passes on a written file."""
+    UsdValidation = pytest.importorskip("pxr.UsdValidation")
+    path = write_usd(tmp_path / "v.usda", scene.fragments, scene.rig, scene.anim)
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    assert len(validators) > 10
+    errors = UsdValidation.ValidationContext(validators).Validate(Usd.Stage.Open(str(path)))
+    assert [(e.GetName(), e.GetMessage()) for e in errors] == []

@@ -22,7 +22,7 @@ from common import MESHES, write_json  # noqa: E402
 
 from fracref.config import Settings  # noqa: E402
 from fracref.export import write_fragments, write_sequence, write_usd  # noqa: E402
-from fracref.export.normals import CornerNormals  # noqa: E402
+from fracref.export.normals import CornerNormals, NormalMotion  # noqa: E402
 from fracref.pipeline import refine  # noqa: E402
 from fracref.sim import simulate  # noqa: E402
 from fracref.surface import load_surface  # noqa: E402
@@ -54,6 +54,10 @@ def size(path: Path) -> int:
 
 
 def timed(fn, path: Path) -> dict:  # noqa: ANN001
+    """Seconds, MiB and MB/s of ``fn()`` writing ``path``, from scratch (no cached normals)."""
+    from fracref.export import normals
+
+    normals._CACHE.clear()
     t = time.perf_counter()
     fn()
     s = time.perf_counter() - t
@@ -78,6 +82,11 @@ def main() -> None:
     t = time.perf_counter()
     CornerNormals.build(fragments, rig.offsets)
     out["normals_grouping_seconds"] = time.perf_counter() - t
+    motion = NormalMotion(CornerNormals.build(fragments, rig.offsets), rig, anim)
+    t = time.perf_counter()
+    for k in range(anim.frame_count):
+        motion.values(anim.frames[k], anim.times[k])
+    out["normals_per_frame_seconds"] = (time.perf_counter() - t) / anim.frame_count
     tmp = Path(tempfile.mkdtemp(prefix="fracref-export-"))
     try:
         out["usd"] = timed(lambda: write_usd(tmp / "a.usdc", fragments, rig, anim), tmp / "a.usdc")

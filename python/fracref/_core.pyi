@@ -191,6 +191,18 @@ class Rig:
     def evaluate_f32(self, frame: F64, time: float, out: npt.NDArray[np.float32], offsets: I64) -> npt.NDArray[np.float32]: ...
     def __len__(self) -> int: ...
 
+def move_normals(
+    frame: F64,
+    quads: I64,
+    q_before: I64,
+    q_after: I64,
+    m_before: F64,
+    m_after: F64,
+    switch: F64,
+    time: float,
+    out: npt.NDArray[np.float32],
+) -> None: ...
+
 class SequenceWriter:
     """The static parts of an OBJ or PLY frame sequence; writes batches of frames in parallel
     (see crates/fracref-py/src/export.rs)."""

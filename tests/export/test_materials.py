@@ -136,3 +136,7 @@ def test_normals_turn_with_the_low_res_motion(scene):
     assert np.allclose(motion.values(x0, float(anim.times[0])), cn.rest, atol=1e-5)
     M = np.diag([-1.0, 1.0, 1.0])
     assert np.allclose(motion.values(x0 @ M, float(anim.times[0])), cn.rest @ M, atol=1e-5)
+    # The native transform agrees with the NumPy reference, before and after the switches.
+    for k in range(anim.frame_count):
+        x, t = np.asarray(anim.frames[k], dtype=np.float64) @ R.T, float(anim.times[k])
+        assert np.allclose(motion.values(x, t), motion.values_numpy(x, t), atol=1e-6)

@@ -3,8 +3,12 @@
 
 use std::path::PathBuf;
 
-use fracref_core::export::{write_frames, FrameJob, SequenceMesh, Topology};
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use fracref_core::export::{
+    move_normals as core_move_normals, write_frames, FrameJob, SequenceMesh, Topology,
+};
+use numpy::{
+    PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -191,7 +195,73 @@ impl PySequenceWriter {
     }
 }
 
+fn rows<'a, T: numpy::Element, const K: usize>(
+    name: &str,
+    a: &'a PyReadonlyArray2<'_, T>,
+) -> PyResult<&'a [[T; K]]> {
+    let shape = a.shape();
+    if shape[1] != K {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape (n, {K}), got {shape:?}"
+        )));
+    }
+    let flat = a
+        .as_slice()
+        .map_err(|_| PyValueError::new_err(format!("{name}: not C-contiguous")))?;
+    // SAFETY: `[T; K]` has the size of K `T`s and the alignment of one; the slice holds
+    // rows × K elements and lives as long as `a`.
+    Ok(unsafe { std::slice::from_raw_parts(flat.as_ptr().cast::<[T; K]>(), flat.len() / K) })
+}
+
+fn flat<'a, T: numpy::Element>(name: &str, a: &'a PyReadonlyArray1<'_, T>) -> PyResult<&'a [T]> {
+    a.as_slice()
+        .map_err(|_| PyValueError::new_err(format!("{name}: not contiguous")))
+}
+
+/// Normals moved by the rig into `out` (k, 3) float32: see `fracref_core::export::move_normals`.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn move_normals(
+    py: Python<'_>,
+    frame: PyReadonlyArray2<'_, f64>,
+    quads: PyReadonlyArray2<'_, i64>,
+    q_before: PyReadonlyArray1<'_, i64>,
+    q_after: PyReadonlyArray1<'_, i64>,
+    m_before: PyReadonlyArray2<'_, f64>,
+    m_after: PyReadonlyArray2<'_, f64>,
+    switch: PyReadonlyArray1<'_, f64>,
+    time: f64,
+    out: &Bound<'_, numpy::PyArray2<f32>>,
+) -> PyResult<()> {
+    let (frame, quads) = (
+        rows::<f64, 3>("frame", &frame)?,
+        rows::<i64, 4>("quads", &quads)?,
+    );
+    let (qb, qa, sw) = (
+        flat("q_before", &q_before)?,
+        flat("q_after", &q_after)?,
+        flat("switch", &switch)?,
+    );
+    let (mb, ma) = (
+        rows::<f64, 3>("m_before", &m_before)?,
+        rows::<f64, 3>("m_after", &m_after)?,
+    );
+    let mut guard = out.readwrite();
+    let o = guard
+        .as_slice_mut()
+        .map_err(|_| PyValueError::new_err("out: not C-contiguous"))?;
+    if o.len() % 3 != 0 {
+        return Err(PyValueError::new_err("out: expected shape (k, 3)"));
+    }
+    // SAFETY: as in `rows`, for an exclusive borrow.
+    let o: &mut [[f32; 3]] =
+        unsafe { std::slice::from_raw_parts_mut(o.as_mut_ptr().cast::<[f32; 3]>(), o.len() / 3) };
+    py.detach(|| core_move_normals(frame, quads, qb, qa, mb, ma, sw, time, o))
+        .map_err(export_error)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySequenceWriter>()?;
+    m.add_function(wrap_pyfunction!(move_normals, m)?)?;
     Ok(())
 }

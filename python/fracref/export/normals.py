@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _core
 from ..assemble import Fragments
 
 __all__ = ["CornerNormals", "DEFAULT_CREASE_DEGREES", "NormalMotion"]
@@ -223,17 +224,31 @@ class NormalMotion:
         sign = np.where(det < 0, -1.0, 1.0)
         m_before = np.einsum("kji,kj->ki", Dm[self.before], normals.rest) * sign[self.before, None]
         m_after = np.einsum("kji,kj->ki", Dm[self.after], normals.rest) * sign[self.after, None]
-        # Both sides in one table: value i reads row i before its switch, row k + i after.
-        self.m = np.concatenate([m_before, m_after]).astype(np.float32)
-        self.q = np.concatenate([self.before, self.after])
-        self.rows = np.arange(len(rows))
+        self.m_before = np.ascontiguousarray(m_before, dtype=np.float64)
+        self.m_after = np.ascontiguousarray(m_after, dtype=np.float64)
+        self.quads = np.ascontiguousarray(self.quads, dtype=np.int64)
+        self.before = np.ascontiguousarray(self.before, dtype=np.int64)
+        self.after = np.ascontiguousarray(self.after, dtype=np.int64)
+        self.switch = np.ascontiguousarray(self.switch, dtype=np.float64)
 
     def _edges(self, X: np.ndarray) -> np.ndarray:
         q = self.quads
         return np.stack([X[q[:, 1]] - X[q[:, 0]], X[q[:, 2]] - X[q[:, 0]], X[q[:, 3]] - X[q[:, 0]]], axis=2)
 
     def values(self, frame: np.ndarray, time: float) -> np.ndarray:
-        """(k, 3) float32 unit normals at ``time`` for node positions ``frame`` (N, 3)."""
-        C = _cofactors(self._edges(np.asarray(frame, dtype=np.float64))).astype(np.float32)
-        pick = self.rows + np.where(time >= self.switch, len(self.rows), 0)
-        return _unit(np.einsum("kij,kj->ki", C[self.q[pick]], self.m[pick]))
+        """(k, 3) float32 unit normals at ``time`` for node positions ``frame`` (N, 3),
+        computed in Rust, in parallel."""
+        out = np.empty((len(self.switch), 3), dtype=np.float32)
+        _core.move_normals(
+            np.ascontiguousarray(frame, dtype=np.float64), self.quads, self.before, self.after,
+            self.m_before, self.m_after, self.switch, float(time), out,
+        )
+        return out
+
+    def values_numpy(self, frame: np.ndarray, time: float) -> np.ndarray:
+        """:meth:`values` in NumPy (the reference)."""
+        C = _cofactors(self._edges(np.asarray(frame, dtype=np.float64)))
+        after = time >= self.switch
+        q = np.where(after, self.after, self.before)
+        m = np.where(after[:, None], self.m_after, self.m_before)
+        return _unit(np.einsum("kij,kj->ki", C[q], m)).astype(np.float32)

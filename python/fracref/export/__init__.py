@@ -3,9 +3,12 @@
 - :func:`write_usd`: the animated fragments as USD (``.usd`` / ``.usda`` / ``.usdc``), checked
   by :func:`usd_problems`.
 - :func:`write_sequence`: one OBJ or PLY file per frame, a group per fragment, materials
-  ``exterior`` / ``fracture``.
+  ``exterior`` / ``fracture``; formatted and written by the native core, parallel over frames.
 - :func:`write_fragments`: the rest-pose fragments, one closed mesh each (OBJ / PLY / STL),
-  plus ``fragments.json`` (piece, volume, centroid, bounding box).
+  plus ``fragments.json`` (piece, separation time, volume, centroid, bounding box) and
+  ``fragments.glb`` (glTF 2.0 for game engines, :mod:`.gltf`).
+- :class:`MaterialOptions`: the materials bound to the ``exterior`` / ``fracture`` subsets
+  (colours, or existing material prims) and E's own material groups.
 
 Every writer is atomic: a failure or an interruption leaves nothing behind.
 """

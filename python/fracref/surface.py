@@ -54,8 +54,15 @@ class Surface:
     notes: tuple[str, ...] = ()
     """What was changed on reading or repairing, one line per kind (empty when untouched)."""
 
+    face_material: np.ndarray | None = None
+    """(m,) int64 index into :attr:`material_names` per face (OBJ ``usemtl`` groups; -1 for a
+    face repair added), or None."""
+    material_names: tuple[str, ...] = ()
+    """The file's material names, when it has several."""
+
     @classmethod
-    def from_arrays(cls, vertices, faces, *, corner_uv=None, corner_normals=None, name: str = "", fill=None, notes=()) -> Surface:  # noqa: ANN001
+    def from_arrays(cls, vertices, faces, *, corner_uv=None, corner_normals=None, name: str = "", fill=None, notes=(),  # noqa: ANN001
+                    face_material=None, material_names=()) -> Surface:
         """Check shapes and build; raises :class:`SurfaceError`."""
         V = np.ascontiguousarray(vertices, dtype=np.float64)
         F = np.asarray(faces)
@@ -74,10 +81,14 @@ class Surface:
             fill = np.ascontiguousarray(fill, dtype=bool)
             if fill.shape != (len(F),):
                 raise SurfaceError(f"{where}fill has shape {fill.shape}, expected ({len(F)},)")
-        for arr in (V, F, corner_uv, corner_normals, fill):
+        if face_material is not None:
+            face_material = np.ascontiguousarray(face_material, dtype=np.int64)
+            if face_material.shape != (len(F),):
+                raise SurfaceError(f"{where}face_material has shape {face_material.shape}, expected ({len(F)},)")
+        for arr in (V, F, corner_uv, corner_normals, fill, face_material):
             if arr is not None:
                 arr.setflags(write=False)
-        return cls(V, F, corner_uv, corner_normals, name, fill, tuple(notes))
+        return cls(V, F, corner_uv, corner_normals, name, fill, tuple(notes), face_material, tuple(material_names))
 
     def problems(self, *, self_intersections: bool = False) -> list[str]:
         """What keeps this from being a closed, outward, manifold surface; empty when it is one.
@@ -119,6 +130,8 @@ class Surface:
                 name=self.name,
                 fill=None if self.fill is None else self.fill,
                 notes=self.notes + (note,),
+                face_material=self.face_material,
+                material_names=self.material_names,
             )
         return self
 
@@ -152,6 +165,9 @@ class Surface:
             result[rows] = np.einsum("icj,ij...->ic...", bary, corners[src])
             return result
 
+        groups = None
+        if self.face_material is not None:
+            groups = np.where(out.origin >= 0, self.face_material[np.maximum(out.origin, 0)], -1)
         repaired = Surface.from_arrays(
             out.vertices,
             out.faces,
@@ -160,6 +176,8 @@ class Surface:
             name=self.name,
             fill=out.origin < 0,
             notes=self.notes + tuple(f"{where}: repaired: {n}" for n in out.notes),
+            face_material=groups,
+            material_names=self.material_names if groups is not None else (),
         )
         if validate:
             left = repaired.problems(self_intersections=True)
@@ -241,9 +259,17 @@ def load_surface(
     import trimesh
 
     try:
-        mesh = trimesh.load(p, force="mesh", process=False, maintain_order=True)
+        # What trimesh.load(force="mesh") does (load_scene().to_mesh()), keeping which part
+        # (OBJ usemtl group) each face came from.
+        parts = [g for g in trimesh.load_scene(p, process=False, maintain_order=True).dump() if isinstance(g, trimesh.Trimesh)]
+        mesh = trimesh.util.concatenate(parts)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise InputError(f"{p}: could not be read as a triangle mesh ({exc})") from None
+    part_names = [getattr(getattr(g.visual, "material", None), "name", None) for g in parts]
+    face_material, material_names = None, ()
+    if isinstance(mesh, trimesh.Trimesh) and len(set(part_names)) > 1 and None not in part_names:
+        material_names = tuple(dict.fromkeys(part_names))
+        face_material = np.concatenate([np.full(len(g.faces), material_names.index(nm)) for g, nm in zip(parts, part_names)])
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InputError(f"{p}: contains no triangles")
     V = np.asarray(mesh.vertices, dtype=np.float64)
@@ -259,6 +285,7 @@ def load_surface(
         corner_normals = np.asarray(mesh.vertex_normals, dtype=np.float64)[F]
     merged, inverse = np.unique(V, axis=0, return_inverse=True)
     surface = Surface.from_arrays(
-        merged, inverse.reshape(-1)[F], corner_uv=corner_uv, corner_normals=corner_normals, name=str(p)
+        merged, inverse.reshape(-1)[F], corner_uv=corner_uv, corner_normals=corner_normals, name=str(p),
+        face_material=face_material, material_names=material_names,
     )
     return _finish(surface, validate, repair, self_intersections)

@@ -15,6 +15,7 @@
 //! - [`refine`]: stage ③, the refined crack network.
 //! - [`assemble`]: stage ④, cutting the exterior surface with the crack into closed fragments.
 //! - [`rig`]: stages ⑤ and ⑥, binding output vertices to the low-res tets and evaluating frames.
+//! - [`export`]: stage ⑦'s OBJ/PLY sequences, written in parallel over frames.
 //! - [`sim`]: the built-in low-res fracture simulator (XPBD, fracture by node duplication) and
 //!   its embedding mesh (a body-centred-cubic lattice clipped to a surface).
 //!
@@ -26,6 +27,7 @@
 
 pub mod assemble;
 pub mod cancel;
+pub mod export;
 pub mod field;
 pub mod lowres;
 pub mod mesh;

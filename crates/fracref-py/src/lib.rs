@@ -13,6 +13,7 @@ mod assemble;
 mod cancel;
 mod convert;
 mod errors;
+mod export;
 mod field;
 mod lowres;
 mod mesh;
@@ -31,5 +32,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     refine::register(m)?;
     rig::register(m)?;
     sim::register(m)?;
+    export::register(m)?;
     Ok(())
 }

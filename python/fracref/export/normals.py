@@ -1,0 +1,254 @@
+"""Face-corner normals of exported fragments, for every frame.
+
+Corners are grouped once, at rest, into **smooth fans**: two faces around a vertex share a
+normal when they meet along an edge of the same face kind whose dihedral angle is below the
+crease angle, so the crack edges (where an exterior face meets a fracture face) and E's own
+sharp features stay sharp. Each fan's rest normal is the area-weighted mean of its faces'
+normals; where E gave normals (``Fragment.corner_normals`` on exterior faces), those are kept
+instead.
+
+Every frame, each rest normal moves with the deformation that moves its vertex: the rig maps
+a vertex affinely through one low-res tet (before or after its switch time), whose deformation
+gradient F turns a normal into cof(F) n (= det F · F⁻ᵀ n). That is exact for the rig's motion,
+costs one 3 × 3 product per normal, and carries E's normals along too.
+
+The result is an indexed, face-varying primvar: ``values`` (k, 3) per frame and static
+``indices`` (3m,) per fragment, so a frame costs about one normal per vertex rather than one
+per corner.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _core
+from ..assemble import Fragments
+
+__all__ = ["CornerNormals", "DEFAULT_CREASE_DEGREES", "NormalMotion"]
+
+DEFAULT_CREASE_DEGREES = 60.0
+"""Edges whose faces meet at more than this angle are kept sharp."""
+
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""Fragments → {(offsets, crease): CornerNormals}."""
+
+
+def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    c = V[F]
+    return np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    n = np.sqrt(np.einsum("...i,...i->...", x, x))[..., None]
+    return x / np.where(n > 0, n, 1.0)
+
+
+def _components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Labels 0..k-1 of the connected components of ``count`` nodes joined by pairs (a, b),
+    numbered in order of their smallest node (deterministic). SciPy's union-find when it is
+    installed, else label propagation with pointer jumping (the same labels)."""
+    try:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+    except ImportError:
+        return _components_numpy(count, a, b)
+    graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(count, count))
+    _, label = connected_components(graph, directed=False)
+    # Renumber by smallest node: the first occurrence of each label in node order.
+    _, first, inverse = np.unique(label, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank[inverse.reshape(-1)]
+
+
+def _components_numpy(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`_components` without SciPy."""
+    label = np.arange(count)
+    while True:
+        lo = np.minimum(label[a], label[b])
+        new = label.copy()
+        np.minimum.at(new, a, lo)
+        np.minimum.at(new, b, lo)
+        while True:  # pointer jumping to the root
+            jumped = new[new]
+            if np.array_equal(jumped, new):
+                break
+            new = jumped
+        if np.array_equal(new, label):
+            break
+        label = new
+    _, dense = np.unique(label, return_inverse=True)
+    return dense.reshape(-1)
+
+
+def _cofactors(D: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) cofactor matrices of (k, 3, 3) ``D`` (columns a, b, c → b×c, c×a, a×b), with
+    the sign of det D taken out so an inverted tet still maps outward to outward."""
+    a, b, c = D[:, :, 0], D[:, :, 1], D[:, :, 2]
+    C = np.stack([np.cross(b, c), np.cross(c, a), np.cross(a, b)], axis=2)
+    det = np.einsum("ij,ij->i", a, C[:, :, 0])
+    return C * np.where(det < 0, -1.0, 1.0)[:, None, None]
+
+
+@dataclass(frozen=True)
+class CornerNormals:
+    """The normals of every corner of every fragment, grouped; over the concatenated fragments."""
+
+    rest: np.ndarray
+    """(k, 3) float64 unit rest normal of each value."""
+    fan: np.ndarray
+    """(3M,) the value each corner takes (global over all fragments)."""
+    value_vertex: np.ndarray
+    """(k,) the (global) vertex each value belongs to."""
+    fragment_values: list[np.ndarray]
+    """Per fragment: the global value ids it uses, in the order of its local values."""
+    fragment_indices: list[np.ndarray]
+    """Per fragment: (3m,) int32 index of each corner into its local values."""
+
+    @property
+    def value_count(self) -> int:
+        return len(self.rest)
+
+    @classmethod
+    def build(cls, fragments: Fragments, offsets: np.ndarray, *, crease_degrees: float = DEFAULT_CREASE_DEGREES) -> CornerNormals:
+        """Group the corners of ``fragments`` (vertex runs ``offsets``, as the rig's); kept
+        while ``fragments`` lives, so the USD and the glTF of one result group once."""
+        key = (tuple(int(o) for o in np.asarray(offsets)), float(crease_degrees))
+        per = _CACHE.setdefault(fragments, {})
+        if key not in per:
+            per[key] = cls._build(fragments, offsets, crease_degrees)
+        return per[key]
+
+    @classmethod
+    def _build(cls, fragments: Fragments, offsets: np.ndarray, crease_degrees: float) -> CornerNormals:
+        V = np.concatenate([np.asarray(f.vertices, dtype=np.float64) for f in fragments]) if len(fragments) else np.zeros((0, 3))
+        Fs, kinds, given, counts = [], [], [], []
+        for i, f in enumerate(fragments):
+            Fs.append(np.asarray(f.faces, dtype=np.int64) + int(offsets[i]))
+            kinds.append(np.asarray(f.face_kind, dtype=np.int64))
+            cn = f.corner_normals
+            given.append(np.full((len(f.faces), 3, 3), np.nan) if cn is None else np.asarray(cn, dtype=np.float64))
+            counts.append(len(f.faces))
+        F = np.concatenate(Fs) if Fs else np.zeros((0, 3), dtype=np.int64)
+        kind = np.concatenate(kinds) if kinds else np.zeros(0, dtype=np.int64)
+        G = np.concatenate(given) if given else np.zeros((0, 3, 3))
+        m = len(F)
+        fn_area = _face_normals(V, F)
+        fn = _unit(fn_area)
+        has_given = (kind[:, None] == 0) & np.all(np.isfinite(G), axis=2) & (np.linalg.norm(np.nan_to_num(G), axis=2) > 0)
+
+        # Smooth edges: the two faces of an edge, same kind, angle below the crease.
+        a = F.reshape(-1)
+        b = F[:, [1, 2, 0]].reshape(-1)
+        face_of = np.repeat(np.arange(m), 3)
+        corner_a = np.arange(3 * m)  # corner of vertex a in its face
+        corner_b = (np.arange(3 * m).reshape(-1, 3)[:, [1, 2, 0]]).reshape(-1)
+        key = np.minimum(a, b) * (len(V) + 1) + np.maximum(a, b)
+        order = np.argsort(key, kind="stable")
+        ks = key[order]
+        pair = np.flatnonzero(ks[1:] == ks[:-1])
+        h1, h2 = order[pair], order[pair + 1]  # the two half-edges of an edge
+        f1, f2 = face_of[h1], face_of[h2]
+        cos = np.einsum("ij,ij->i", fn[f1], fn[f2])
+        smooth = (kind[f1] == kind[f2]) & (cos >= np.cos(np.radians(crease_degrees)))
+        h1, h2 = h1[smooth], h2[smooth]
+        # Join the corners of each of the edge's two vertices in its two faces (matched by
+        # vertex, so this holds whatever the faces' orientation).
+        x, y = a[h1], b[h1]
+        ua = np.concatenate([corner_a[h1], corner_b[h1]])
+        ub = np.concatenate([np.where(a[h2] == x, corner_a[h2], corner_b[h2]), np.where(a[h2] == y, corner_a[h2], corner_b[h2])])
+        fan = _components(3 * m, ua, ub) if m else np.zeros(0, dtype=np.int64)
+
+        # Corners with E's normal get one value per (vertex, normal), apart from the fans.
+        flat_given = has_given.reshape(-1)
+        gi = np.flatnonzero(flat_given)
+        Gn = _unit(G.reshape(-1, 3)[gi])
+        if len(gi):
+            gkey = np.column_stack([a[gi].astype(np.float64), np.round(Gn, 6)])
+            _, first, inv = np.unique(gkey, axis=0, return_index=True, return_inverse=True)
+            fan = fan.copy()
+            fan[gi] = fan.max() + 1 + inv.reshape(-1)
+        # Dense value ids, and rest normals: fans average their faces (by area); E's as given.
+        _, fan = np.unique(fan, return_inverse=True)
+        fan = fan.reshape(-1)
+        k = int(fan.max()) + 1 if m else 0
+        rest = np.zeros((k, 3))
+        smooth_c = ~flat_given
+        for c in range(3):
+            rest[:, c] = np.bincount(fan[smooth_c], weights=fn_area[face_of[smooth_c], c], minlength=k)
+        if len(gi):
+            rest[fan[gi]] = Gn
+        rest = _unit(rest)
+        value_vertex = np.zeros(k, dtype=np.int64)
+        value_vertex[fan] = a
+
+        # Per fragment: its values in increasing order and each corner's index among them.
+        frag_of_corner = np.repeat(np.arange(len(counts)), 3 * np.asarray(counts, dtype=np.int64))
+        combo = frag_of_corner * max(k, 1) + fan
+        uniq, local = np.unique(combo, return_inverse=True)
+        local = local.reshape(-1)
+        uniq_frag = uniq // max(k, 1)
+        starts = np.searchsorted(uniq_frag, np.arange(len(counts) + 1))
+        frag_vals, frag_idx, c0 = [], [], 0
+        for i, n in enumerate(counts):
+            frag_vals.append(uniq[starts[i] : starts[i + 1]] % max(k, 1))
+            frag_idx.append((local[c0 : c0 + 3 * n] - starts[i]).astype(np.int32))
+            c0 += 3 * n
+        return cls(rest, fan, value_vertex, frag_vals, frag_idx)
+
+
+class NormalMotion:
+    """Moves rest normals with the rig: each value through the tet its vertex follows."""
+
+    def __init__(self, normals: CornerNormals, rig, anim) -> None:  # noqa: ANN001
+        rows = normals.value_vertex
+        quads = np.concatenate([np.asarray(rig.before_nodes)[rows], np.asarray(rig.after_nodes)[rows]])
+        # A tet's node quadruple is the same for every vertex bound to it: group by (side,
+        # tet) (1-D, fast) and check that, else group by the quadruples themselves.
+        tets = np.concatenate([np.asarray(rig.before_tet)[rows] * 2, np.asarray(rig.after_tet)[rows] * 2 + 1])
+        _, first, inv = np.unique(tets, return_index=True, return_inverse=True)
+        inv = inv.reshape(-1)
+        self.quads = quads[first]
+        if not np.array_equal(self.quads[inv], quads):
+            self.quads, inv = np.unique(quads, axis=0, return_inverse=True)
+            inv = inv.reshape(-1)
+        self.before, self.after = inv[: len(rows)], inv[len(rows) :]
+        self.switch = np.asarray(rig.switch_time)[rows]
+        X = np.asarray(anim.rest_positions, dtype=np.float64)
+        Dm = self._edges(X)
+        det = np.linalg.det(Dm)
+        # n' ∝ cof(Ds) · cof(Dm)⁻¹ n, and cof(Dm)⁻¹ = Dmᵀ / det Dm.
+        sign = np.where(det < 0, -1.0, 1.0)
+        m_before = np.einsum("kji,kj->ki", Dm[self.before], normals.rest) * sign[self.before, None]
+        m_after = np.einsum("kji,kj->ki", Dm[self.after], normals.rest) * sign[self.after, None]
+        self.m_before = np.ascontiguousarray(m_before, dtype=np.float64)
+        self.m_after = np.ascontiguousarray(m_after, dtype=np.float64)
+        self.quads = np.ascontiguousarray(self.quads, dtype=np.int64)
+        self.before = np.ascontiguousarray(self.before, dtype=np.int64)
+        self.after = np.ascontiguousarray(self.after, dtype=np.int64)
+        self.switch = np.ascontiguousarray(self.switch, dtype=np.float64)
+
+    def _edges(self, X: np.ndarray) -> np.ndarray:
+        q = self.quads
+        return np.stack([X[q[:, 1]] - X[q[:, 0]], X[q[:, 2]] - X[q[:, 0]], X[q[:, 3]] - X[q[:, 0]]], axis=2)
+
+    def values(self, frame: np.ndarray, time: float) -> np.ndarray:
+        """(k, 3) float32 unit normals at ``time`` for node positions ``frame`` (N, 3),
+        computed in Rust, in parallel."""
+        out = np.empty((len(self.switch), 3), dtype=np.float32)
+        _core.move_normals(
+            np.ascontiguousarray(frame, dtype=np.float64), self.quads, self.before, self.after,
+            self.m_before, self.m_after, self.switch, float(time), out,
+        )
+        return out
+
+    def values_numpy(self, frame: np.ndarray, time: float) -> np.ndarray:
+        """:meth:`values` in NumPy (the reference)."""
+        C = _cofactors(self._edges(np.asarray(frame, dtype=np.float64)))
+        after = time >= self.switch
+        q = np.where(after, self.after, self.before)
+        m = np.where(after[:, None], self.m_after, self.m_before)
+        return _unit(np.einsum("kij,kj->ki", C[q], m)).astype(np.float32)

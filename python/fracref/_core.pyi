@@ -55,12 +55,15 @@ def simulate(
     yield_strain: float,
     plastic_rate: float,
     friction: float,
+    crack_stretch: float,
+    max_stretch: float,
     duration: float,
     fps: float,
     substeps: int,
     iterations: int,
     seed: int,
     max_separations: int,
+    min_piece: float,
     progress: Callable[[int, int], object] | None = None,
 ) -> dict[str, Any]: ...
 def refine_crack(

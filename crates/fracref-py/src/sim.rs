@@ -115,8 +115,8 @@ fn rows<const K: usize>(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<V
 #[pyo3(signature = (
     rest, tets, inside_fraction, positions, velocities, *, gravity, ground, spheres, plates,
     prescribed_nodes, prescribed_velocities, face_strength, density, youngs, poisson, strength,
-    strength_jitter, damping, yield_strain, plastic_rate, friction, duration, fps, substeps,
-    iterations, seed, max_separations, progress=None
+    strength_jitter, damping, yield_strain, plastic_rate, friction, crack_stretch, max_stretch,
+    duration, fps, substeps, iterations, seed, max_separations, min_piece, progress=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
@@ -142,12 +142,15 @@ fn simulate<'py>(
     yield_strain: f64,
     plastic_rate: f64,
     friction: f64,
+    crack_stretch: f64,
+    max_stretch: f64,
     duration: f64,
     fps: f64,
     substeps: usize,
     iterations: usize,
     seed: u64,
     max_separations: usize,
+    min_piece: f64,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let nodes = crate::convert::indices("prescribed_nodes", &prescribed_nodes)?;
@@ -203,6 +206,8 @@ fn simulate<'py>(
         yield_strain,
         plastic_rate,
         friction,
+        crack_stretch,
+        max_stretch,
     };
     let options = SimOptions {
         duration,
@@ -211,6 +216,7 @@ fn simulate<'py>(
         iterations,
         seed,
         max_separations,
+        min_piece,
     };
     let mut callback_error: Option<PyErr> = None;
     let result = py.detach(|| {
@@ -272,6 +278,7 @@ fn simulate<'py>(
     d.set_item("separated_faces", out.separated_faces)?;
     d.set_item("flagged_faces", out.flagged_faces)?;
     d.set_item("substeps", out.substeps)?;
+    d.set_item("deepest_contact", out.deepest_contact)?;
     Ok(d)
 }
 

@@ -48,7 +48,12 @@ class Material:
     plastic_rate: float
     """Fraction of the excess strain that flows per substep, in (0, 1]."""
     friction: float
-    """Coulomb friction against the ground and colliders."""
+    """Coulomb friction against the ground, the colliders and other pieces."""
+    crack_stretch: float = np.inf
+    """Stretch along a face's normal at which it separates whatever the stress (``inf``: never);
+    for the elastic presets the most an element stretches before it breaks."""
+    max_stretch: float = np.inf
+    """Most an edge may grow by plastic flow, over its rest length (``inf``: unbounded)."""
 
     def replace(self, **changes: float) -> Material:
         """A copy with some parameters changed."""
@@ -56,10 +61,10 @@ class Material:
 
 
 MATERIALS: dict[str, Material] = {
-    "brittle": Material(2000.0, 5.0e7, 0.25, 3.0e5, 0.3, 2.0e-3, np.inf, 1.0, 0.6),
-    "wood": Material(700.0, 1.0e7, 0.3, 4.0e5, 0.3, 1.0e-3, np.inf, 1.0, 0.6),
-    "jello": Material(1000.0, 2.0e4, 0.4, 3.0e3, 0.2, 2.0e-2, np.inf, 1.0, 0.8),
-    "clay": Material(1800.0, 2.0e5, 0.35, 1.0e4, 0.3, 2.0e-3, 0.03, 0.5, 0.9),
+    "brittle": Material(2000.0, 5.0e7, 0.25, 3.0e5, 0.3, 2.0e-3, np.inf, 1.0, 0.6, 1.1, np.inf),
+    "wood": Material(700.0, 1.0e7, 0.3, 4.0e5, 0.3, 1.0e-3, np.inf, 1.0, 0.6, 1.15, np.inf),
+    "jello": Material(1000.0, 2.0e4, 0.4, 3.0e3, 0.2, 2.0e-2, np.inf, 1.0, 0.8, 1.6, np.inf),
+    "clay": Material(1800.0, 2.0e5, 0.35, 1.0e4, 0.3, 2.0e-3, 0.03, 0.5, 0.9, 1.35, 3.0),
 }
 """The presets (the same values as the Rust ``Material::brittle()`` etc.)."""
 
@@ -227,6 +232,7 @@ def simulate(
     iterations: int = 1,
     size: float | None = None,
     strength: Any = None,
+    min_piece: float = 0.005,
     progress: Callable[[int, int], object] | None = None,
     **params: Any,
 ) -> LowresAnimation:
@@ -238,7 +244,8 @@ def simulate(
     :class:`Material`, or None for the scenario's default (:data:`DEFAULT_MATERIAL`).
     ``substeps`` per frame default to about 1200 per second. ``strength``: an optional
     per-face or per-node strength multiplier array, a field with ``strength(points)``, or a
-    callable of rest points (uniform when None). ``params``: the scenario's parameters
+    callable of rest points (uniform when None). ``min_piece``: nothing smaller than this fraction of the
+    object's volume (and never fewer than a few tets) breaks off. ``params``: the scenario's parameters
     (:data:`SCENARIO_PARAMS`). ``progress(done, total)`` is called after every frame.
 
     ``size``: simulate as if the object's bounding-box diagonal were this many metres. By
@@ -272,6 +279,8 @@ def simulate(
         substeps = max(1, int(np.ceil(1200.0 / fps)))
     if substeps < 1 or iterations < 1:
         raise InputError("substeps and iterations must be at least 1")
+    if not (np.isfinite(min_piece) and 0 <= min_piece < 0.5):
+        raise InputError(f"min_piece = {min_piece} must be a fraction of the object's volume in [0, 0.5)")
     if not (0 <= int(seed) < 2**64):
         raise InputError(f"seed = {seed} must be a non-negative integer below 2**64")
     V, T, frac, name = _source(source, tets)
@@ -307,12 +316,15 @@ def simulate(
         yield_strain=mat.yield_strain,
         plastic_rate=mat.plastic_rate,
         friction=mat.friction,
+        crack_stretch=mat.crack_stretch,
+        max_stretch=mat.max_stretch,
         duration=float(duration),
         fps=float(fps),
         substeps=int(substeps),
         iterations=int(iterations),
         seed=int(seed),
         max_separations=0,
+        min_piece=float(min_piece),
         progress=progress,
     )
     meta = {
@@ -326,6 +338,7 @@ def simulate(
         "material_parameters": {k: float(v) for k, v in dataclasses.asdict(mat).items()},
         "scenario_parameters": {k: (None if v is None else float(v)) for k, v in merged.items()},
         "seed": int(seed),
+        "min_piece": float(min_piece),
         "meters_per_unit": scale,
         "substeps_per_frame": int(substeps),
         "pieces": int(out["pieces"]),

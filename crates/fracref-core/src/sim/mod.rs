@@ -15,11 +15,14 @@
 //! price, a stiffness that depends on the step for very stiff materials, does not matter for a
 //! coarse simulation whose job is where and when things break.
 
+mod contact;
+mod fracture;
 pub mod lattice;
 pub mod solver;
 
 use thiserror::Error;
 
+pub use fracture::{MIN_PIECE_TETS, NONLOCAL_RADIUS, NUCLEATE, PROPAGATE};
 pub use lattice::{lattice, tet_components, Lattice, LatticeSize};
 pub use solver::{simulate, Material, Plate, Prescribed, Scene, SimOptions, SimOutcome, Sphere};
 

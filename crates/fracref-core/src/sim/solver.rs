@@ -35,14 +35,16 @@
 
 use rayon::prelude::*;
 
+use super::contact::Contact;
+use super::fracture::Fracture;
 use super::lattice::tet_components;
 use super::SimError;
 use crate::lowres::LowresAnimation;
-use crate::mesh::tet::{duplicate_nodes, signed_volume, RestFaces, TetFace};
+use crate::mesh::tet::{duplicate_nodes, signed_volume, RestFaces};
 use crate::mesh::vec3::{add, cross, distance, dot, norm, scale, sub, Vec3};
 
 /// A 3 × 3 matrix, row-major: `m[row][col]`.
-type M3 = [[f64; 3]; 3];
+pub(crate) type M3 = [[f64; 3]; 3];
 
 /// Material parameters, SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,8 +67,17 @@ pub struct Material {
     pub yield_strain: f64,
     /// Fraction of the strain beyond yield turned plastic per substep, in `(0, 1]`.
     pub plastic_rate: f64,
-    /// Coulomb friction coefficient against the ground and colliders.
+    /// Coulomb friction coefficient against the ground, the colliders and other pieces.
     pub friction: f64,
+    /// Stretch (length over rest length) along a face's normal at which the face separates
+    /// whatever the stress, scaled like the strength by the face's multiplier and jitter
+    /// (`INFINITY`: never). For the elastic presets this is the most an element may stretch
+    /// before it breaks; for clay it is the ductility of the rim.
+    pub crack_stretch: f64,
+    /// Most a tet's edge may grow by plastic flow, relative to its rest length (`INFINITY`:
+    /// unbounded); flow that would pass it is cut back, so a plastic element never becomes a
+    /// spike.
+    pub max_stretch: f64,
 }
 
 impl Material {
@@ -82,6 +93,8 @@ impl Material {
             yield_strain: f64::INFINITY,
             plastic_rate: 1.0,
             friction: 0.6,
+            crack_stretch: 1.1,
+            max_stretch: f64::INFINITY,
         }
     }
     /// Green wood: lighter, tougher, more damped than stone.
@@ -96,6 +109,8 @@ impl Material {
             yield_strain: f64::INFINITY,
             plastic_rate: 1.0,
             friction: 0.6,
+            crack_stretch: 1.15,
+            max_stretch: f64::INFINITY,
         }
     }
     /// Jello: very soft, nearly incompressible, strongly damped, tears when stretched.
@@ -110,6 +125,8 @@ impl Material {
             yield_strain: f64::INFINITY,
             plastic_rate: 1.0,
             friction: 0.8,
+            crack_stretch: 1.6,
+            max_stretch: f64::INFINITY,
         }
     }
     /// Modelling clay: soft, yields early and keeps its new shape, cracks when stretched.
@@ -124,6 +141,8 @@ impl Material {
             yield_strain: 0.03,
             plastic_rate: 0.5,
             friction: 0.9,
+            crack_stretch: 1.35,
+            max_stretch: 3.0,
         }
     }
 
@@ -175,6 +194,20 @@ impl Material {
         }
         if !(self.friction >= 0.0) || !self.friction.is_finite() {
             return bad("friction", self.friction, "must be ≥ 0");
+        }
+        if !(self.crack_stretch > 1.0) {
+            return bad(
+                "crack_stretch",
+                self.crack_stretch,
+                "must be above 1 (inf: never by stretch)",
+            );
+        }
+        if !(self.max_stretch > 1.0) {
+            return bad(
+                "max_stretch",
+                self.max_stretch,
+                "must be above 1 (inf: unbounded flow)",
+            );
         }
         Ok(())
     }
@@ -262,6 +295,9 @@ pub struct SimOptions {
     pub seed: u64,
     /// Most faces separated per substep; 0 picks `max(8, K / 400)` (default 0).
     pub max_separations: usize,
+    /// Smallest piece that may break off, as a fraction of the object's volume (default
+    /// 0.005; never fewer than [`super::fracture::MIN_PIECE_TETS`] tets).
+    pub min_piece: f64,
 }
 
 impl Default for SimOptions {
@@ -273,6 +309,7 @@ impl Default for SimOptions {
             iterations: 1,
             seed: 0,
             max_separations: 0,
+            min_piece: 0.005,
         }
     }
 }
@@ -290,7 +327,13 @@ pub struct SimOutcome {
     pub separated_faces: usize,
     /// Substeps taken.
     pub substeps: usize,
+    /// Deepest penetration between pieces that contact resolved (before resolving), in scene
+    /// units.
+    pub deepest_contact: f64,
 }
+
+/// The six edges of a tet, as corner pairs.
+const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
 
 /// Substeps between plastic flow updates.
 const PLASTIC_EVERY: usize = 4;
@@ -423,6 +466,9 @@ struct State {
     tets: Vec<[u32; 4]>,
     /// Per tet: `Dm⁻¹ Fp⁻¹` (rest shape inverse times inverse plastic deformation).
     b: Vec<M3>,
+    /// Per tet: `Dm⁻¹` of the original rest shape, and its six rest edge lengths.
+    b0: Vec<M3>,
+    rest_edges: Vec<[f64; 6]>,
     /// Per tet: `ρ V w` (mass) and `V w` (stiffness weight).
     tet_mass: Vec<f64>,
     tet_weight: Vec<f64>,
@@ -452,14 +498,18 @@ impl State {
     }
 
     fn deformation(&self, t: usize) -> M3 {
+        mat_mul(&self.shape(t), &self.b[t])
+    }
+
+    /// The deformed edge matrix `Ds` of tet `t`.
+    fn shape(&self, t: usize) -> M3 {
         let [i0, i1, i2, i3] = self.tets[t].map(|n| self.x[n as usize]);
         let (e1, e2, e3) = (sub(i1, i0), sub(i2, i0), sub(i3, i0));
-        let ds = [
+        [
             [e1[0], e2[0], e3[0]],
             [e1[1], e2[1], e3[1]],
             [e1[2], e2[2], e3[2]],
-        ];
-        mat_mul(&ds, &self.b[t])
+        ]
     }
 
     /// One XPBD update of the constraint with value `c` and `∂C/∂F = g` on tet `t`.
@@ -629,6 +679,13 @@ fn check_scene(scene: &Scene, options: &SimOptions) -> Result<(), SimError> {
     positive("fps", options.fps)?;
     positive("substeps", options.substeps as f64)?;
     positive("iterations", options.iterations as f64)?;
+    if !(options.min_piece >= 0.0 && options.min_piece < 0.5) {
+        return Err(SimError::BadParameter {
+            name: "min_piece",
+            value: options.min_piece,
+            why: "must be a fraction of the volume in [0, 0.5)",
+        });
+    }
     if options.duration * options.fps > 100_000.0 {
         return Err(SimError::BadParameter {
             name: "duration × fps",
@@ -746,8 +803,10 @@ pub fn simulate(
     let mut b = Vec::with_capacity(m);
     let mut tet_mass = Vec::with_capacity(m);
     let mut tet_weight = Vec::with_capacity(m);
+    let mut rest_edges = Vec::with_capacity(m);
     for (t, tet) in scene.tets.iter().enumerate() {
         let p = tet.map(|v| scene.rest[v as usize]);
+        rest_edges.push(EDGES.map(|(a, c)| distance(p[a], p[c])));
         let (e1, e2, e3) = (sub(p[1], p[0]), sub(p[2], p[0]), sub(p[3], p[0]));
         let dm = [
             [e1[0], e2[0], e3[0]],
@@ -776,6 +835,8 @@ pub fn simulate(
         rest_vertex: identity.clone(),
         parent: identity,
         tets: scene.tets.clone(),
+        b0: b.clone(),
+        rest_edges,
         b,
         tet_mass,
         tet_weight,
@@ -792,21 +853,41 @@ pub fn simulate(
         .map(|f| {
             let mult = scene.face_strength.as_ref().map_or(1.0, |s| s[f]);
             let u = unit_hash(options.seed, f as u64);
-            material.strength * mult * (1.0 + material.strength_jitter * (2.0 * u - 1.0))
+            mult * (1.0 + material.strength_jitter * (2.0 * u - 1.0))
         })
         .collect();
+    let breakable = material.strength.is_finite();
+    let stretch_limit: Vec<f64> = base_strength
+        .iter()
+        .map(|&r| {
+            if breakable {
+                1.0 + (material.crack_stretch - 1.0) * r
+            } else {
+                f64::INFINITY
+            }
+        })
+        .collect();
+    let face_strength: Vec<f64> = base_strength.iter().map(|&r| material.strength * r).collect();
     let max_sep = if options.max_separations == 0 {
         (k / 400).max(8)
     } else {
         options.max_separations
     };
-    let mut flagged = vec![false; k];
-    // Unseparated interior faces per tet.
-    let mut bonds = vec![0u8; m];
-    for [a, b] in &faces.interior {
-        bonds[a.tet as usize] += 1;
-        bonds[b.tet as usize] += 1;
-    }
+    let mut fracture = Fracture::new(
+        &scene.rest,
+        &scene.tets,
+        &faces,
+        face_strength,
+        stretch_limit,
+        options.min_piece,
+    );
+    let max_rest_edge = st
+        .rest_edges
+        .iter()
+        .flatten()
+        .fold(0.0f64, |a, &b| a.max(b));
+    let mut contact = Contact::new(max_rest_edge);
+    contact.refresh(&st.tets, st.x.len());
     let mut flag_time = vec![0.0; k];
     let mut flagged_count = 0;
     let mut frames: Vec<Vec<Vec3>> = Vec::with_capacity(frames_total + 1);
@@ -821,7 +902,7 @@ pub fn simulate(
         ..*material
     };
     let plastic_rate = &plastic_rate;
-    let mut candidates: Vec<(f64, usize)> = Vec::new();
+    let mut deepest_contact: f64 = 0.0;
     for frame in 1..=frames_total {
         for _ in 0..options.substeps {
             step += 1;
@@ -873,6 +954,10 @@ pub fn simulate(
                     );
                 }
                 collide(&mut st, scene, friction, t_new, dt);
+                if contact.pieces() > 1 {
+                    let d = contact.resolve(&mut st.x, &st.x_prev, &st.inv_mass, &st.tets, friction);
+                    deepest_contact = deepest_contact.max(d);
+                }
             }
             // Velocities.
             let inv_dt = 1.0 / dt;
@@ -891,63 +976,36 @@ pub fn simulate(
                 }
             }
             // Fracture.
-            let stress: Vec<M3> = (0..m)
-                .into_par_iter()
-                .map(|t| {
-                    let f = st.deformation(t);
-                    let mut q = st.q[t];
-                    let r = rotation(&f, &mut q, 1);
-                    cauchy(&f, &r, mu, lambda)
-                })
-                .collect();
-            candidates.clear();
-            for (fi, pair) in faces.interior.iter().enumerate() {
-                if flagged[fi] {
-                    continue;
-                }
-                let [a, bb] = *pair;
-                let nodes = TetFace::nodes(a, &st.tets).map(|v| st.x[v as usize]);
-                let nrm = cross(sub(nodes[1], nodes[0]), sub(nodes[2], nodes[0]));
-                let l = norm(nrm);
-                if !(l > 0.0) {
-                    continue;
-                }
-                let nv = scale(nrm, 1.0 / l);
-                let (sa, sb) = (&stress[a.tet as usize], &stress[bb.tet as usize]);
-                let mut tn = 0.0;
-                for r in 0..3 {
-                    for c in 0..3 {
-                        tn += nv[r] * 0.5 * (sa[r][c] + sb[r][c]) * nv[c];
+            if breakable {
+                let per_tet: Vec<(M3, M3, f64)> = (0..m)
+                    .into_par_iter()
+                    .map(|t| {
+                        let f = st.deformation(t);
+                        let mut q = st.q[t];
+                        let r = rotation(&f, &mut q, 1);
+                        let sigma = cauchy(&f, &r, mu, lambda);
+                        let tension = sigma.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
+                        // Rotated back to the rest frame, so neighbours average and rest
+                        // normals apply.
+                        let local = mat_mul(&transpose(&r), &mat_mul(&sigma, &r));
+                        let ft = mat_mul(&st.shape(t), &st.b0[t]);
+                        (local, mat_mul(&transpose(&ft), &ft), tension)
+                    })
+                    .collect();
+                let stress: Vec<M3> = per_tet.iter().map(|p| p.0).collect();
+                let strain: Vec<M3> = per_tet.iter().map(|p| p.1).collect();
+                let tension: Vec<f64> = per_tet.iter().map(|p| p.2).collect();
+                let taken = fracture.step(&faces, &stress, &strain, &tension, max_sep);
+                if !taken.is_empty() {
+                    for &fi in &taken {
+                        flag_time[fi] = t_new;
                     }
-                }
-                let ratio = tn / base_strength[fi];
-                if ratio > 1.0 {
-                    candidates.push((ratio, fi));
-                }
-            }
-            if !candidates.is_empty() {
-                candidates.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-                let mut taken = 0;
-                for &(_, fi) in &candidates {
-                    if taken == max_sep {
-                        break;
+                    flagged_count += taken.len();
+                    let before = st.x.len();
+                    split(&mut st, &faces, &fracture.flagged);
+                    if st.x.len() != before {
+                        contact.refresh(&st.tets, st.x.len());
                     }
-                    // Never cut a tet's last bond: single tets breaking off are dust that
-                    // no refinement can make look like a fragment.
-                    let [a, bb] = faces.interior[fi];
-                    let (ta, tb) = (a.tet as usize, bb.tet as usize);
-                    if bonds[ta] <= 1 || bonds[tb] <= 1 {
-                        continue;
-                    }
-                    bonds[ta] -= 1;
-                    bonds[tb] -= 1;
-                    flagged[fi] = true;
-                    flag_time[fi] = t_new;
-                    flagged_count += 1;
-                    taken += 1;
-                }
-                if taken > 0 {
-                    split(&mut st, &faces, &flagged);
                 }
             }
         }
@@ -978,7 +1036,7 @@ pub fn simulate(
     let mut crack_tets = Vec::new();
     let mut crack_times = Vec::new();
     for (fi, pair) in faces.interior.iter().enumerate() {
-        if !flagged[fi] {
+        if !fracture.flagged[fi] {
             continue;
         }
         let mut a = pair[0].nodes(&st.tets);
@@ -1008,6 +1066,7 @@ pub fn simulate(
         flagged_faces: flagged_count,
         separated_faces: separated,
         substeps: step,
+        deepest_contact,
     })
 }
 
@@ -1082,7 +1141,9 @@ fn collide(st: &mut State, scene: &Scene, mu: f64, t: f64, dt: f64) {
 
 /// Multiplicative plastic flow (volume preserving): the deviatoric part of the elastic log
 /// strain beyond `yield_strain` moves, at `plastic_rate`, into the plastic deformation, which
-/// is folded into the tet's rest-shape inverse `B = Dm⁻¹ Fp⁻¹`.
+/// is folded into the tet's rest-shape inverse `B = Dm⁻¹ Fp⁻¹`. Flow that would stretch an edge
+/// of the plastic rest shape beyond `max_stretch` × its original length is halved until it does
+/// not (or dropped), so the total stretch of a plastic element stays bounded.
 fn flow(st: &mut State, t: usize, material: &Material) {
     let fe = st.deformation(t);
     let c = mat_mul(&transpose(&fe), &fe);
@@ -1110,16 +1171,35 @@ fn flow(st: &mut State, t: usize, material: &Material) {
     if !(size > material.yield_strain) {
         return;
     }
-    let amount = material.plastic_rate * (size - material.yield_strain) / size;
-    // B ← B V diag(exp(−Δ)) Vᵀ with Δ = amount · dev.
-    let d = dev.map(|x| (-amount * x).exp());
-    let mut r = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            r[i][j] = (0..3).map(|k| v[i][k] * d[k] * v[j][k]).sum();
+    let mut amount = material.plastic_rate * (size - material.yield_strain) / size;
+    for _ in 0..4 {
+        // B ← B V diag(exp(−Δ)) Vᵀ with Δ = amount · dev.
+        let d = dev.map(|x| (-amount * x).exp());
+        let mut r = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                r[i][j] = (0..3).map(|k| v[i][k] * d[k] * v[j][k]).sum();
+            }
         }
+        let nb = mat_mul(&st.b[t], &r);
+        if !material.max_stretch.is_finite() || within_stretch(&nb, &st.rest_edges[t], material.max_stretch) {
+            st.b[t] = nb;
+            return;
+        }
+        amount *= 0.5;
     }
-    st.b[t] = mat_mul(&st.b[t], &r);
+}
+
+/// Whether every edge of the plastic rest shape `B⁻¹` is at most `limit` × its rest length.
+fn within_stretch(b: &M3, rest: &[f64; 6], limit: f64) -> bool {
+    let Some(dp) = inverse(b) else {
+        return false;
+    };
+    let e = [[0.0; 3], col(&dp, 0), col(&dp, 1), col(&dp, 2)];
+    EDGES
+        .iter()
+        .zip(rest)
+        .all(|(&(a, c), &l)| distance(e[a], e[c]) <= limit * l)
 }
 
 /// Apply the separated-face flags: duplicate nodes and extend every per-node array. A copy

@@ -18,7 +18,7 @@ SCENES: dict[str, dict] = {
 }
 """The demo scenes: which built-in shape, scenario, material and strength preset each uses."""
 
-DEFAULT_SCENE = "clay"
+DEFAULT_SCENE = "rock"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

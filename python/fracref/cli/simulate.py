@@ -53,6 +53,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--pull-speed", type=float, default=None, help="tear: speed of each gripped end, m/s (default 0.5)")
     g.add_argument("--push-speed", type=float, default=None, help="bend: downward speed of the free end, m/s (default 0.3)")
     g.add_argument("--grip", type=float, default=None, help="tear, bend: fraction of the length gripped at each end (default 0.2 tear, 0.15 bend)")
+    g.add_argument("--grain", type=float, default=None, help="bend: how much weaker wood is along its fibres than across them (default 3)")
     g.add_argument("--squash", type=float, default=None, help="squash: fraction of the height pressed by the release time (default 0.6)")
     g.add_argument("--squash-speed", type=float, default=None, help="squash: plate speed, m/s (default: from --squash)")
     g.add_argument("--release", type=float, default=None, help="squash: when the plate lifts, s (default 0.7 × duration)")
@@ -61,7 +62,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-_FLAGS = {"height", "tilt", "speed", "radius", "impact_time", "pull_speed", "push_speed", "grip", "squash", "squash_speed", "release"}
+_FLAGS = {"height", "tilt", "speed", "radius", "impact_time", "pull_speed", "push_speed", "grip", "grain", "squash", "squash_speed", "release"}
 
 
 def run(args: argparse.Namespace) -> int:

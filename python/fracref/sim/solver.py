@@ -64,7 +64,7 @@ MATERIALS: dict[str, Material] = {
     "brittle": Material(2000.0, 5.0e7, 0.25, 3.0e5, 0.3, 2.0e-3, np.inf, 1.0, 0.6, 1.1, np.inf),
     "wood": Material(700.0, 1.0e7, 0.3, 4.0e5, 0.3, 1.0e-3, np.inf, 1.0, 0.6, 1.15, np.inf),
     "jello": Material(1000.0, 2.0e4, 0.4, 3.0e3, 0.2, 2.0e-2, np.inf, 1.0, 0.8, 1.6, np.inf),
-    "clay": Material(1800.0, 2.0e5, 0.35, 1.0e4, 0.3, 2.0e-3, 0.03, 0.5, 0.9, 1.35, 3.0),
+    "clay": Material(1800.0, 2.0e5, 0.35, 1.0e4, 0.3, 2.0e-3, 0.03, 0.5, 0.9, 1.35, 2.5),
 }
 """The presets (the same values as the Rust ``Material::brittle()`` etc.)."""
 
@@ -80,14 +80,16 @@ SCENARIO_PARAMS: dict[str, dict[str, float | None]] = {
     "drop": {"height": 1.0, "tilt": 20.0},
     "smash": {"speed": 8.0, "radius": None, "impact_time": 0.1},
     "tear": {"pull_speed": 0.5, "grip": 0.2},
-    "bend": {"push_speed": 0.3, "grip": 0.15},
+    "bend": {"push_speed": 0.3, "grip": 0.15, "grain": 3.0},
     "squash": {"squash_speed": None, "squash": 0.6, "release": None},
 }
 """Scenario parameters and their defaults (``None``: derived from the object's size or the
 duration). drop: ``height`` of the lowest point (m), ``tilt`` about z (degrees). smash:
 projectile ``speed`` (m/s) along −x, ``radius`` (default 0.3 × the object's size),
 ``impact_time`` (s); the frictionless projectile vanishes once it has passed through. tear: ``pull_speed`` of each gripped end (m/s), ``grip`` (fraction of the
-length held at each end). bend: ``push_speed`` of the free end (m/s, downward), ``grip``.
+length held at each end). bend: ``push_speed`` of the free end (m/s, downward), ``grip``,
+``grain`` (how much weaker faces along the fibres are than faces across them; the fibres run
+along the branch's long axis, so the crack splinters along them).
 squash: plate ``squash_speed`` (m/s; default: press by ``squash`` × the height by ``release``),
 ``release`` time (s; default 0.7 × the duration)."""
 
@@ -127,6 +129,20 @@ def _face_strength(strength: Any, V: np.ndarray, T: np.ndarray) -> np.ndarray | 
         bad = int(np.argmax(~(values > 0)))
         raise InputError(f"strength at face {bad} is {values[bad]}; strengths must be positive")
     return np.ascontiguousarray(values)
+
+
+def _grain_strength(V: np.ndarray, T: np.ndarray, axis: int, grain: float) -> np.ndarray:
+    """Per-face strength multipliers of wood whose fibres run along ``axis``: 1 for a face across
+    the fibres (normal along the axis), ``1 / grain`` for a face along them, in between by the
+    squared cosine, so a crack that starts across the branch splinters along its fibres."""
+    if not (np.isfinite(grain) and grain >= 1.0):
+        raise InputError(f"grain = {grain} must be at least 1 (1: the same strength in every direction)")
+    _, nodes = interior_faces(T, len(V))
+    p = V[nodes]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    c2 = n[:, axis] ** 2
+    return np.ascontiguousarray(1.0 / grain + (1.0 - 1.0 / grain) * c2)
 
 
 def _rotation_z(degrees: float) -> np.ndarray:
@@ -174,13 +190,19 @@ def _scene(scenario: str, V: np.ndarray, params: dict[str, Any], duration: float
             raise InputError(f"grip = {grip} must be between 0 and 0.5 (a fraction of the length)")
         first = np.nonzero(x[:, axis] <= lo + grip * (hi - lo))[0]
         last = np.nonzero(x[:, axis] >= hi - grip * (hi - lo))[0]
-        x[:, 1] += 0.5 * size  # held in the air, above the ground its pieces fall to
+        # Held in the air, above the ground its pieces fall to, and high enough that the pushed
+        # end (which moves whatever is in its way) stays above the ground.
+        lift = 0.5 * size
+        if scenario == "bend":
+            lift = max(lift, float(params["push_speed"]) * duration + 0.05 * size - float(x[last, 1].min()))
+        x[:, 1] += lift
         if scenario == "tear":
             speed = float(params["pull_speed"])
             v_first, v_last = np.zeros(3), np.zeros(3)
             v_first[axis], v_last[axis] = -speed, speed
         else:
             v_first, v_last = np.zeros(3), np.array([0.0, -float(params["push_speed"]), 0.0])
+        scene["axis"] = axis
         scene["prescribed_nodes"] = np.concatenate([first, last]).astype(np.int64)
         scene["prescribed_velocities"] = np.concatenate(
             [np.tile(v_first, (len(first), 1)), np.tile(v_last, (len(last), 1))]
@@ -232,7 +254,7 @@ def simulate(
     iterations: int = 1,
     size: float | None = None,
     strength: Any = None,
-    min_piece: float = 0.005,
+    min_piece: float = 0.01,
     progress: Callable[[int, int], object] | None = None,
     **params: Any,
 ) -> LowresAnimation:
@@ -294,6 +316,9 @@ def simulate(
     Vm = V * scale
     scene = _scene(scenario, Vm, merged, float(duration))
     face_strength = _face_strength(strength, V, T)
+    if scenario == "bend":
+        grain = _grain_strength(V, T, int(scene["axis"]), float(merged["grain"]))
+        face_strength = grain if face_strength is None else np.ascontiguousarray(face_strength * grain)
     out = _core.simulate(
         Vm,
         T,

@@ -21,6 +21,7 @@ pub(crate) struct Contact {
     pieces: usize,
     /// Local boundary faces of each tet, as a bit mask.
     boundary: Vec<u8>,
+    /// Tets tested against (all of them: a node that got past the surface layer is walked out).
     surface_tets: Vec<u32>,
     surface_nodes: Vec<u32>,
     /// Grid cell size (about the largest rest edge).
@@ -97,9 +98,7 @@ impl Contact {
                 on_surface[v as usize] = true;
             }
         }
-        self.surface_tets = (0..tets.len() as u32)
-            .filter(|&t| self.boundary[t as usize] != 0)
-            .collect();
+        self.surface_tets = (0..tets.len() as u32).collect();
         self.surface_nodes = (0..node_count as u32)
             .filter(|&v| on_surface[v as usize])
             .collect();
@@ -173,10 +172,13 @@ impl Contact {
                 if bary.iter().any(|&b| !(b > 0.0)) {
                     continue;
                 }
-                // The nearest boundary face of the tet.
+                // The nearest boundary face of the tet; in a tet with none (a node that went
+                // deeper than the surface layer), the nearest face, which moves the node a tet
+                // closer to the surface each time.
                 let mut best: Option<(f64, usize, Vec3)> = None;
+                let mask = if self.boundary[t] != 0 { self.boundary[t] } else { 0xF };
                 for l in 0..4 {
-                    if self.boundary[t] & (1 << l) == 0 {
+                    if mask & (1 << l) == 0 {
                         continue;
                     }
                     let n = outward_normal(p, l);

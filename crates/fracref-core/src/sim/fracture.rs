@@ -6,7 +6,8 @@
 //!   elements (tets whose rest centroids lie within [`NONLOCAL_RADIUS`] mean edges, weighted by
 //!   volume and a smooth bell `(1 − d²/R²)²`, and only tets still joined to the tet through
 //!   unseparated faces) with its strength, so one overloaded tet does not shatter.
-//! - **Propagation.** A face on a crack front (sharing an edge with an open face) separates at
+//! - **Propagation.** A face on a crack front (sharing an edge with an open face, at most about
+//!   60° from its plane, see [`FRONT_COS`]) separates at
 //!   [`PROPAGATE`] × its strength, the stress concentration at a crack tip that the averaging
 //!   smooths out; elsewhere a crack may nucleate at full strength, at most [`NUCLEATE`] per
 //!   substep. Cracks therefore grow from the most overloaded face into its neighbours instead of
@@ -29,8 +30,14 @@ use crate::mesh::vec3::{cross, distance, dot, norm, scale, sub, Vec3};
 pub const NONLOCAL_RADIUS: f64 = 1.0;
 /// Fraction of its strength at which a face on a crack front separates.
 pub const PROPAGATE: f64 = 0.8;
+/// A face continues a crack only when its normal is within about 60° of the open face's
+/// (`|n · n'| ≥ FRONT_COS`): cracks grow as sheets, not as clouds of damage.
+pub const FRONT_COS: f64 = 0.5;
 /// Most new cracks started per substep (fronts grow on top of these).
 pub const NUCLEATE: usize = 2;
+/// Radius, in mean rest edges, around a separated face within which no new crack starts (the
+/// stress there is relieved by the crack, or will be once it grows).
+pub const SHADOW_RADIUS: f64 = 3.0;
 /// The fewest tets a piece may have, whatever `min_piece` says.
 pub const MIN_PIECE_TETS: usize = 6;
 
@@ -45,6 +52,11 @@ pub(crate) struct Fracture {
     nl_start: Vec<u32>,
     nl: Vec<u32>,
     nl_w: Vec<f64>,
+    /// Tets within [`SHADOW_RADIUS`] of each tet (CSR), and whether a separated face lies that
+    /// near: no new crack starts there.
+    shadow_start: Vec<u32>,
+    shadow: Vec<u32>,
+    shadowed: Vec<bool>,
     /// Rest unit normal of each interior face.
     normal: Vec<Vec3>,
     /// Traction strength of each face (material strength × multiplier × jitter).
@@ -136,45 +148,15 @@ impl Fracture {
             volume.push(signed_volume(p[0], p[1], p[2], p[3]).abs());
             centroid.push([0, 1, 2].map(|c| 0.25 * (p[0][c] + p[1][c] + p[2][c] + p[3][c])));
         }
-        let radius = NONLOCAL_RADIUS * edge_sum / (6.0 * m.max(1) as f64);
-        let key = |c: Vec3| c.map(|x| (x / radius).floor() as i64);
-        let mut binned: Vec<([i64; 3], u32)> = centroid
+        let mean_edge = edge_sum / (6.0 * m.max(1) as f64);
+        let radius = NONLOCAL_RADIUS * mean_edge;
+        let (nl_start, nl, dist) = within(&centroid, radius);
+        let nl_w: Vec<f64> = nl
             .iter()
-            .enumerate()
-            .map(|(t, &c)| (key(c), t as u32))
+            .zip(&dist)
+            .map(|(&s, &d)| volume[s as usize] * (1.0 - (d / radius).powi(2)).powi(2))
             .collect();
-        binned.sort_unstable();
-        let mut nl_start = vec![0u32];
-        let mut nl = Vec::new();
-        let mut nl_w = Vec::new();
-        for t in 0..m {
-            let c = key(centroid[t]);
-            let mut found: Vec<(u32, f64)> = Vec::new();
-            for dz in -1..=1 {
-                for dy in -1..=1 {
-                    for dx in -1..=1 {
-                        let q = [c[0] + dx, c[1] + dy, c[2] + dz];
-                        let lo = binned.partition_point(|e| e.0 < q);
-                        for &(kq, s) in &binned[lo..] {
-                            if kq != q {
-                                break;
-                            }
-                            let d = distance(centroid[t], centroid[s as usize]) / radius;
-                            if d < 1.0 {
-                                let w = volume[s as usize] * (1.0 - d * d).powi(2);
-                                found.push((s, w));
-                            }
-                        }
-                    }
-                }
-            }
-            found.sort_unstable_by_key(|e| e.0);
-            for (s, w) in found {
-                nl.push(s);
-                nl_w.push(w);
-            }
-            nl_start.push(nl.len() as u32);
-        }
+        let (shadow_start, shadow, _) = within(&centroid, SHADOW_RADIUS * mean_edge);
         let total: f64 = volume.iter().sum();
         let mean = total / m.max(1) as f64;
         let min_threshold = strength.iter().fold(f64::INFINITY, |a, &b| a.min(b)) * PROPAGATE;
@@ -185,6 +167,9 @@ impl Fracture {
             nl_start,
             nl,
             nl_w,
+            shadow_start,
+            shadow,
+            shadowed: vec![false; m],
             normal,
             strength,
             stretch_limit,
@@ -350,10 +335,14 @@ impl Fracture {
             if taken.len() == max_sep {
                 break;
             }
-            if !front && nucleated == NUCLEATE {
+            let [a, b] = faces.interior[fi];
+            if !front
+                && (nucleated == NUCLEATE
+                    || self.shadowed[a.tet as usize]
+                    || self.shadowed[b.tet as usize])
+            {
                 continue;
             }
-            let [a, b] = faces.interior[fi];
             self.flagged[fi] = true;
             if !(self.big_enough(faces, a.tet) && self.big_enough(faces, b.tet)) {
                 self.flagged[fi] = false;
@@ -367,7 +356,16 @@ impl Fracture {
         if !taken.is_empty() {
             for &fi in &taken {
                 for j in self.nbr_start[fi] as usize..self.nbr_start[fi + 1] as usize {
-                    self.front[self.nbr[j] as usize] = true;
+                    let g = self.nbr[j] as usize;
+                    if dot(self.normal[g], self.normal[fi]).abs() >= FRONT_COS {
+                        self.front[g] = true;
+                    }
+                }
+                for side in faces.interior[fi] {
+                    let t = side.tet as usize;
+                    for j in self.shadow_start[t] as usize..self.shadow_start[t + 1] as usize {
+                        self.shadowed[self.shadow[j] as usize] = true;
+                    }
                 }
             }
             self.components(faces);
@@ -391,4 +389,48 @@ pub(crate) fn outward_normal(p: [Vec3; 4], l: usize) -> Vec3 {
     } else {
         [0.0; 3]
     }
+}
+
+/// For each point, the points within `radius` of it (itself included), in index order, as CSR
+/// `(start, items, distances)`; points binned on a grid of the radius.
+fn within(centroid: &[Vec3], radius: f64) -> (Vec<u32>, Vec<u32>, Vec<f64>) {
+    let key = |c: Vec3| c.map(|x| (x / radius).floor() as i64);
+    let mut binned: Vec<([i64; 3], u32)> = centroid
+        .iter()
+        .enumerate()
+        .map(|(t, &c)| (key(c), t as u32))
+        .collect();
+    binned.sort_unstable();
+    let mut start = vec![0u32];
+    let mut items = Vec::new();
+    let mut dist = Vec::new();
+    let mut found: Vec<(u32, f64)> = Vec::new();
+    for &ct in centroid {
+        let c = key(ct);
+        found.clear();
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let q = [c[0] + dx, c[1] + dy, c[2] + dz];
+                    let lo = binned.partition_point(|e| e.0 < q);
+                    for &(kq, s) in &binned[lo..] {
+                        if kq != q {
+                            break;
+                        }
+                        let d = distance(ct, centroid[s as usize]);
+                        if d < radius {
+                            found.push((s, d));
+                        }
+                    }
+                }
+            }
+        }
+        found.sort_unstable_by_key(|e| e.0);
+        for &(s, d) in &found {
+            items.push(s);
+            dist.push(d);
+        }
+        start.push(items.len() as u32);
+    }
+    (start, items, dist)
 }

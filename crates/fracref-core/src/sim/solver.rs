@@ -142,7 +142,7 @@ impl Material {
             plastic_rate: 0.5,
             friction: 0.9,
             crack_stretch: 1.35,
-            max_stretch: 3.0,
+            max_stretch: 2.5,
         }
     }
 
@@ -296,7 +296,7 @@ pub struct SimOptions {
     /// Most faces separated per substep; 0 picks `max(8, K / 400)` (default 0).
     pub max_separations: usize,
     /// Smallest piece that may break off, as a fraction of the object's volume (default
-    /// 0.005; never fewer than [`super::fracture::MIN_PIECE_TETS`] tets).
+    /// 0.01; never fewer than [`super::fracture::MIN_PIECE_TETS`] tets).
     pub min_piece: f64,
 }
 
@@ -309,7 +309,7 @@ impl Default for SimOptions {
             iterations: 1,
             seed: 0,
             max_separations: 0,
-            min_piece: 0.005,
+            min_piece: 0.01,
         }
     }
 }

@@ -22,7 +22,7 @@ def ball():
 
 @pytest.fixture(scope="module")
 def weak_drop(ball):
-    return simulate(ball, material=MATERIALS["brittle"].replace(strength=2e4), duration=0.8, substeps=40)
+    return simulate(ball, material=MATERIALS["brittle"].replace(strength=5e4), duration=0.8, substeps=40)
 
 
 def _piece_volumes(anim: LowresAnimation) -> np.ndarray:
@@ -85,7 +85,8 @@ def test_pieces_collide_with_each_other_and_the_ground(weak_drop):
     assert s.pieces >= 4
     assert s.ground_penetration < 0.01
     # Measured exactly on every frame (see piece_penetration). The 1 % goal of issue 14 is not
-    # reached yet: crushed, inverted tets at the impact overlap their neighbours by ~2-3 %.
+    # reached yet: at the impact, crushed pieces overlap their neighbours by ~1.5-2.5 % for a
+    # frame or two before contact pushes them apart.
     assert s.piece_penetration < 0.05
 
 

@@ -21,6 +21,9 @@ pub(crate) struct Contact {
     pieces: usize,
     /// Local boundary faces of each tet, as a bit mask.
     boundary: Vec<u8>,
+    /// For a tet without boundary faces: the local face towards the nearest boundary tet (a
+    /// node found inside is walked out through it, one tet per pass).
+    exit: Vec<u8>,
     /// Tets tested against (all of them: a node that got past the surface layer is walked out).
     surface_tets: Vec<u32>,
     surface_nodes: Vec<u32>,
@@ -41,6 +44,7 @@ impl Contact {
             piece_of_node: vec![],
             pieces: 1,
             boundary: vec![],
+            exit: vec![],
             surface_tets: vec![],
             surface_nodes: vec![],
             cell,
@@ -99,6 +103,36 @@ impl Contact {
             }
         }
         self.surface_tets = (0..tets.len() as u32).collect();
+        // Hops to the nearest boundary tet, breadth first from the boundary.
+        let m = tets.len();
+        let mut nbr = vec![[u32::MAX; 4]; m];
+        for [a, b] in &faces.interior {
+            nbr[a.tet as usize][a.local as usize] = b.tet;
+            nbr[b.tet as usize][b.local as usize] = a.tet;
+        }
+        let mut hops = vec![u32::MAX; m];
+        let mut queue: Vec<u32> = (0..m as u32)
+            .filter(|&t| self.boundary[t as usize] != 0)
+            .collect();
+        for &t in &queue {
+            hops[t as usize] = 0;
+        }
+        self.exit = vec![0u8; m];
+        let mut head = 0;
+        while head < queue.len() {
+            let t = queue[head] as usize;
+            head += 1;
+            for l in 0..4 {
+                let o = nbr[t][l];
+                if o != u32::MAX && hops[o as usize] == u32::MAX {
+                    hops[o as usize] = hops[t] + 1;
+                    // The face of `o` shared with `t`.
+                    let back = (0..4).find(|&k| nbr[o as usize][k] == t as u32).unwrap_or(0);
+                    self.exit[o as usize] = back as u8;
+                    queue.push(o);
+                }
+            }
+        }
         self.surface_nodes = (0..node_count as u32)
             .filter(|&v| on_surface[v as usize])
             .collect();
@@ -173,10 +207,11 @@ impl Contact {
                     continue;
                 }
                 // The nearest boundary face of the tet; in a tet with none (a node that went
-                // deeper than the surface layer), the nearest face, which moves the node a tet
-                // closer to the surface each time.
+                // deeper than the surface layer), the face towards the nearest boundary tet, a
+                // little beyond it, which walks the node a tet closer to the surface each pass.
                 let mut best: Option<(f64, usize, Vec3)> = None;
-                let mask = if self.boundary[t] != 0 { self.boundary[t] } else { 0xF };
+                let deep = self.boundary[t] == 0;
+                let mask = if deep { 1u8 << self.exit[t] } else { self.boundary[t] };
                 for l in 0..4 {
                     if mask & (1 << l) == 0 {
                         continue;
@@ -188,9 +223,12 @@ impl Contact {
                         best = Some((depth, l, n));
                     }
                 }
-                let Some((depth, l, n)) = best else {
+                let Some((mut depth, l, n)) = best else {
                     continue;
                 };
+                if deep {
+                    depth += 1e-3 * h;
+                }
                 let fv = TET_FACES[l].map(|c| tet[c] as usize);
                 let mut fb = TET_FACES[l].map(|c| bary[c]);
                 let s: f64 = fb.iter().sum();
@@ -204,7 +242,10 @@ impl Contact {
                     continue;
                 }
                 deepest = deepest.max(depth);
-                let lam = depth / wsum;
+                // At most a quarter cell per pass, on both sides alike (momentum is kept): a
+                // deep overlap is resolved over a few substeps instead of by a kick that the
+                // speed cap would have to clip.
+                let lam = depth.min(0.25 * h) / wsum;
                 x[i] = add(x[i], scale(n, wp * lam));
                 for k in 0..3 {
                     let w = inv_mass[fv[k]] * fb[k];

@@ -5,7 +5,9 @@
 //! - [`solver`]: an XPBD solver (Macklin, Müller, Chentanez 2016; small steps, Macklin et al.
 //!   2019) with corotated constraints (deviatoric `‖F − R‖` and volume `det F − 1`, both zero
 //!   at rest; see the module doc for why not stable Neo-Hookean), multiplicative plasticity,
-//!   kinematic colliders, and fracture along tet faces by node duplication. It writes a
+//!   kinematic colliders, contact between pieces ([`contact`](mod@contact)), and fracture along
+//!   tet faces by node duplication ([`fracture`](mod@fracture): nonlocal stress, crack fronts,
+//!   a minimum piece). It writes a
 //!   [`crate::lowres::LowresAnimation`].
 //!
 //! Why XPBD rather than implicit Euler: it is stable for any stiffness at a fixed step (the
@@ -15,8 +17,8 @@
 //! price, a stiffness that depends on the step for very stiff materials, does not matter for a
 //! coarse simulation whose job is where and when things break.
 
-mod contact;
-mod fracture;
+pub mod contact;
+pub mod fracture;
 pub mod lattice;
 pub mod solver;
 

@@ -6,8 +6,8 @@
 //! of `F` by the robust quaternion iteration of Müller et al. 2016; volume `C_H = det F − 1`
 //! with compliance `1/λ`, which also pulls inverted tets back; both with stiffness-proportional
 //! XPBD damping), resolves contact with the ground, spheres and plates (with Coulomb friction
-//! on the positional correction), derives velocities, flows plastically, and finally separates
-//! faces whose tensile traction exceeds their strength.
+//! on the positional correction) and between separated pieces, derives velocities, flows
+//! plastically (bounded by `max_stretch`), and finally separates faces (see below).
 //!
 //! Why corotated rather than the stable Neo-Hookean constraints of Macklin & Müller (2021):
 //! their deviatoric constraint `√tr(FᵀF)` is not zero at rest and only balances the volume
@@ -16,15 +16,16 @@
 //! stress (and fracture) at rest. Both corotated constraints vanish at rest, so an unloaded
 //! body is in equilibrium whatever the iteration count.
 //!
-//! Fracture: the Cauchy stress of both tets of an interior face is averaged; the face's normal
-//! traction `n·σ̄·n` is compared with `strength × multiplier × jitter`. At most
-//! `max_separations` faces, the most overloaded first, separate per substep, so the topology
-//! changes stay small and the solve stays stable; a face is kept when it is the last bond of
-//! one of its tets, so no tet breaks off alone (no single-tet dust). Separated faces duplicate
-//! nodes through [`duplicate_nodes`]; the copies start with their twin's position and
-//! velocity, so momentum and energy are unchanged by the split. No node may move faster than
-//! 1.5 × the fastest thing in the scene + 1 m/s (a tet crushed flat can pop back in one
-//! substep; the cap keeps that energy from throwing pieces away).
+//! Fracture ([`super::fracture`]): faces compare the nonlocal stress (rotated back to the rest
+//! frame and averaged over about two elements) and their tets' stretch along the face's rest
+//! normal with their strength and the material's `crack_stretch`; cracks start at few faces and
+//! grow along their fronts, at most `max_separations` faces per substep, the most overloaded
+//! first, and never so as to cut off less than `min_piece` of the volume. Separated faces
+//! duplicate nodes through [`duplicate_nodes`]; the copies start with their twin's position and
+//! velocity, so momentum and energy are unchanged by the split. Separated pieces collide with
+//! each other ([`super::contact`]). No node may move faster than 1.5 × the fastest thing in the
+//! scene + 1 m/s (a tet crushed flat can pop back in one substep; the cap keeps that energy from
+//! throwing pieces away).
 //!
 //! Determinism: the constraint projection is a serial Gauss–Seidel sweep in tet order; only
 //! the per-tet stress is computed in parallel (an order-preserving map). The strength jitter is

@@ -444,3 +444,116 @@ fn bad_parameters_are_reported() {
         Err(SimError::Interrupted)
     ));
 }
+
+/// Volume fraction of every piece (tets joined through shared nodes) of the final topology.
+fn piece_fractions(anim: &fracref_core::lowres::LowresAnimation) -> Vec<f64> {
+    let n = anim.node_count();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    for t in &anim.tets {
+        for &v in &t[1..] {
+            let (a, b) = (
+                find(&mut parent, t[0] as usize),
+                find(&mut parent, v as usize),
+            );
+            parent[a.max(b)] = a.min(b);
+        }
+    }
+    let mut vol = vec![0.0; n];
+    let mut total = 0.0;
+    for t in &anim.tets {
+        let p = t.map(|i| anim.rest_positions[i as usize]);
+        let v = signed_volume(p[0], p[1], p[2], p[3]).abs();
+        let r = find(&mut parent, t[0] as usize);
+        vol[r] += v;
+        total += v;
+    }
+    vol.into_iter()
+        .filter(|&v| v > 0.0)
+        .map(|v| v / total)
+        .collect()
+}
+
+#[test]
+fn nothing_smaller_than_the_minimum_piece_breaks_off() {
+    let (_, _, l) = ball(300);
+    let scene = drop_scene(&l);
+    let weak = Material {
+        strength: 2.0e3,
+        ..Material::brittle()
+    };
+    for min_piece in [0.01, 0.1] {
+        let opts = SimOptions {
+            min_piece,
+            ..quick(0.6)
+        };
+        let out = simulate(&scene, &weak, &opts, &mut |_, _| true).unwrap();
+        let fractions = piece_fractions(&out.animation);
+        assert!(fractions.len() >= 2, "min_piece {min_piece}: did not break");
+        let smallest = fractions.iter().cloned().fold(1.0, f64::min);
+        assert!(
+            smallest >= min_piece - 1e-12,
+            "min_piece {min_piece}: a piece of {smallest}"
+        );
+    }
+    let bad = SimOptions {
+        min_piece: 0.5,
+        ..quick(0.1)
+    };
+    assert!(matches!(
+        simulate(&scene, &weak, &bad, &mut |_, _| true),
+        Err(SimError::BadParameter {
+            name: "min_piece",
+            ..
+        })
+    ));
+}
+
+#[test]
+fn plastic_flow_never_stretches_an_edge_past_the_limit() {
+    let (_, _, l) = ball(300);
+    let scene = scene_of(&l, 0.0);
+    let mut squash = scene.clone();
+    squash.ground = Some(-0.1 - 1e-3);
+    squash.plates = vec![fracref_core::sim::Plate {
+        point: [0.0, 0.1, 0.0],
+        normal: [0.0, -1.0, 0.0],
+        velocity: [0.0, -0.15, 0.0],
+        release: 0.8,
+    }];
+    let clay = Material {
+        strength: f64::INFINITY,
+        max_stretch: 1.6,
+        ..Material::clay()
+    };
+    let anim = simulate(&squash, &clay, &quick(1.0), &mut |_, _| true)
+        .unwrap()
+        .animation;
+    let last = anim.frame(anim.frame_count() - 1);
+    let mut worst: f64 = 0.0;
+    for t in &anim.tets {
+        for (a, b) in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)] {
+            let rest = norm(sub(
+                anim.rest_positions[t[a] as usize],
+                anim.rest_positions[t[b] as usize],
+            ));
+            let now = norm(sub(last[t[a] as usize], last[t[b] as usize]));
+            worst = worst.max(now / rest);
+        }
+    }
+    // Plastic stretch ≤ 1.6 plus a small elastic part once the plate has lifted.
+    assert!(worst < 1.6 * 1.15, "an edge stretched {worst} ×");
+    // And it did flow: the ball stays flatter than it was.
+    let height = |k: usize| {
+        let fr = anim.frame(k);
+        let ys = fr.iter().map(|p| p[1]);
+        ys.clone().fold(f64::NEG_INFINITY, f64::max) - ys.fold(f64::INFINITY, f64::min)
+    };
+    assert!(height(anim.frame_count() - 1) < 0.85 * height(0));
+}

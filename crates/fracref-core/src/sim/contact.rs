@@ -85,7 +85,10 @@ impl Contact {
             }
             self.piece_of_node[v] = id[r];
         }
-        self.piece_of_tet = tets.iter().map(|t| self.piece_of_node[t[0] as usize]).collect();
+        self.piece_of_tet = tets
+            .iter()
+            .map(|t| self.piece_of_node[t[0] as usize])
+            .collect();
         // Count pieces that own tets (isolated nodes do not count).
         let mut seen = vec![false; count as usize];
         for &p in &self.piece_of_tet {
@@ -127,7 +130,9 @@ impl Contact {
                 if o != u32::MAX && hops[o as usize] == u32::MAX {
                     hops[o as usize] = hops[t] + 1;
                     // The face of `o` shared with `t`.
-                    let back = (0..4).find(|&k| nbr[o as usize][k] == t as u32).unwrap_or(0);
+                    let back = (0..4)
+                        .find(|&k| nbr[o as usize][k] == t as u32)
+                        .unwrap_or(0);
                     self.exit[o as usize] = back as u8;
                     queue.push(o);
                 }
@@ -211,7 +216,11 @@ impl Contact {
                 // little beyond it, which walks the node a tet closer to the surface each pass.
                 let mut best: Option<(f64, usize, Vec3)> = None;
                 let deep = self.boundary[t] == 0;
-                let mask = if deep { 1u8 << self.exit[t] } else { self.boundary[t] };
+                let mask = if deep {
+                    1u8 << self.exit[t]
+                } else {
+                    self.boundary[t]
+                };
                 for l in 0..4 {
                     if mask & (1 << l) == 0 {
                         continue;

@@ -868,7 +868,10 @@ pub fn simulate(
             }
         })
         .collect();
-    let face_strength: Vec<f64> = base_strength.iter().map(|&r| material.strength * r).collect();
+    let face_strength: Vec<f64> = base_strength
+        .iter()
+        .map(|&r| material.strength * r)
+        .collect();
     let max_sep = if options.max_separations == 0 {
         (k / 400).max(8)
     } else {
@@ -956,7 +959,8 @@ pub fn simulate(
                 }
                 collide(&mut st, scene, friction, t_new, dt);
                 if contact.pieces() > 1 {
-                    let d = contact.resolve(&mut st.x, &st.x_prev, &st.inv_mass, &st.tets, friction);
+                    let d =
+                        contact.resolve(&mut st.x, &st.x_prev, &st.inv_mass, &st.tets, friction);
                     deepest_contact = deepest_contact.max(d);
                 }
             }
@@ -1183,7 +1187,9 @@ fn flow(st: &mut State, t: usize, material: &Material) {
             }
         }
         let nb = mat_mul(&st.b[t], &r);
-        if !material.max_stretch.is_finite() || within_stretch(&nb, &st.rest_edges[t], material.max_stretch) {
+        if !material.max_stretch.is_finite()
+            || within_stretch(&nb, &st.rest_edges[t], material.max_stretch)
+        {
             st.b[t] = nb;
             return;
         }

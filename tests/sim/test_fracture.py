@@ -11,7 +11,6 @@ from fracref.shapes import icosphere
 from fracref.sim import MATERIALS, simulate, tetmesh
 from fracref.sim.stats import lowres_stats, node_pieces, piece_penetration
 from fracref.surface import Surface, load_surface
-from meshes import mesh_path
 
 
 @pytest.fixture(scope="module")
@@ -123,9 +122,3 @@ def test_wood_splits_along_its_grain():
     with pytest.raises(InputError, match="grain"):
         simulate(branch, scenario="bend", tets=300, duration=0.1, grain=0.5)
 
-
-def test_a_real_mesh_drop_leaves_big_pieces():
-    bunny = load_surface(mesh_path("bunny_odedstein.obj"))
-    anim = simulate(bunny, scenario="drop", tets=1200, duration=0.8)
-    s = lowres_stats(anim, penetration=False)
-    assert s.dust_volume <= 0.05 and s.big_pieces >= 2

@@ -10,6 +10,7 @@ from fracref._core import Field
 from fracref.lowres import extract_crack
 from fracref.shapes import icosphere
 from fracref.sim import MATERIALS, SCENARIOS, interior_faces, simulate, tetmesh
+from fracref.sim.stats import lowres_stats
 from fracref.surface import Surface, load_surface
 from meshes import mesh_path
 
@@ -118,10 +119,11 @@ def test_progress_is_reported_every_frame(ball_mesh):
 
 def test_low_res_bunny_drop_breaks_into_several_pieces():
     bunny = load_surface(mesh_path("bunny_odedstein.obj"))
-    anim = simulate(bunny, scenario="drop", tets=1500, duration=0.8)
+    anim = simulate(bunny, scenario="drop", tets=3000, duration=0.8, fps=20)
     assert anim.problems() == []
-    crack = extract_crack(anim)
-    assert crack.piece_count >= 5
+    # Big pieces, no dust, no spikes (issue 14); the full 2 s run leaves 4 (bench/simulate.py).
+    s = lowres_stats(anim, penetration=False)
+    assert s.big_pieces >= 2 and s.dust_volume <= 0.05 and s.max_stretch < 2.0
     # The lattice encloses the bunny, and its rest positions are in the mesh's own units.
     lo, hi = bunny.bounds()
     assert np.all(anim.rest_positions.min(axis=0) <= lo) and np.all(anim.rest_positions.max(axis=0) >= hi)

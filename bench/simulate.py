@@ -24,12 +24,13 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from fracref.errors import InputError
 from fracref.sim import DEFAULT_MATERIAL, simulate, tetmesh
 from fracref.sim.stats import lowres_stats, radial_cracks
 from fracref.surface import load_surface
 
 BUILTIN = [("drop", "builtin:pot"), ("smash", "builtin:rock"), ("tear", "builtin:jello"), ("bend", "builtin:branch"), ("squash", "builtin:clay")]
-REAL = [("drop", "bunny_odedstein.obj"), ("drop", "armadillo_libigl.obj"), ("smash", "spot_crane.obj"), ("drop", "cow_viewpoint.obj")]
+REAL = [("drop", "bunny_odedstein.obj"), ("drop", "armadillo_libigl.obj"), ("smash", "spot_crane.obj"), ("smash", "bunny_watertight_quartet.obj")]
 TARGET = {"drop": (4, 40), "smash": (5, 60), "tear": (2, 6), "bend": (2, 5), "squash": (1, None)}
 
 
@@ -50,7 +51,11 @@ def main() -> None:
         cases = [c for c in cases if c[0] in keep]
     rows = []
     for scenario, shape in cases:
-        surface = load_surface(shape)
+        try:
+            surface = load_surface(shape)
+        except InputError as e:  # a shared mesh that is not a closed surface: say so, go on
+            print(f"skipped {shape}: {e}", flush=True)
+            continue
         t0 = time.perf_counter()
         mesh = tetmesh(surface, tets=args.tets)
         t1 = time.perf_counter()

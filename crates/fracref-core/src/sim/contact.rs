@@ -228,7 +228,7 @@ impl Contact {
                     let n = outward_normal(p, l);
                     let f0 = p[TET_FACES[l][0]];
                     let depth = -dot(sub(x[i], f0), n);
-                    if depth >= 0.0 && best.is_none_or(|b| depth < b.0) {
+                    if depth >= 0.0 && best.map_or(true, |b| depth < b.0) {
                         best = Some((depth, l, n));
                     }
                 }

@@ -48,7 +48,12 @@ class Material:
     plastic_rate: float
     """Fraction of the excess strain that flows per substep, in (0, 1]."""
     friction: float
-    """Coulomb friction against the ground and colliders."""
+    """Coulomb friction against the ground, the colliders and other pieces."""
+    crack_stretch: float = np.inf
+    """Stretch along a face's normal at which it separates whatever the stress (``inf``: never);
+    for the elastic presets the most an element stretches before it breaks."""
+    max_stretch: float = np.inf
+    """Most an edge may grow by plastic flow, over its rest length (``inf``: unbounded)."""
 
     def replace(self, **changes: float) -> Material:
         """A copy with some parameters changed."""
@@ -56,10 +61,10 @@ class Material:
 
 
 MATERIALS: dict[str, Material] = {
-    "brittle": Material(2000.0, 5.0e7, 0.25, 3.0e5, 0.3, 2.0e-3, np.inf, 1.0, 0.6),
-    "wood": Material(700.0, 1.0e7, 0.3, 4.0e5, 0.3, 1.0e-3, np.inf, 1.0, 0.6),
-    "jello": Material(1000.0, 2.0e4, 0.4, 3.0e3, 0.2, 2.0e-2, np.inf, 1.0, 0.8),
-    "clay": Material(1800.0, 2.0e5, 0.35, 1.0e4, 0.3, 2.0e-3, 0.03, 0.5, 0.9),
+    "brittle": Material(2000.0, 5.0e7, 0.25, 3.0e5, 0.3, 2.0e-3, np.inf, 1.0, 0.6, 1.1, np.inf),
+    "wood": Material(700.0, 1.0e7, 0.3, 4.0e5, 0.3, 1.0e-3, np.inf, 1.0, 0.6, 1.15, np.inf),
+    "jello": Material(1000.0, 2.0e4, 0.4, 3.0e3, 0.2, 2.0e-2, np.inf, 1.0, 0.8, 1.6, np.inf),
+    "clay": Material(1800.0, 2.0e5, 0.35, 1.0e4, 0.3, 2.0e-3, 0.03, 0.5, 0.9, 1.35, 2.5),
 }
 """The presets (the same values as the Rust ``Material::brittle()`` etc.)."""
 
@@ -75,14 +80,16 @@ SCENARIO_PARAMS: dict[str, dict[str, float | None]] = {
     "drop": {"height": 1.0, "tilt": 20.0},
     "smash": {"speed": 8.0, "radius": None, "impact_time": 0.1},
     "tear": {"pull_speed": 0.5, "grip": 0.2},
-    "bend": {"push_speed": 0.3, "grip": 0.15},
+    "bend": {"push_speed": 0.3, "grip": 0.15, "grain": 3.0},
     "squash": {"squash_speed": None, "squash": 0.6, "release": None},
 }
 """Scenario parameters and their defaults (``None``: derived from the object's size or the
 duration). drop: ``height`` of the lowest point (m), ``tilt`` about z (degrees). smash:
 projectile ``speed`` (m/s) along −x, ``radius`` (default 0.3 × the object's size),
 ``impact_time`` (s); the frictionless projectile vanishes once it has passed through. tear: ``pull_speed`` of each gripped end (m/s), ``grip`` (fraction of the
-length held at each end). bend: ``push_speed`` of the free end (m/s, downward), ``grip``.
+length held at each end). bend: ``push_speed`` of the free end (m/s, downward), ``grip``,
+``grain`` (how much weaker faces along the fibres are than faces across them; the fibres run
+along the branch's long axis, so the crack splinters along them).
 squash: plate ``squash_speed`` (m/s; default: press by ``squash`` × the height by ``release``),
 ``release`` time (s; default 0.7 × the duration)."""
 
@@ -122,6 +129,20 @@ def _face_strength(strength: Any, V: np.ndarray, T: np.ndarray) -> np.ndarray | 
         bad = int(np.argmax(~(values > 0)))
         raise InputError(f"strength at face {bad} is {values[bad]}; strengths must be positive")
     return np.ascontiguousarray(values)
+
+
+def _grain_strength(V: np.ndarray, T: np.ndarray, axis: int, grain: float) -> np.ndarray:
+    """Per-face strength multipliers of wood whose fibres run along ``axis``: 1 for a face across
+    the fibres (normal along the axis), ``1 / grain`` for a face along them, in between by the
+    squared cosine, so a crack that starts across the branch splinters along its fibres."""
+    if not (np.isfinite(grain) and grain >= 1.0):
+        raise InputError(f"grain = {grain} must be at least 1 (1: the same strength in every direction)")
+    _, nodes = interior_faces(T, len(V))
+    p = V[nodes]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    c2 = n[:, axis] ** 2
+    return np.ascontiguousarray(1.0 / grain + (1.0 - 1.0 / grain) * c2)
 
 
 def _rotation_z(degrees: float) -> np.ndarray:
@@ -169,13 +190,19 @@ def _scene(scenario: str, V: np.ndarray, params: dict[str, Any], duration: float
             raise InputError(f"grip = {grip} must be between 0 and 0.5 (a fraction of the length)")
         first = np.nonzero(x[:, axis] <= lo + grip * (hi - lo))[0]
         last = np.nonzero(x[:, axis] >= hi - grip * (hi - lo))[0]
-        x[:, 1] += 0.5 * size  # held in the air, above the ground its pieces fall to
+        # Held in the air, above the ground its pieces fall to, and high enough that the pushed
+        # end (which moves whatever is in its way) stays above the ground.
+        lift = 0.5 * size
+        if scenario == "bend":
+            lift = max(lift, float(params["push_speed"]) * duration + 0.05 * size - float(x[last, 1].min()))
+        x[:, 1] += lift
         if scenario == "tear":
             speed = float(params["pull_speed"])
             v_first, v_last = np.zeros(3), np.zeros(3)
             v_first[axis], v_last[axis] = -speed, speed
         else:
             v_first, v_last = np.zeros(3), np.array([0.0, -float(params["push_speed"]), 0.0])
+        scene["axis"] = axis
         scene["prescribed_nodes"] = np.concatenate([first, last]).astype(np.int64)
         scene["prescribed_velocities"] = np.concatenate(
             [np.tile(v_first, (len(first), 1)), np.tile(v_last, (len(last), 1))]
@@ -228,6 +255,7 @@ def simulate(
     iterations: int = 1,
     size: float | None = None,
     strength: Any = None,
+    min_piece: float = 0.01,
     progress: Callable[[int, int], object] | None = None,
     repair: bool = False,
     **params: Any,
@@ -240,7 +268,8 @@ def simulate(
     :class:`Material`, or None for the scenario's default (:data:`DEFAULT_MATERIAL`).
     ``substeps`` per frame default to about 1200 per second. ``strength``: an optional
     per-face or per-node strength multiplier array, a field with ``strength(points)``, or a
-    callable of rest points (uniform when None). ``params``: the scenario's parameters
+    callable of rest points (uniform when None). ``min_piece``: nothing smaller than this fraction of the
+    object's volume (and never fewer than a few tets) breaks off. ``params``: the scenario's parameters
     (:data:`SCENARIO_PARAMS`). ``progress(done, total)`` is called after every frame.
 
     ``size``: simulate as if the object's bounding-box diagonal were this many metres. By
@@ -279,6 +308,8 @@ def simulate(
         substeps = max(1, int(np.ceil(1200.0 / fps)))
     if substeps < 1 or iterations < 1:
         raise InputError("substeps and iterations must be at least 1")
+    if not (np.isfinite(min_piece) and 0 <= min_piece < 0.5):
+        raise InputError(f"min_piece = {min_piece} must be a fraction of the object's volume in [0, 0.5)")
     if not (0 <= int(seed) < 2**64):
         raise InputError(f"seed = {seed} must be a non-negative integer below 2**64")
     V, T, frac, name, notes = _source(source, tets, repair)
@@ -292,6 +323,9 @@ def simulate(
     Vm = V * scale
     scene = _scene(scenario, Vm, merged, float(duration))
     face_strength = _face_strength(strength, V, T)
+    if scenario == "bend":
+        grain = _grain_strength(V, T, int(scene["axis"]), float(merged["grain"]))
+        face_strength = grain if face_strength is None else np.ascontiguousarray(face_strength * grain)
     out = _core.simulate(
         Vm,
         T,
@@ -314,12 +348,15 @@ def simulate(
         yield_strain=mat.yield_strain,
         plastic_rate=mat.plastic_rate,
         friction=mat.friction,
+        crack_stretch=mat.crack_stretch,
+        max_stretch=mat.max_stretch,
         duration=float(duration),
         fps=float(fps),
         substeps=int(substeps),
         iterations=int(iterations),
         seed=int(seed),
         max_separations=0,
+        min_piece=float(min_piece),
         progress=progress,
     )
     meta = {
@@ -333,6 +370,7 @@ def simulate(
         "material_parameters": {k: float(v) for k, v in dataclasses.asdict(mat).items()},
         "scenario_parameters": {k: (None if v is None else float(v)) for k, v in merged.items()},
         "seed": int(seed),
+        "min_piece": float(min_piece),
         "meters_per_unit": scale,
         "substeps_per_frame": int(substeps),
         "pieces": int(out["pieces"]),

@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import FracrefError
-from . import convert, demo, field, info, preview, refine, simulate, tetmesh
+from . import batch, convert, demo, field, info, preview, refine, simulate, tetmesh
 
-COMMANDS = (demo, refine, simulate, info, convert, tetmesh, field, preview)
+COMMANDS = (demo, refine, batch, simulate, info, convert, tetmesh, field, preview)
 """The verb modules, in the order ``--help`` lists them."""
 
 

@@ -155,7 +155,7 @@ def _resolve(base: Path, value: str) -> str:
     if value.startswith("builtin:"):
         return value
     p = Path(value).expanduser()
-    return str(p if p.is_absolute() else base / p)
+    return os.path.normpath(p if p.is_absolute() else base / p)
 
 
 def load_shots(path: str | os.PathLike[str]) -> list[Shot]:
@@ -262,10 +262,10 @@ def shot_hash(shot: Shot) -> str:
     h = hashlib.sha256()
     spec = {"fracref": __version__, "settings": shot.settings.as_dict(), "surface": shot.surface}
     h.update(json.dumps(spec, sort_keys=True).encode())
-    for f in _input_files(shot):
+    for i, f in enumerate(_input_files(shot)):
         if not f.is_file():
             raise InputError(f"{f}: no such file (shot {shot.name!r})")
-        h.update(f"\0{f.name}\0{f.stat().st_size}\0".encode())
+        h.update(f"\0{i}\0{f.stat().st_size}\0".encode())  # the bytes count, not where they are
         with f.open("rb") as fh:
             for chunk in iter(lambda: fh.read(1 << 20), b""):
                 h.update(chunk)

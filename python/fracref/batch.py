@@ -51,6 +51,7 @@ __all__ = [
     "BatchReport",
     "load_shots",
     "shot_hash",
+    "stamp_path",
     "run_shot",
     "run",
     "local_cluster",
@@ -302,12 +303,17 @@ def _clear(shot: Shot) -> None:
     for out in shot.outputs():
         stamp_path(out).unlink(missing_ok=True)
         if out.parent.is_dir():
-            for stale in out.parent.glob(f".{glob_escape(out.name)}.*"):
-                if ".tmp" in stale.name[len(out.name) + 2 :] or stale.name.endswith(".old"):
-                    shutil.rmtree(stale, ignore_errors=True) if stale.is_dir() else stale.unlink(missing_ok=True)
+            for stale in out.parent.glob(f".{_glob_escape(out.name)}.*"):
+                rest = stale.name[len(out.name) + 2 :]  # after ".NAME."
+                if ".tmp" not in rest and not rest.endswith(".old"):
+                    continue
+                if stale.is_dir():
+                    shutil.rmtree(stale, ignore_errors=True)
+                else:
+                    stale.unlink(missing_ok=True)
 
 
-def glob_escape(name: str) -> str:
+def _glob_escape(name: str) -> str:
     """``name`` with glob's special characters taken literally."""
     return re.sub(r"([*?\[])", r"[\1]", name)
 
@@ -329,15 +335,21 @@ def _one_line(exc: BaseException) -> str:
     return text if isinstance(exc, FracrefError) else f"internal error: {type(exc).__name__}: {text}"
 
 
-def _announce(shot: str) -> Callable[[str, str], None] | None:
-    """A pipeline progress callback that posts each stage start as a Dask event (None off a worker)."""
+def _current_worker() -> Any:
+    """The Dask worker running this task, or None when called outside one."""
     try:
         from distributed import get_worker
 
-        worker = get_worker()
+        return get_worker()
     except (ImportError, ValueError):
         return None
 
+
+def _announce(shot: str) -> Callable[[str, str], None] | None:
+    """A pipeline progress callback that posts each stage start as a Dask event (None off a worker)."""
+    worker = _current_worker()
+    if worker is None:
+        return None
     started: set[str] = set()
 
     def progress(stage: str, summary: str) -> None:
@@ -348,15 +360,6 @@ def _announce(shot: str) -> Callable[[str, str], None] | None:
     return progress
 
 
-def _worker_address() -> str | None:
-    try:
-        from distributed import get_worker
-
-        return get_worker().address
-    except (ImportError, ValueError):
-        return None
-
-
 def run_shot(shot: Shot, force: bool = False) -> dict[str, Any]:
     """Run one shot where this is called (a Dask worker, or here) and return its record.
 
@@ -364,7 +367,8 @@ def run_shot(shot: Shot, force: bool = False) -> dict[str, Any]:
     its one-line message.
     """
     start = time.perf_counter()
-    record: dict[str, Any] = {"name": shot.name, "worker": _worker_address(), "outputs": [str(p) for p in shot.outputs()]}
+    worker = _current_worker()
+    record: dict[str, Any] = {"name": shot.name, "worker": worker.address if worker else None, "outputs": [str(p) for p in shot.outputs()]}
     try:
         digest = shot_hash(shot)
         record["hash"] = digest
@@ -377,7 +381,7 @@ def run_shot(shot: Shot, force: bool = False) -> dict[str, Any]:
 
         result = refine(shot.lowres, surface=shot.surface, settings=shot.settings, progress=_announce(shot.name))
         report = result.report
-        validation = {k: v for k, v in report["validation"].items()}
+        validation = dict(report["validation"])
         record.update(status="done", fragments=report["fragments"], validation=validation)
         _write_stamps(shot, {"shot": shot.name, "hash": digest, "fragments": report["fragments"], "validation": validation,
                              "seconds": time.perf_counter() - start, "settings": shot.settings.as_dict()})
@@ -393,8 +397,8 @@ def set_native_threads(count: int) -> int:
 
     Takes effect when fracref's native code first runs in the process; returns the count in force.
     """
-    os.environ.setdefault("RAYON_NUM_THREADS", str(max(1, int(count))))
-    return int(os.environ["RAYON_NUM_THREADS"])
+    value = os.environ.setdefault("RAYON_NUM_THREADS", str(max(1, int(count))))
+    return int(value) if value.isdigit() else 0
 
 
 # --------------------------------------------------------------------------- the cluster
@@ -428,7 +432,7 @@ def local_cluster(workers: int | None = None, *, dashboard: bool = True, shot_co
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address="127.0.0.1:0" if dashboard else None,
+            dashboard_address="127.0.0.1:8787" if dashboard else None,  # Dask moves to a free port if taken
             env={"RAYON_NUM_THREADS": str(threads)},
             silence_logs=50,
         )
@@ -442,16 +446,20 @@ def local_cluster(workers: int | None = None, *, dashboard: bool = True, shot_co
         cluster.close()
 
 
-def connect(address: str) -> Any:
+def connect(address: str, *, timeout: str = "10s") -> Any:
     """A client of the cluster whose scheduler is at ``address`` (``tcp://HOST:PORT``)."""
     from distributed import Client
 
     if "://" not in address:
         raise InputError(f"--scheduler {address}: give local or a scheduler address such as tcp://HOST:8786")
     try:
-        return Client(address, timeout="10s")
+        return Client(address, timeout=timeout)
     except (OSError, TimeoutError) as exc:
-        raise InputError(f"--scheduler {address}: cannot reach the scheduler ({_one_line(exc)}); start one with `dask scheduler` and workers with `dask worker {address}`") from None
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(
+            f"--scheduler {address}: cannot reach the scheduler ({why}); start one with `dask scheduler` "
+            f"and workers with `dask worker {address}`"
+        ) from None
 
 
 def plan_threads(client: Any) -> dict[str, int]:
@@ -460,24 +468,24 @@ def plan_threads(client: Any) -> dict[str, int]:
     A worker's share of its host's cores is proportional to its task threads. Returns the count
     in force on each worker, by address (an operator's RAYON_NUM_THREADS is kept).
     """
-    info = client.scheduler_info(n_workers=-1)["workers"] if _takes_n_workers(client) else client.scheduler_info()["workers"]
+    try:
+        info = client.scheduler_info(n_workers=-1)["workers"]  # recent Dask lists only 5 by default
+    except TypeError:
+        info = client.scheduler_info()["workers"]
     if not info:
         return {}
     cores = client.run(os.cpu_count)
     by_host: dict[str, int] = {}
-    for addr, w in info.items():
+    for w in info.values():
         by_host[w["host"]] = by_host.get(w["host"], 0) + int(w.get("nthreads", 1))
-    counts: dict[str, int] = {}
+    groups: dict[int, list[str]] = {}
     for addr, w in info.items():
         share = (cores.get(addr) or 1) * int(w.get("nthreads", 1)) // by_host[w["host"]]
-        counts.update(client.run(set_native_threads, max(1, share), workers=[addr]))
+        groups.setdefault(max(1, share), []).append(addr)
+    counts: dict[str, int] = {}
+    for share, addrs in groups.items():
+        counts.update(client.run(set_native_threads, share, workers=addrs))
     return counts
-
-
-def _takes_n_workers(client: Any) -> bool:
-    import inspect
-
-    return "n_workers" in inspect.signature(client.scheduler_info).parameters
 
 
 # --------------------------------------------------------------------------- the batch
@@ -486,11 +494,8 @@ def _takes_n_workers(client: Any) -> bool:
 def _lost(exc: BaseException) -> bool:
     """Whether a task failed because its worker went away (not because of the shot)."""
     from distributed import KilledWorker
+    from distributed.comm.core import CommClosedError
 
-    try:
-        from distributed.comm.core import CommClosedError
-    except ImportError:  # pragma: no cover
-        CommClosedError = OSError  # type: ignore[misc,assignment]
     return isinstance(exc, (KilledWorker, CommClosedError))
 
 

@@ -135,6 +135,13 @@ def test_hash_follows_inputs_and_settings(tmp_path, sims):
     assert batch.shot_hash(moved[0]) != batch.shot_hash(shots[0])
 
 
+def test_an_unreachable_scheduler_is_one_clear_line():
+    with pytest.raises(InputError, match="cannot reach the scheduler.*dask scheduler"):
+        batch.connect("tcp://127.0.0.1:9", timeout="1s")
+    with pytest.raises(InputError, match="give local or a scheduler address"):
+        batch.connect("127.0.0.1:9")
+
+
 # --------------------------------------------------------------------------- on the cluster
 
 

@@ -50,6 +50,7 @@ class _Display:
         )
         self.task = self.bar.add_task("starting the cluster …", total=None)
         self.running: dict[str, str] = {}
+        self.finished: set[str] = set()
 
     def __enter__(self) -> _Display:
         self.bar.start()
@@ -71,13 +72,14 @@ class _Display:
             if info.get("dashboard"):
                 self.console.print(f"dashboard: {info['dashboard']}")
             self.bar.update(self.task, description="", total=info["shots"])
-        elif event == "stage":
+        elif event == "stage" and shot not in self.finished:  # an event can arrive after its shot's end
             self.running[shot] = info.get("stage", "")
             self._describe()
         elif event == "retry":
             self.console.print(f"[yellow]↻[/yellow] {shot}: worker lost ({info['error']}); attempt {info['attempt']}")
         elif event == "done":
             self.running.pop(shot, None)
+            self.finished.add(shot)
             status = info["status"]
             detail = {
                 "done": f"{info['seconds']:.2f} s, {info.get('fragments')} fragments",

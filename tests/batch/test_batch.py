@@ -180,12 +180,14 @@ def test_all_done_then_skipped_then_only_the_changed_shot_reruns(tmp_path, sims,
     assert {n: (tmp_path / "out" / f"{n}.usdc").stat().st_mtime_ns for n in SHOTS} == mtimes
 
     write_shots(tmp_path, sims, overrides={"crash_020": "marble"})
+    # Outputs without their stamp (a worker killed between the two): that shot is not done.
+    batch.stamp_path(tmp_path / "out" / "crash_030.usdc").unlink()
     third = batch.run(path, client)
-    assert [s.status for s in third.shots] == ["skipped", "done", "skipped"]
-    assert third.shots[1].hash != first.shots[1].hash
+    assert [s.status for s in third.shots] == ["skipped", "done", "done"]
+    assert third.shots[1].hash != first.shots[1].hash and third.shots[2].hash == first.shots[2].hash
     after = {n: (tmp_path / "out" / f"{n}.usdc").stat().st_mtime_ns for n in SHOTS}
-    assert after["crash_010"] == mtimes["crash_010"] and after["crash_030"] == mtimes["crash_030"]
-    assert after["crash_020"] != mtimes["crash_020"]
+    assert after["crash_010"] == mtimes["crash_010"]
+    assert after["crash_020"] != mtimes["crash_020"] and after["crash_030"] != mtimes["crash_030"]
 
     forced = batch.run(batch.load_shots(path)[:1], client, force=True)
     assert [s.status for s in forced.shots] == ["done"]

@@ -59,6 +59,8 @@ def write_shots(folder: Path, sims: Path, *, overrides: dict[str, str] | None = 
             f'surface = "{rel}/ball.obj"',
             f'usd = "out/{name}.usdc"',
         ]
+        if name == "crash_030":
+            lines.append(f'obj_seq = "out/{name}_obj"')  # a folder output carries its stamp beside it too
         if overrides and name in overrides:
             lines += ["[shot.strength]", f'preset = "{overrides[name]}"']
         if budget and name in budget:
@@ -166,12 +168,15 @@ def test_all_done_then_skipped_then_only_the_changed_shot_reruns(tmp_path, sims,
         assert s["status"] == "done" and s["error"] is None and s["attempts"] == 1 and s["seconds"] > 0
         assert s["fragments"] >= 2 and s["validation"]["all_closed"] and s["validation"]["all_manifold"]
         usd = tmp_path / "out" / f"{s['name']}.usdc"
-        assert s["outputs"] == [str(usd)] and usd_problems(usd) == []
-        stamp = json.loads(batch.stamp_path(usd).read_text())
-        assert stamp["hash"] == s["hash"] and stamp["fragments"] == s["fragments"]
+        assert s["outputs"][0] == str(usd) and usd_problems(usd) == []
+        for out in s["outputs"]:
+            stamp = json.loads(batch.stamp_path(out).read_text())
+            assert stamp["hash"] == s["hash"] and stamp["fragments"] == s["fragments"]
         workers.add(s["worker"])
     assert len(workers) == 2  # the shots were spread over both workers
     assert leftovers(tmp_path / "out") == []
+    objs = sorted((tmp_path / "out" / "crash_030_obj").glob("*.obj"))
+    assert report["shots"][2]["outputs"][1] == str(tmp_path / "out" / "crash_030_obj") and len(objs) >= 2
     mtimes = {n: (tmp_path / "out" / f"{n}.usdc").stat().st_mtime_ns for n in SHOTS}
 
     second = batch.run(path, client)

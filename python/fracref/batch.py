@@ -72,9 +72,9 @@ _VOLUME_SUFFIXES = (".npy", ".nrrd", ".nhdr")
 _SHOT_KEYS = ("name", "lowres", "surface")
 
 Progress = Callable[[str, str, dict[str, Any]], None]
-"""``progress(event, shot, info)``: ``cluster`` (shot "", info: dashboard, workers, threads,
-scheduler, shots),
-``stage`` (info: stage), ``retry`` (info: attempt, error) and ``done`` (info: the shot's record)."""
+"""``progress(event, shot, info)``, called by :func:`run` with ``event``: ``cluster`` (shot "";
+info: dashboard, workers, threads, scheduler, shots), ``stage`` (a worker started a stage; info:
+stage, worker, pid), ``retry`` (info: attempt, error) and ``done`` (info: the shot's record)."""
 
 
 @dataclass

@@ -377,9 +377,13 @@ def run_shot(shot: Shot, force: bool = False) -> dict[str, Any]:
             record.update(status="skipped", fragments=stamp.get("fragments"), validation=stamp.get("validation"))
             return record
         _clear(shot)
+        from .atomic import allow_merge
         from .pipeline import refine
 
-        result = refine(shot.lowres, surface=shot.surface, settings=shot.settings, progress=_announce(shot.name))
+        # A shot's outputs are the batch's own (a rerun of a stale shot replaces its files, and
+        # nothing else in its output folders).
+        with allow_merge():
+            result = refine(shot.lowres, surface=shot.surface, settings=shot.settings, progress=_announce(shot.name))
         report = result.report
         validation = dict(report["validation"])
         record.update(status="done", fragments=report["fragments"], validation=validation)

@@ -467,6 +467,7 @@ pub fn refine_crack(
             &travel::TravelOptions {
                 sweeps: options.travel_sweeps,
                 min_edge: 0.5 * target,
+                clearance: 0.25 * target,
                 checks,
                 ..Default::default()
             },

@@ -30,6 +30,8 @@ use super::flow::{corner_gradient, energy, Samples, Slide};
 use super::guard::Guard;
 use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
+use crate::mesh::bvh::{Aabb, Bvh};
+use crate::mesh::tri::closest_point_triangle;
 use crate::mesh::vec3::{add, distance, dot, norm, scale, sub, triangle_normal2, Vec3};
 
 /// Options of [`travel`].
@@ -50,6 +52,11 @@ pub struct TravelOptions {
     /// No face's quality 4√3·A / Σ l² (1 for an equilateral triangle) falls below this in a
     /// move (unless it improves). Default 0.2.
     pub min_quality: f64,
+    /// No move brings a vertex closer than this to a face it is not a corner of, or a face
+    /// of its fan closer than this to another vertex (0: no clearance). Near-contacts that the
+    /// exact guard allows (two sheets drawn into one weak vein) leave cut points that coincide
+    /// after rounding in assembly. Default 0.
+    pub clearance: f64,
     /// Stop when a sweep lowers the energy by less than this fraction. Default 1e-4.
     pub tolerance: f64,
     /// Validate the network after every sweep (expensive; tests turn it on).
@@ -65,6 +72,7 @@ impl Default for TravelOptions {
             min_edge: 0.0,
             max_turn: 50f64.to_radians().cos(),
             min_quality: 0.2,
+            clearance: 0.0,
             tolerance: 1e-4,
             checks: false,
         }
@@ -230,6 +238,7 @@ fn search(
     field: &dyn SeparationField,
     samples: &Samples,
     cage: &Surface,
+    near: &Bvh,
     v: u32,
     options: &TravelOptions,
 ) -> Option<Move> {
@@ -266,33 +275,79 @@ fn search(
             _ => p,
         }
     };
-    let mut best: Option<(f64, (usize, f64), Vec3)> = None;
-    let consider = |l: usize, t: f64, best: &mut Option<(f64, (usize, f64), Vec3)>| {
+    let mut found: Vec<(f64, (usize, f64), Vec3)> = Vec::new();
+    let consider = |l: usize, t: f64, found: &mut Vec<(f64, (usize, f64), Vec3)>| {
         let p = place(lines[l], t);
         if !fan.allows(p, options) {
             return;
         }
         let e = fan.energy(p, field.sample(p).0);
-        if e.is_finite() && best.as_ref().is_none_or(|b| e < b.0) {
-            *best = Some((e, (l, t), p));
+        if e.is_finite() && e < e0 {
+            found.push((e, (l, t), p));
         }
     };
     for l in 0..lines.len() {
         for i in 1..=k {
             let t = h * i as f64;
-            consider(l, t, &mut best);
-            consider(l, -t, &mut best);
+            consider(l, t, &mut found);
+            consider(l, -t, &mut found);
         }
     }
-    let (_, (l, t_best), _) = *best.as_ref()?;
-    consider(l, t_best - 0.5 * h, &mut best);
-    consider(l, t_best + 0.5 * h, &mut best);
-    let (e1, _, p) = best?;
+    let lowest = |found: &[(f64, (usize, f64), Vec3)]| {
+        found.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0).then(a.1 .1.total_cmp(&b.1 .1)))
+    };
+    let (_, (l, t_best), _) = lowest(&found)?;
+    consider(l, t_best - 0.5 * h, &mut found);
+    consider(l, t_best + 0.5 * h, &mut found);
+    // The lowest of the positions that keep clear of the rest of the network (a few tried).
+    found.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1 .1.total_cmp(&b.1 .1)));
+    let (e1, _, p) = found
+        .iter()
+        .take(4)
+        .copied()
+        .find(|&(_, _, p)| options.clearance <= 0.0 || clear(net, near, v, p, options.clearance))?;
     (e0 - e1 > 1e-12 * e0.abs() && p != x).then_some(Move {
         vertex: v,
         to: p,
         from: x,
     })
+}
+
+/// Whether vertex `v` at `p` keeps `c` away from every face it is not a corner of, and its
+/// fan (with it at `p`) `c` away from every vertex not on the face. `near` holds the faces'
+/// boxes at the current positions.
+fn clear(net: &Network, near: &Bvh, v: u32, p: Vec3, c: f64) -> bool {
+    let mut hits = Vec::new();
+    near.query_near(p, c, &mut hits);
+    let pos = |u: u32| if u == v { p } else { net.positions[u as usize] };
+    for &f in &hits {
+        let face = net.faces[f as usize];
+        if face.contains(&v) {
+            continue;
+        }
+        let t = face.map(|u| net.positions[u as usize]);
+        if distance(closest_point_triangle(p, t[0], t[1], t[2]).0, p) < c {
+            return false;
+        }
+    }
+    for &f in net.vertex_faces(v) {
+        let face = net.faces[f as usize];
+        let t = face.map(pos);
+        hits.clear();
+        near.query(&Aabb::of(&t).inflated(c), &mut hits);
+        for &g in &hits {
+            for u in net.faces[g as usize] {
+                if face.contains(&u) {
+                    continue;
+                }
+                let q = net.positions[u as usize];
+                if distance(closest_point_triangle(q, t[0], t[1], t[2]).0, q) < c {
+                    return false;
+                }
+            }
+        }
+    }
+    true
 }
 
 /// Run sweeps of per-vertex line searches on `net` (see the module docs). `samples` is brought
@@ -319,6 +374,10 @@ pub fn travel(
     let mut guard = Guard::default();
     // The topology does not change while travelling.
     let slide = Slide::of(net);
+    let boxes = |net: &Network| -> Vec<Aabb> {
+        net.faces.par_iter().map(|f| Aabb::of(&f.map(|u| net.positions[u as usize]))).collect()
+    };
+    let mut near = Bvh::build(&boxes(net));
     for _ in 0..options.sweeps {
         // First optimistically: every set decided on the state the sets before it left, and
         // one guard for the whole sweep. Accepted when the sweep, with what the guard sent
@@ -328,10 +387,13 @@ pub fn travel(
         let start_samples = samples.clone();
         let mut wanted = 0;
         for set in &sets {
+            if options.clearance > 0.0 {
+                near.refit(&boxes(net));
+            }
             let moves: Vec<Move> = {
-                let (net, samples, slide) = (&*net, &*samples, &slide);
+                let (net, samples, slide, near) = (&*net, &*samples, &slide, &near);
                 set.par_iter()
-                    .filter_map(|&v| search(net, slide, field, samples, cage, v, options))
+                    .filter_map(|&v| search(net, slide, field, samples, cage, near, v, options))
                     .collect()
             };
             wanted += moves.len();
@@ -369,10 +431,13 @@ pub fn travel(
         }
         for set in sets.iter().filter(|_| !optimistic) {
             // Decide every vertex of the set from the same state, in parallel.
+            if options.clearance > 0.0 {
+                near.refit(&boxes(net));
+            }
             let moves: Vec<Move> = {
-                let (net, samples, slide) = (&*net, &*samples, &slide);
+                let (net, samples, slide, near) = (&*net, &*samples, &slide, &near);
                 set.par_iter()
-                    .filter_map(|&v| search(net, slide, field, samples, cage, v, options))
+                    .filter_map(|&v| search(net, slide, field, samples, cage, near, v, options))
                     .collect()
             };
             if moves.is_empty() {

@@ -1,6 +1,6 @@
 """One fracture refined with four strength fields, side by side: the README's gallery.
 
-    python examples/gallery.py [--out docs/images] [--tets 800] [--vertex-budget 6000]
+    python examples/gallery.py [--out docs/images] [--tets 3000] [--vertex-budget 20000]
 
 The built-in rock is smashed by a sphere (the built-in simulator, seed 0), then the same low-res
 animation is refined with the ``uniform``, ``rock``, ``wood`` and ``marble`` strength presets
@@ -34,8 +34,8 @@ PRESETS = ("uniform", "rock", "wood", "marble")
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="docs/images", help="folder for the PNGs (default docs/images)")
-    ap.add_argument("--tets", type=int, default=800, help="low-res tets (default 800)")
-    ap.add_argument("--vertex-budget", type=int, default=6000, help="refined crack vertices (default 6000)")
+    ap.add_argument("--tets", type=int, default=3000, help="low-res tets (default 3000, the simulator's)")
+    ap.add_argument("--vertex-budget", type=int, default=20000, help="refined crack vertices (default 20000)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1110,9 +1110,15 @@ fn line_searches_let_the_crack_travel_to_a_weak_layer_half_an_element_away() {
         area_weighted_strength(&a.crack, &field),
         area_weighted_strength(&b.crack, &field),
     );
-    assert!(sb < sa, "mean strength with line searches {sb}, without {sa}");
+    assert!(
+        sb < sa,
+        "mean strength with line searches {sb}, without {sa}"
+    );
     // Intersection-free (the checks already ran after every phase; once more on the output).
-    assert!(fracref_core::refine::guard::intersecting_pairs(&b.crack.vertices, &b.crack.faces).is_empty());
+    assert!(
+        fracref_core::refine::guard::intersecting_pairs(&b.crack.vertices, &b.crack.faces)
+            .is_empty()
+    );
 }
 
 #[test]
@@ -1139,7 +1145,11 @@ fn travel_lowers_the_energy_at_every_sweep_and_keeps_the_network_valid() {
     .unwrap();
     assert!(report.moved > 0);
     for w in report.energies.windows(2) {
-        assert!(w[1] < w[0], "energy rose over a sweep: {:?}", report.energies);
+        assert!(
+            w[1] < w[0],
+            "energy rose over a sweep: {:?}",
+            report.energies
+        );
     }
     // The energy reported is the network's.
     let e = flow::energy_of(&field, &net.positions, &net.faces);

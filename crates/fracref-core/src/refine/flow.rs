@@ -47,7 +47,13 @@ pub fn energy(positions: &[Vec3], faces: &[[u32; 3]], psi: &[f64]) -> f64 {
 
 /// The contribution of face `f` to ∂E/∂x of its corner `c` (see the module docs).
 #[inline]
-pub(crate) fn corner_gradient(positions: &[Vec3], f: [u32; 3], c: usize, psi: &[f64], grad: &[Vec3]) -> Vec3 {
+pub(crate) fn corner_gradient(
+    positions: &[Vec3],
+    f: [u32; 3],
+    c: usize,
+    psi: &[f64],
+    grad: &[Vec3],
+) -> Vec3 {
     let p = f.map(|v| positions[v as usize]);
     let n2 = triangle_normal2(p[0], p[1], p[2]);
     let len = norm(n2);

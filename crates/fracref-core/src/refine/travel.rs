@@ -253,7 +253,10 @@ fn search(
     for &f in net.vertex_faces(v) {
         let face = net.faces[f as usize];
         let c = face.iter().position(|&u| u == v).expect("v is a corner");
-        g = add(g, corner_gradient(&net.positions, face, c, &samples.psi, &samples.grad));
+        g = add(
+            g,
+            corner_gradient(&net.positions, face, c, &samples.psi, &samples.grad),
+        );
     }
     let d = slide.restrict(net, v as usize, scale(g, -1.0));
     let len = norm(d);
@@ -267,7 +270,9 @@ fn search(
     let k = options.samples.max(1);
     let h = reach / k as f64;
     // A curve vertex may move in a plane (or anywhere): search a second line across the first.
-    let lines: Vec<Vec3> = std::iter::once(d).chain(slide.across(net, v as usize, d)).collect();
+    let lines: Vec<Vec3> = std::iter::once(d)
+        .chain(slide.across(net, v as usize, d))
+        .collect();
     let place = |line: Vec3, t: f64| {
         let p = add(x, scale(line, t));
         match constraint {
@@ -294,18 +299,20 @@ fn search(
         }
     }
     let lowest = |found: &[(f64, (usize, f64), Vec3)]| {
-        found.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0).then(a.1 .1.total_cmp(&b.1 .1)))
+        found
+            .iter()
+            .copied()
+            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1 .1.total_cmp(&b.1 .1)))
     };
     let (_, (l, t_best), _) = lowest(&found)?;
     consider(l, t_best - 0.5 * h, &mut found);
     consider(l, t_best + 0.5 * h, &mut found);
     // The lowest of the positions that keep clear of the rest of the network (a few tried).
     found.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1 .1.total_cmp(&b.1 .1)));
-    let (e1, _, p) = found
-        .iter()
-        .take(4)
-        .copied()
-        .find(|&(_, _, p)| options.clearance <= 0.0 || clear(net, near, v, p, options.clearance))?;
+    let (e1, _, p) =
+        found.iter().take(4).copied().find(|&(_, _, p)| {
+            options.clearance <= 0.0 || clear(net, near, v, p, options.clearance)
+        })?;
     (e0 - e1 > 1e-12 * e0.abs() && p != x).then_some(Move {
         vertex: v,
         to: p,
@@ -350,6 +357,36 @@ fn clear(net: &Network, near: &Bvh, v: u32, p: Vec3, c: f64) -> bool {
     true
 }
 
+/// The faces' boxes at the current positions.
+fn face_boxes(net: &Network) -> Vec<Aabb> {
+    net.faces
+        .par_iter()
+        .map(|f| Aabb::of(&f.map(|u| net.positions[u as usize])))
+        .collect()
+}
+
+/// Every vertex of `set` decided from the same state, in parallel (`near` is brought up to
+/// the current positions first when a clearance is kept).
+#[allow(clippy::too_many_arguments)]
+fn decide(
+    net: &Network,
+    slide: &Slide,
+    field: &dyn SeparationField,
+    samples: &Samples,
+    cage: &Surface,
+    near: &mut Bvh,
+    set: &[u32],
+    options: &TravelOptions,
+) -> Vec<Move> {
+    if options.clearance > 0.0 {
+        near.refit(&face_boxes(net));
+    }
+    let near = &*near;
+    set.par_iter()
+        .filter_map(|&v| search(net, slide, field, samples, cage, near, v, options))
+        .collect()
+}
+
 /// Run sweeps of per-vertex line searches on `net` (see the module docs). `samples` is brought
 /// up to date with the network and left up to date with its final positions. Fails only when
 /// `options.checks` finds a broken invariant (a bug).
@@ -374,10 +411,7 @@ pub fn travel(
     let mut guard = Guard::default();
     // The topology does not change while travelling.
     let slide = Slide::of(net);
-    let boxes = |net: &Network| -> Vec<Aabb> {
-        net.faces.par_iter().map(|f| Aabb::of(&f.map(|u| net.positions[u as usize]))).collect()
-    };
-    let mut near = Bvh::build(&boxes(net));
+    let mut near = Bvh::build(&face_boxes(net));
     for _ in 0..options.sweeps {
         // First optimistically: every set decided on the state the sets before it left, and
         // one guard for the whole sweep. Accepted when the sweep, with what the guard sent
@@ -387,15 +421,7 @@ pub fn travel(
         let start_samples = samples.clone();
         let mut wanted = 0;
         for set in &sets {
-            if options.clearance > 0.0 {
-                near.refit(&boxes(net));
-            }
-            let moves: Vec<Move> = {
-                let (net, samples, slide, near) = (&*net, &*samples, &slide, &near);
-                set.par_iter()
-                    .filter_map(|&v| search(net, slide, field, samples, cage, near, v, options))
-                    .collect()
-            };
+            let moves = decide(net, &slide, field, samples, cage, &mut near, set, options);
             wanted += moves.len();
             for m in &moves {
                 net.positions[m.vertex as usize] = m.to;
@@ -406,7 +432,8 @@ pub fn travel(
             break;
         }
         let mut proposed = net.positions.clone();
-        report.held += keep_cage_curves_outside(&cage_curves, cage, exterior, &start, &mut proposed);
+        report.held +=
+            keep_cage_curves_outside(&cage_curves, cage, exterior, &start, &mut proposed);
         let t = Instant::now();
         guard.step(&start, &mut proposed, &net.faces);
         report.guard_seconds += t.elapsed().as_secs_f64();
@@ -430,16 +457,7 @@ pub fn travel(
             *samples = start_samples;
         }
         for set in sets.iter().filter(|_| !optimistic) {
-            // Decide every vertex of the set from the same state, in parallel.
-            if options.clearance > 0.0 {
-                near.refit(&boxes(net));
-            }
-            let moves: Vec<Move> = {
-                let (net, samples, slide, near) = (&*net, &*samples, &slide, &near);
-                set.par_iter()
-                    .filter_map(|&v| search(net, slide, field, samples, cage, near, v, options))
-                    .collect()
-            };
+            let moves = decide(net, &slide, field, samples, cage, &mut near, set, options);
             if moves.is_empty() {
                 continue;
             }
@@ -515,5 +533,3 @@ pub fn travel(
     }
     Ok(report)
 }
-
-

@@ -130,6 +130,13 @@ def main() -> None:
                 ["shot", "alone s", "in batch s", "fragments", "worker"], rows)
     print(f"median of {args.repeats}: one after another {sequential_wall:.2f} s; batch on {args.workers} workers "
           f"{batch_wall:.2f} s → ratio {ratio:.3f} (goal ≤ 0.65); with the cluster's start-up ({startup:.2f} s): {ratio_cold:.3f}")
+    had = statistics.median(r["batch_cores_used"] for r in rounds)
+    busy = had < 0.75 * min(args.workers, os.cpu_count() or 1)
+    if busy:
+        # Linux shares the CPU between sessions (autogroups): while others are busy, a batch
+        # gets its session's share, not a core per worker, and the ratio measures the load.
+        print(f"note: the batch had {had:.2f} of {args.workers} cores (the machine is shared and busy); "
+              "this ratio measures the machine's load, not the batch")
     try:
         load = os.getloadavg()
     except OSError:
@@ -144,6 +151,8 @@ def main() -> None:
         "ratio_with_startup": ratio_cold,
         "goal": 0.65,
         "rounds": rounds,
+        "batch_cores_used": had,
+        "machine_busy": busy,
         "load_average_at_end": load,
     })
     print(f"wrote {path}")

@@ -20,6 +20,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import fracref
 from fracref import _core
 from fracref.atomic import allow_merge, atomic_dir, atomic_file, check_folder, protect, remove_temporaries
 from fracref.cli import main
@@ -32,7 +33,9 @@ from fracref.lowres import load_animation, save_lowres, save_pvd, split_block
 from fracref.surface import Surface
 from regions import thirds
 
-PYTHON = Path(__file__).resolve().parents[1] / "python"
+# Where this test process found fracref (an installed package or an editable checkout with its
+# built module): the interrupted subprocesses import the same one.
+PYTHON = Path(fracref.__file__).resolve().parent.parent
 
 BOX_FACES = np.array(
     [[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],

@@ -59,6 +59,10 @@ class RefineSettings:
     iterations: int = 0
     """Flow/remesh rounds; 0 chooses from the budget (6, plus one per halving of the target edge
     below 1/8 of the low-res edge, so the first rounds always flow on the coarse crack)."""
+    travel_sweeps: int = 4
+    """Sweeps of per-vertex line searches per round: how far the crack travels toward weak
+    material (0: only the explicit flow, which keeps it near the low-res faces). Should assembly
+    find the crack touching E without crossing it, refinement runs again with half as many."""
     candidates: int = 0
     """Random candidate points per face per round, inserted where ψ is resolved worst; 0 refines
     by edge splits alone, which lets the flow travel farther into the weak material."""

@@ -232,7 +232,7 @@ def refine(
     ``fracref.sim.simulate(..., repair=True)``, so the two agree), and ``report["surface"]``
     says what was done.
     """
-    from .assemble import assemble, validate_fragments
+    from .assemble import DegenerateCrackError, assemble, validate_fragments
     from .export import MaterialOptions, write_fragments, write_sequence, write_usd
     from .export.usd import check_material_paths, parse_color
     from .field import separation_field
@@ -275,24 +275,35 @@ def refine(
         strength = _strength_field(settings, crack)
         psi = separation_field(strength, crack, width=settings.field.band_width or None, surface=E)
         note["summary"] = f"{settings.strength.preset} strength, stress proxy"
-    with stage("refine") as note:
-        r = settings.refine
-        target_edge, rounds = _schedule(crack, E, settings)
-        refined, refine_stats = refine_crack(
-            anim,
-            psi,
-            surface=E,
-            target_edge=target_edge,
-            vertex_budget=r.vertex_budget,
-            iterations=rounds,
-            candidates=r.candidates,
-            seed=r.seed,
-            return_stats=True,
-        )
-        note["summary"] = f"{len(refined.vertices):,} crack vertices"
-    with stage("assemble") as note:
-        fragments = assemble(E, refined, anim, crack=crack, check_self_intersections=surface is None)
-        note["summary"] = f"{len(fragments)} fragments, {fragments.vertex_count:,} vertices"
+    r = settings.refine
+    target_edge, rounds = _schedule(crack, E, settings)
+    sweeps, retried = r.travel_sweeps, []
+    while True:
+        with stage("refine") as note:
+            refined, refine_stats = refine_crack(
+                anim,
+                psi,
+                surface=E,
+                target_edge=target_edge,
+                vertex_budget=r.vertex_budget,
+                iterations=rounds,
+                travel_sweeps=sweeps,
+                candidates=r.candidates,
+                seed=r.seed,
+                return_stats=True,
+            )
+            note["summary"] = f"{len(refined.vertices):,} crack vertices"
+        try:
+            with stage("assemble") as note:
+                fragments = assemble(E, refined, anim, crack=crack, check_self_intersections=surface is None)
+                note["summary"] = f"{len(fragments)} fragments, {fragments.vertex_count:,} vertices"
+            break
+        except DegenerateCrackError:
+            # A near-contact the travelled crack made: travel less, as far as not at all.
+            if sweeps == 0:
+                raise
+            retried.append(sweeps)
+            sweeps //= 2
     with stage("bind") as note:
         rig = bind(fragments, refined, crack, anim)
     with stage("animate") as note:
@@ -331,6 +342,8 @@ def refine(
             "guard_seconds": refine_stats.guard_seconds,
             "target_edge": refine_stats.target_edge,
             "rounds": rounds,
+            "travel_sweeps": sweeps,
+            "travel_retried_from": retried,
         },
         "validation": {
             "all_closed": not any("open" in p or "boundary" in p for p in check.problems),

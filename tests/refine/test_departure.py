@@ -95,3 +95,33 @@ def test_uniform_smooths_and_rock_roughens(wavy, tmp_path):
     lowres_area = float((0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1))[inside].sum())
     assert A_uniform.sum() / 2 <= lowres_area
     assert A_rock.sum() > A_uniform.sum() * 1.05
+
+
+def test_a_near_contact_after_travelling_is_refined_again_with_less_travel(wavy, monkeypatch):
+    """Assembly refusing a crack that touches E without crossing it makes the pipeline refine
+    again with half the travel sweeps, down to none; the result is valid and says so."""
+    import fracref.assemble as assemble_module
+    from fracref.assemble import DegenerateCrackError
+
+    anim, E = wavy
+    real = assemble_module.assemble
+    seen = []
+
+    def fussy(E, refined, *args, **kwargs):  # noqa: ANN001, ANN202, N803
+        seen.append(len(refined.vertices))
+        if len(seen) < 3:
+            raise DegenerateCrackError("the crack stays in a degenerate position (test)")
+        return real(E, refined, *args, **kwargs)
+
+    monkeypatch.setattr(assemble_module, "assemble", fussy)
+    s = Settings()
+    s.refine.vertex_budget = 1500
+    result = refine(anim, surface=E, settings=s)
+    assert result.report["refine"]["travel_retried_from"] == [4, 2]
+    assert result.report["refine"]["travel_sweeps"] == 1
+    assert result.report["validation"]["problems"] == []
+    # Down to no travel, then the error stands.
+    seen.clear()
+    monkeypatch.setattr(assemble_module, "assemble", lambda *a, **k: (_ for _ in ()).throw(DegenerateCrackError("always")))
+    with pytest.raises(DegenerateCrackError):
+        refine(anim, surface=E, settings=s)

@@ -17,6 +17,14 @@ fn assemble_error(py: Python<'_>, e: &AssembleError) -> PyErr {
     if let AssembleError::Cancelled(_) = e {
         return crate::cancel::cancelled_error();
     }
+    if let AssembleError::Degenerate { .. } = e {
+        return crate::errors::exception(
+            py,
+            "fracref.assemble.assemble",
+            "DegenerateCrackError",
+            e,
+        );
+    }
     crate::errors::exception(py, "fracref.assemble.assemble", "AssembleError", e)
 }
 

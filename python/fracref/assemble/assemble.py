@@ -20,11 +20,16 @@ from ..refine.crack import RefinedCrack
 from ..surface import Surface, barycentric
 from .fragments import Fragment, Fragments
 
-__all__ = ["AssembleError", "FragmentReport", "assemble", "validate_fragments"]
+__all__ = ["AssembleError", "DegenerateCrackError", "FragmentReport", "assemble", "validate_fragments"]
 
 
 class AssembleError(InputError):
     """The inputs of assembly cannot be cut into valid fragments; the message says why."""
+
+
+class DegenerateCrackError(AssembleError):
+    """The crack keeps touching E without crossing it even translated (a near-contact: cut
+    points that coincide after rounding). A crack refined with less travel usually clears it."""
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

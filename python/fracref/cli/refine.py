@@ -100,6 +100,7 @@ def check_settings(settings: Settings, flag) -> None:  # noqa: ANN001 - flag(sec
     checks.vertex_budget_cap(flag("refine", "vertex_budget"), r.vertex_budget)
     checks.integer(flag("refine", "iterations"), r.iterations, low=0, high=64, meaning="0 = automatic")
     checks.integer(flag("refine", "candidates"), r.candidates, low=0, high=1000)
+    checks.integer(flag("refine", "travel_sweeps"), r.travel_sweeps, low=0, high=64, meaning="0 = no travel")
     checks.integer(flag("refine", "seed"), r.seed, low=0, high=2**64 - 1)
     if o.up_axis.upper() not in ("", "Y", "Z"):
         raise InputError(f"{flag('output', 'up_axis')} {o.up_axis!r}: must be Y or Z (empty: the animation's)")

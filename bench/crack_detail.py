@@ -32,15 +32,15 @@ from scipy.spatial import cKDTree
 from common import MESHES, print_table, write_json
 
 import fracref
-from fracref.lowres import load_animation, save_lowres, split_block
+from fracref.config import Settings
+from fracref.lowres import extract_crack, load_animation, save_lowres, split_block
+from fracref.pipeline import _strength_field
 from fracref.shapes import icosphere
 
 
 def lowres_crack(path: Path) -> tuple[np.ndarray, np.ndarray, float]:
     """The low-res crack faces (V, F) of the .lowres.npz (read by fracref's loader; crack data
     derived when the file has none), and ℓ, the mean length of its distinct edges."""
-    from fracref.lowres import extract_crack
-
     crack = extract_crack(load_animation(path))
     V, F = crack.vertices, crack.faces
     e = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0)
@@ -88,7 +88,7 @@ def measure(usd: Path, lowres: Path, strength, axis: np.ndarray | None) -> dict:
     S = sample_triangles(V, F, int(min(3e6, max(2e5, low_area.sum() / (ell / 30) ** 2))))
     d = cKDTree(S).query(C, workers=-1)[0] / ell
     s_ref = np.asarray(strength.strength(np.ascontiguousarray(C)))
-    # The low-res crack inside E: its faces near a fracture face (within ℓ/4 of one).
+    # The low-res crack inside E: its faces near a fracture face (within ℓ/2 of one).
     centres = p.mean(axis=1)
     near = cKDTree(C).query(centres, workers=-1)[0] <= 0.5 * ell
     s_low = np.asarray(strength.strength(np.ascontiguousarray(centres)))
@@ -146,17 +146,15 @@ def main() -> None:
         if not lowres:
             lowres = str(work / f"{tag}.lowres.npz")
             fracref_cli("simulate", "--mesh", surface, "--scenario", scenario, "-o", lowres, "--quiet")
-        case: dict = {"lowres": load_animation(lowres).tet_count}
+        anim_case = load_animation(lowres)
+        crack = extract_crack(anim_case)
+        case: dict = {"lowres": anim_case.tet_count}
         for preset in presets:
             usd = work / f"{tag}_{preset}.usdc"
             seconds = fracref_cli("refine", lowres, "--surface", surface, "--strength", preset, "--vertex-budget", str(budget), "-o", str(usd))
-            from fracref.config import Settings
-            from fracref.lowres import extract_crack
-            from fracref.pipeline import _strength_field
-
             s = Settings()
             s.strength.preset = preset
-            strength = _strength_field(s, extract_crack(load_animation(lowres)))
+            strength = _strength_field(s, crack)
             m = measure(usd, Path(lowres), strength, axis if preset == "wood" else None)
             m["seconds"] = seconds
             case[preset] = m

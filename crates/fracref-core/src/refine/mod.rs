@@ -8,7 +8,8 @@
 //! - [`flow`]: the energy, its gradient and the stable explicit flow;
 //! - [`constraints`]: how each vertex may move, and the cage surface;
 //! - [`guard`]: exact intersection tests and the collision guard;
-//! - [`remesh`]: edge splits, candidate insertion, flips.
+//! - [`remesh`]: edge splits, candidate insertion, flips;
+//! - [`travel`]: per-vertex line searches that let the crack travel as far as ψ pulls it.
 //!
 //! They share the core's bounding-volume hierarchy, [`crate::mesh::bvh`].
 

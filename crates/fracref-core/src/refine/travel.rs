@@ -6,20 +6,24 @@
 //! the crack cannot travel the half element that the separation field invites it to (measured:
 //! 0.03 ℓ of departure at 30k vertices on a rock smash, with ψ three times lower 0.6 ℓ away).
 //! Here each vertex searches the discrete energy of its own fan along the one line it may move
-//! on (its normal for a sheet vertex, its projected descent direction on a curve), as far as
+//! on (its normal for a sheet vertex; on a curve, its projected descent direction and the line
+//! across it), as far as
 //! its mean edge on each side, and jumps to the lowest point it finds. On the coarse mesh of
 //! the first rounds that moves whole regions by an element; each later round searches within
 //! its own, finer edges. Travel is therefore limited by ψ (and the guard), not by a step rule;
 //! the schedule of rounds is a multigrid of the same energy.
 //!
 //! Guarantees, as for the flow: two vertices of one independent set share no face, so the
-//! energy change of a sweep over a set is the sum of the accepted per-fan decreases and the
-//! energy decreases at every accepted move; every set's move goes through the exact collision
-//! guard (a vertex it refuses tries half its move, then gives up), so the network stays
-//! intersection-free; no face turns by more than `max_turn` or falls below `min_quality` in a
-//! move, no edge below `min_edge`; fixed vertices stay, cage vertices stay on the cage and cage
-//! curves outside E. Vertices are visited in a fixed order and decided in parallel from the
-//! state before their set moved, so the result does not depend on the thread count.
+//! energy change of a set's move is the sum of its vertices' fan decreases. A sweep is first
+//! made optimistically (each set decided on the state the sets before it left, one collision
+//! guard for the whole sweep) and kept only when the energy, with what the guard sent back,
+//! still fell; otherwise it is made again set by set, each set through the guard before the next
+//! decides (a vertex the guard refuses there tries half its move, then gives up). So the energy
+//! decreases at every accepted sweep and the network stays intersection-free. In a move no face
+//! turns by more than `max_turn` or falls below `min_quality`, no edge below `min_edge`, no vertex
+//! comes within `clearance` of a face it is not on; fixed vertices stay, cage vertices stay on
+//! the cage and cage curves outside E. Vertices are visited in a fixed order and each set is
+//! decided in parallel from one state, so the result does not depend on the thread count.
 
 use std::time::Instant;
 
@@ -432,8 +436,7 @@ pub fn travel(
             break;
         }
         let mut proposed = net.positions.clone();
-        report.held +=
-            keep_cage_curves_outside(&cage_curves, cage, exterior, &start, &mut proposed);
+        let held = keep_cage_curves_outside(&cage_curves, cage, exterior, &start, &mut proposed);
         let t = Instant::now();
         guard.step(&start, &mut proposed, &net.faces);
         report.guard_seconds += t.elapsed().as_secs_f64();
@@ -444,6 +447,7 @@ pub fn travel(
         let e1 = energy(&proposed, &net.faces, &samples.psi);
         let optimistic = e1 < e;
         if optimistic {
+            report.held += held;
             report.refused += sent_back;
             for v in 0..proposed.len() {
                 if proposed[v] != start[v] {

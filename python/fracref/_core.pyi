@@ -68,6 +68,7 @@ def simulate(
     seed: int,
     max_separations: int,
     min_piece: float,
+    heal_slits: float | None = None,
     progress: Callable[[int, int], object] | None = None,
 ) -> dict[str, Any]: ...
 def refine_crack(

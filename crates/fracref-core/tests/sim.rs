@@ -171,7 +171,13 @@ fn momentum_is_conserved_without_gravity_and_contact_even_while_breaking() {
         .iter()
         .map(|p| add([0.5, 0.0, 0.0], scale([p[2], 0.0, -p[0]], 100.0)))
         .collect();
-    let out = simulate(&scene, &Material::brittle(), &quick(0.2), &mut |_, _| true).unwrap();
+    // Closing slits afterwards moves nodes by up to a fraction of an edge, without regard to
+    // their masses: this checks the solver's physics, so it keeps every slit.
+    let keep_slits = SimOptions {
+        heal_slits: 0.0,
+        ..quick(0.2)
+    };
+    let out = simulate(&scene, &Material::brittle(), &keep_slits, &mut |_, _| true).unwrap();
     let anim = &out.animation;
     assert!(anim.validate().is_empty());
     assert!(out.pieces > 1, "the spin should break the ball");
@@ -249,10 +255,10 @@ fn infinite_strength_never_separates_and_low_strength_shatters() {
 
 #[test]
 fn same_seed_same_output_bit_for_bit_whatever_the_thread_count() {
-    let (_, _, l) = ball(200);
+    let (_, _, l) = ball(300);
     let scene = drop_scene(&l);
     let weak = Material {
-        strength: 3.0e3,
+        strength: 2.0e3,
         ..Material::brittle()
     };
     let run = |threads: usize, seed: u64| {
@@ -556,4 +562,110 @@ fn plastic_flow_never_stretches_an_edge_past_the_limit() {
         ys.clone().fold(f64::NEG_INFINITY, f64::max) - ys.fold(f64::INFINITY, f64::min)
     };
     assert!(height(anim.frame_count() - 1) < 0.85 * height(0));
+}
+
+/// For each crack face of `anim` (tet pairs of `crack_tets`): whether the two tets are in one
+/// piece (a slit), and the largest distance between its twin node pairs over all frames, and
+/// over the frames strictly before its separation time.
+fn crack_face_openings(anim: &fracref_core::lowres::LowresAnimation) -> Vec<(bool, f64, f64)> {
+    let (piece, _) = tet_components(&anim.tets, anim.node_count());
+    let origin = anim.node_origin.as_ref().unwrap();
+    let times = anim.crack_times.as_ref().unwrap();
+    anim.crack_tets
+        .as_ref()
+        .unwrap()
+        .iter()
+        .zip(times)
+        .map(|(&[a, b], &t)| {
+            let (ta, tb) = (anim.tets[a as usize], anim.tets[b as usize]);
+            let (mut all, mut before) = (0.0f64, 0.0f64);
+            for &na in &ta {
+                let Some(&nb) = tb
+                    .iter()
+                    .find(|&&m| origin[m as usize] == origin[na as usize])
+                else {
+                    continue;
+                };
+                for f in 0..anim.frame_count() {
+                    let x = anim.frame(f);
+                    let d = norm(sub(x[na as usize], x[nb as usize]));
+                    all = all.max(d);
+                    if anim.times[f] < t - 1e-9 {
+                        before = before.max(d);
+                    }
+                }
+            }
+            (piece[a as usize] == piece[b as usize], all, before)
+        })
+        .collect()
+}
+
+#[test]
+fn slits_that_never_opened_are_closed_and_nothing_else_changes() {
+    let (_, _, l) = ball(400);
+    let scene = drop_scene(&l);
+    let weak = Material {
+        strength: 3.0e3,
+        ..Material::brittle()
+    };
+    let keep = SimOptions {
+        heal_slits: 0.0,
+        ..quick(0.6)
+    };
+    let raw = simulate(&scene, &weak, &keep, &mut |_, _| true).unwrap();
+    let healed = simulate(&scene, &weak, &quick(0.6), &mut |_, _| true).unwrap();
+    assert_eq!(raw.healed_faces, 0);
+    assert!(raw.animation.validate().is_empty());
+    assert!(healed.animation.validate().is_empty());
+    let edge = raw.animation.mean_edge_length();
+    let tolerance = SimOptions::default().heal_slits * edge;
+    let raw_faces = crack_face_openings(&raw.animation);
+    let unopened = raw_faces
+        .iter()
+        .filter(|&&(slit, opened, _)| slit && opened <= tolerance)
+        .count();
+    assert!(unopened > 0, "the case must leave slits that never opened");
+    assert!(healed.healed_faces >= unopened);
+    // The pieces are the same; every crack face between two pieces, and every slit that
+    // opened, is still there with its time; no slit that never opened is.
+    assert_eq!(healed.pieces, raw.pieces);
+    let pairs = |a: &fracref_core::lowres::LowresAnimation| -> Vec<([u32; 2], u64)> {
+        a.crack_tets
+            .as_ref()
+            .unwrap()
+            .iter()
+            .zip(a.crack_times.as_ref().unwrap())
+            .map(|(p, t)| (*p, t.to_bits()))
+            .collect()
+    };
+    let (raw_pairs, healed_pairs) = (pairs(&raw.animation), pairs(&healed.animation));
+    for (k, &(slit, opened, _)) in raw_faces.iter().enumerate() {
+        let present = healed_pairs.contains(&raw_pairs[k]);
+        assert_eq!(present, !slit || opened > tolerance, "crack face {k}");
+    }
+    assert_eq!(healed_pairs.len(), raw_pairs.len() - unopened);
+    assert!(healed.animation.node_count() < raw.animation.node_count());
+    // No gap opens earlier through the merge: before its time a face is open no more than it
+    // was without healing.
+    let early = |faces: &[(bool, f64, f64)], pairs: &[([u32; 2], u64)]| -> Vec<([u32; 2], f64)> {
+        pairs.iter().zip(faces).map(|(p, f)| (p.0, f.2)).collect()
+    };
+    let raw_early = early(&raw_faces, &raw_pairs);
+    for (pair, before) in early(&crack_face_openings(&healed.animation), &healed_pairs) {
+        let was = raw_early.iter().find(|r| r.0 == pair).unwrap().1;
+        assert!(
+            before <= was + 1e-12,
+            "{pair:?} open {before} before its time, was {was}"
+        );
+    }
+    // Merged nodes move as their copies did, within the tolerance.
+    let (last_raw, last_healed) = (
+        raw.animation.frame(raw.animation.frame_count() - 1),
+        healed.animation.frame(healed.animation.frame_count() - 1),
+    );
+    let centre = |x: &[Vec3]| {
+        let s = x.iter().fold([0.0; 3], |s, p| add(s, *p));
+        scale(s, 1.0 / x.len() as f64)
+    };
+    assert!(norm(sub(centre(last_raw), centre(last_healed))) < tolerance);
 }

@@ -109,14 +109,15 @@ fn rows<const K: usize>(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<V
 
 /// Run the fracture solver. `spheres` rows: centre, velocity, radius, release time; `plates` rows: point,
 /// normal, velocity, release time; `prescribed_nodes` move at `prescribed_velocities`.
-/// `progress(done, total)` is called after every frame. Returns the animation's arrays and
+/// `heal_slits`: None for the core's default. `progress(done, total)` is called after every frame. Returns the animation's arrays and
 /// statistics as a dict. Raises `InputError` for bad parameters, `KeyboardInterrupt` on Ctrl-C.
 #[pyfunction]
 #[pyo3(signature = (
     rest, tets, inside_fraction, positions, velocities, *, gravity, ground, spheres, plates,
     prescribed_nodes, prescribed_velocities, face_strength, density, youngs, poisson, strength,
     strength_jitter, damping, yield_strain, plastic_rate, friction, crack_stretch, max_stretch,
-    duration, fps, substeps, iterations, seed, max_separations, min_piece, progress=None
+    duration, fps, substeps, iterations, seed, max_separations, min_piece, heal_slits=None,
+    progress=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
@@ -151,6 +152,7 @@ fn simulate<'py>(
     seed: u64,
     max_separations: usize,
     min_piece: f64,
+    heal_slits: Option<f64>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let nodes = crate::convert::indices("prescribed_nodes", &prescribed_nodes)?;
@@ -217,6 +219,7 @@ fn simulate<'py>(
         seed,
         max_separations,
         min_piece,
+        heal_slits: heal_slits.unwrap_or(SimOptions::default().heal_slits),
     };
     let mut callback_error: Option<PyErr> = None;
     let result = py.detach(|| {
@@ -277,6 +280,7 @@ fn simulate<'py>(
     d.set_item("pieces", out.pieces)?;
     d.set_item("separated_faces", out.separated_faces)?;
     d.set_item("flagged_faces", out.flagged_faces)?;
+    d.set_item("healed_faces", out.healed_faces)?;
     d.set_item("substeps", out.substeps)?;
     d.set_item("deepest_contact", out.deepest_contact)?;
     Ok(d)

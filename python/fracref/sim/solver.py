@@ -256,6 +256,7 @@ def simulate(
     size: float | None = None,
     strength: Any = None,
     min_piece: float = 0.01,
+    heal_slits: float | None = None,
     progress: Callable[[int, int], object] | None = None,
     repair: bool = False,
     **params: Any,
@@ -269,7 +270,9 @@ def simulate(
     ``substeps`` per frame default to about 1200 per second. ``strength``: an optional
     per-face or per-node strength multiplier array, a field with ``strength(points)``, or a
     callable of rest points (uniform when None). ``min_piece``: nothing smaller than this fraction of the
-    object's volume (and never fewer than a few tets) breaks off. ``params``: the scenario's parameters
+    object's volume (and never fewer than a few tets) breaks off. ``heal_slits``: partial cracks
+    (slits) whose sides never move apart by more than this fraction of the mean edge are closed
+    again afterwards (None: the core's default, 0.25; 0 keeps them all). ``params``: the scenario's parameters
     (:data:`SCENARIO_PARAMS`). ``progress(done, total)`` is called after every frame.
 
     ``size``: simulate as if the object's bounding-box diagonal were this many metres. By
@@ -310,6 +313,8 @@ def simulate(
         raise InputError("substeps and iterations must be at least 1")
     if not (np.isfinite(min_piece) and 0 <= min_piece < 0.5):
         raise InputError(f"min_piece = {min_piece} must be a fraction of the object's volume in [0, 0.5)")
+    if heal_slits is not None and not (np.isfinite(heal_slits) and heal_slits >= 0):
+        raise InputError(f"heal_slits = {heal_slits} must be a fraction of the mean edge, 0 or more")
     if not (0 <= int(seed) < 2**64):
         raise InputError(f"seed = {seed} must be a non-negative integer below 2**64")
     V, T, frac, name, notes = _source(source, tets, repair)
@@ -357,6 +362,7 @@ def simulate(
         seed=int(seed),
         max_separations=0,
         min_piece=float(min_piece),
+        heal_slits=None if heal_slits is None else float(heal_slits),
         progress=progress,
     )
     meta = {
@@ -375,6 +381,7 @@ def simulate(
         "substeps_per_frame": int(substeps),
         "pieces": int(out["pieces"]),
         "separated_faces": int(out["separated_faces"]),
+        "healed_faces": int(out["healed_faces"]),
     }
     if notes:
         meta["surface_notes"] = list(notes)

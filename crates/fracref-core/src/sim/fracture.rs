@@ -70,6 +70,8 @@ pub(crate) struct Fracture {
     volume: Vec<f64>,
     /// Smallest group of tets that may break off.
     min_volume: f64,
+    /// Mean rest edge length of the tets (each tet's six edges).
+    pub mean_edge: f64,
     /// Faces separated so far.
     pub flagged: Vec<bool>,
     /// Faces sharing an edge with a separated face.
@@ -178,6 +180,7 @@ impl Fracture {
             stretch_limit,
             volume,
             min_volume: (min_piece * total).max(MIN_PIECE_TETS as f64 * mean),
+            mean_edge,
             flagged: vec![false; k],
             front: vec![false; k],
             comp: vec![0; m],

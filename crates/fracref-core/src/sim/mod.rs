@@ -7,7 +7,7 @@
 //!   at rest; see the module doc for why not stable Neo-Hookean), multiplicative plasticity,
 //!   kinematic colliders, contact between pieces ([`contact`](mod@contact)), and fracture along
 //!   tet faces by node duplication ([`fracture`](mod@fracture): nonlocal stress, crack fronts,
-//!   a minimum piece). It writes a
+//!   a minimum piece; slits that never opened are closed afterwards, [`heal`](mod@heal)). It writes a
 //!   [`crate::lowres::LowresAnimation`].
 //!
 //! Why XPBD rather than implicit Euler: it is stable for any stiffness at a fixed step (the
@@ -19,6 +19,7 @@
 
 pub mod contact;
 pub mod fracture;
+mod heal;
 pub mod lattice;
 pub mod solver;
 

@@ -38,6 +38,7 @@ use rayon::prelude::*;
 
 use super::contact::Contact;
 use super::fracture::Fracture;
+use super::heal::heal_slits;
 use super::lattice::tet_components;
 use super::SimError;
 use crate::lowres::LowresAnimation;
@@ -299,6 +300,10 @@ pub struct SimOptions {
     /// Smallest piece that may break off, as a fraction of the object's volume (default
     /// 0.01; never fewer than [`super::fracture::MIN_PIECE_TETS`] tets).
     pub min_piece: f64,
+    /// Slits (separated faces with one piece on both sides) that never open by more than this
+    /// fraction of the mean rest edge are closed again after the simulation (default 0.25;
+    /// 0 keeps every slit). See [`super::heal`].
+    pub heal_slits: f64,
 }
 
 impl Default for SimOptions {
@@ -311,6 +316,7 @@ impl Default for SimOptions {
             seed: 0,
             max_separations: 0,
             min_piece: 0.01,
+            heal_slits: 0.25,
         }
     }
 }
@@ -326,6 +332,8 @@ pub struct SimOutcome {
     pub flagged_faces: usize,
     /// Faces whose tets no longer share their nodes (`crack_tets` rows).
     pub separated_faces: usize,
+    /// Slit faces closed again because they never opened ([`SimOptions::heal_slits`]).
+    pub healed_faces: usize,
     /// Substeps taken.
     pub substeps: usize,
     /// Deepest penetration between pieces that contact resolved (before resolving), in scene
@@ -687,6 +695,13 @@ fn check_scene(scene: &Scene, options: &SimOptions) -> Result<(), SimError> {
             why: "must be a fraction of the volume in [0, 0.5)",
         });
     }
+    if !(options.heal_slits >= 0.0 && options.heal_slits.is_finite()) {
+        return Err(SimError::BadParameter {
+            name: "heal_slits",
+            value: options.heal_slits,
+            why: "must be a fraction of the mean edge, 0 or more",
+        });
+    }
     if options.duration * options.fps > 100_000.0 {
         return Err(SimError::BadParameter {
             name: "duration × fps",
@@ -1023,20 +1038,20 @@ pub fn simulate(
         }
     }
 
-    // Assemble the animation on the final node set.
-    let n = st.x.len();
-    let mut all = Vec::with_capacity(n * frames.len());
-    for fr in &frames {
-        let have = fr.len();
-        for i in 0..n {
-            let mut j = i;
-            while j >= have {
-                j = st.parent[j] as usize;
-            }
-            all.push(fr[j]);
-        }
-    }
-    let rest_positions: Vec<Vec3> = st
+    // Assemble the animation on the final node set, the slits that never opened closed.
+    let healed = heal_slits(
+        &st.tets,
+        &st.rest_vertex,
+        &st.parent,
+        &frames,
+        &faces,
+        &mut fracture.flagged,
+        options.heal_slits * fracture.mean_edge,
+    );
+    st.tets = healed.tets;
+    let n = healed.rest_vertex.len();
+    let all = healed.frames;
+    let rest_positions: Vec<Vec3> = healed
         .rest_vertex
         .iter()
         .map(|&r| scene.rest[r as usize])
@@ -1066,13 +1081,14 @@ pub fn simulate(
         frames: all,
         crack_tets: Some(crack_tets),
         crack_times: Some(crack_times),
-        node_origin: Some(st.rest_vertex),
+        node_origin: Some(healed.rest_vertex),
     };
     Ok(SimOutcome {
         animation,
         pieces,
         flagged_faces: flagged_count,
         separated_faces: separated,
+        healed_faces: healed.closed,
         substeps: step,
         deepest_contact,
     })

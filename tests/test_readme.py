@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
+import subprocess
 from pathlib import Path
+
+import pytest
 
 from fracref.cli import build_parser
 
@@ -30,6 +35,24 @@ def test_ci_runs_the_readme_test_command():
     assert "pytest" in test_command and "cargo test" in test_command
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert test_command in ci
+
+
+@pytest.mark.parametrize(("cargo_rc", "pytest_rc", "ci_rc"), [(0, 0, 0), (0, 1, 1), (0, 5, 5), (101, 0, 101)])
+def test_ci_fails_when_a_step_fails_or_pytest_collects_nothing(tmp_path, cargo_rc, pytest_rc, ci_rc):
+    """.ci/run with pip, cargo and pytest replaced by commands that exit with the given codes:
+    pytest's 5 ("no tests collected") fails the run like any other failure."""
+    (tmp_path / ".ci").mkdir()
+    shutil.copy(ROOT / ".ci" / "run", tmp_path / ".ci" / "run")
+    stubs = tmp_path / "bin"
+    stubs.mkdir()
+    for name, rc in (("pip", 0), ("cargo", cargo_rc), ("pytest", pytest_rc)):
+        (stubs / name).write_text(f"#!/bin/sh\necho {name} >> {tmp_path / 'ran'}\nexit {rc}\n")
+        (stubs / name).chmod(0o755)
+    env = {**os.environ, "PATH": f"{stubs}{os.pathsep}{os.environ['PATH']}"}
+    run = subprocess.run(["bash", str(tmp_path / ".ci" / "run")], env=env, capture_output=True, text=True)
+    assert run.returncode == ci_rc, run.stderr
+    ran = (tmp_path / "ran").read_text().split()
+    assert ran == (["pip", "cargo", "pytest"] if cargo_rc == 0 else ["pip", "cargo"])
 
 
 def test_every_fracref_verb_in_the_readme_exists():

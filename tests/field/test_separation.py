@@ -144,12 +144,19 @@ def test_bad_inputs(two_pieces, no_crack):
 
 
 def test_sampling_is_identical_on_one_and_two_threads(tmp_path, two_pieces):
-    """RAYON_NUM_THREADS is read once per process, so each thread count runs in its own."""
+    """RAYON_NUM_THREADS is read once per process, so each thread count runs in its own; each
+    prints a fingerprint (SHA-256) of its samples, which must be this process's, bit for bit."""
+    import hashlib
     import os
     import subprocess
     import sys
 
     from fracref.lowres import save_lowres
+
+    def fingerprint(seed: int) -> str:
+        psi = separation_field(preset("wood", seed=seed), two_pieces, voxel=0.04)
+        v, g = psi.sample(np.random.default_rng(0).uniform(-0.5, 2.5, size=(50000, 3)))
+        return hashlib.sha256(v.tobytes() + g.tobytes()).hexdigest()
 
     path = save_lowres(two_pieces, tmp_path / "a.lowres.npz")
     script = (
@@ -166,4 +173,7 @@ def test_sampling_is_identical_on_one_and_two_threads(tmp_path, two_pieces):
         env = {**os.environ, "RAYON_NUM_THREADS": threads}
         out = subprocess.run([sys.executable, "-c", script, str(path)], env=env, capture_output=True, text=True, check=True)
         digests.append(out.stdout.strip())
-    assert digests[0] == digests[1] and len(digests[0]) == 64
+    # The same field and points give the same samples in every process and thread count ...
+    assert digests[0] == digests[1] == fingerprint(2)
+    # ... and the fingerprint tells fields apart: another seed's samples differ.
+    assert fingerprint(3) != fingerprint(2)

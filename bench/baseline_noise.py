@@ -22,58 +22,18 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from common import print_table, write_json  # noqa: E402
+from noisecrack import deviation, noise_crack  # noqa: E402
 from paper_table import CASES  # noqa: E402
 
 from fracref.assemble import assemble, validate_fragments  # noqa: E402
 from fracref.config import Settings  # noqa: E402
-from fracref.field import preset  # noqa: E402
 from fracref.lowres import extract_crack  # noqa: E402
 from fracref.pipeline import _strength_field, mean_strength, refine  # noqa: E402
-from fracref.refine import RefinedCrack, crack_intersections  # noqa: E402
+from fracref.refine import crack_intersections  # noqa: E402
 from fracref.sim import simulate  # noqa: E402
 from fracref.surface import load_surface  # noqa: E402
-
-
-def subdivide(crack: RefinedCrack, target: int) -> RefinedCrack:
-    """Midpoint 4-to-1 subdivision until at least ``target`` vertices; faces keep their sides,
-    time and source; new vertices take the correspondence of an end of their edge's face."""
-    V, F = crack.vertices, crack.faces
-    fp, ft, fti, fs = crack.face_pieces, crack.face_tets, crack.face_times, crack.face_source
-    while len(V) < target:
-        e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-        uniq, inv = np.unique(e, axis=0, return_inverse=True)
-        mid = len(V) + inv.reshape(3, -1).T  # (F, 3): midpoints of edges 01, 12, 20
-        V = np.concatenate([V, 0.5 * (V[uniq[:, 0]] + V[uniq[:, 1]])])
-        a, b, c = F[:, 0], F[:, 1], F[:, 2]
-        m01, m12, m20 = mid[:, 0], mid[:, 1], mid[:, 2]
-        F = np.concatenate([np.stack(x, 1) for x in ((a, m01, m20), (m01, b, m12), (m20, m12, c), (m01, m12, m20))])
-        fp, ft, fti, fs = (np.tile(x, (4,) + (1,) * (x.ndim - 1)) for x in (fp, ft, fti, fs))
-    n = len(V)
-    # Correspondence: the low-res face of one face using the vertex (barycentric: its nearest
-    # point is not needed by assembly, which is all the baseline is cut with).
-    source_face = np.zeros(n, dtype=np.int64)
-    source_face[F.ravel()] = np.repeat(fs, 3)
-    return RefinedCrack(
-        vertices=V, faces=F.astype(np.int64), face_pieces=fp, face_tets=ft, face_times=fti, face_source=fs,
-        vertex_source_face=source_face, vertex_source_bary=np.tile([1.0, 0.0, 0.0], (n, 1)),
-        vertex_kind=np.zeros(n, dtype=np.uint8),
-    )
-
-
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    out = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(out, F[:, k], n)
-    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
-
-
-def deviation(refined: RefinedCrack, crack) -> float:  # noqa: ANN001
-    """RMS distance of refined vertices from their low-res correspondence points."""
-    tri = crack.vertices[crack.faces[refined.vertex_source_face]]  # (V, 3, 3)
-    p = np.einsum("vk,vkd->vd", refined.vertex_source_bary, tri)
-    return float(np.sqrt(np.mean(np.sum((refined.vertices - p) ** 2, axis=1))))
 
 
 def run_case(name: str, quick: bool) -> dict:
@@ -110,14 +70,8 @@ def run_case(name: str, quick: bool) -> dict:
     out["ours"] = ours
     base: dict = {"noise_rms": amplitude}
     t = time.perf_counter()
-    sub = subdivide(RefinedCrack.unrefined(anim), target)
-    lo, hi = E.bounds()
-    noise_field = preset("clay", scale=float(np.linalg.norm(hi - lo)) / 16, seed=1)
-    s = np.asarray(noise_field.strength(np.ascontiguousarray(sub.vertices)))
-    s = (s - s.mean()) / max(s.std(), 1e-12)
-    displaced = sub.vertices + (amplitude * s)[:, None] * vertex_normals(sub.vertices, sub.faces)
-    noisy = RefinedCrack(**{**{k: getattr(sub, k) for k in RefinedCrack.__dataclass_fields__}, "vertices": displaced})
-    base["crack_vertices"] = len(displaced)
+    noisy = noise_crack(anim, E, amplitude, target)
+    base["crack_vertices"] = len(noisy.vertices)
     base["self_intersecting_pairs"] = len(crack_intersections(noisy.vertices, noisy.faces))
     try:
         fragments = assemble(E, noisy, anim, crack=crack)

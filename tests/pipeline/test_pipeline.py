@@ -13,6 +13,7 @@ from fracref.export import usd_problems
 from fracref.lowres import save_lowres, split_block
 from fracref.pipeline import STAGES, cage_surface, refine
 from fracref.surface import Surface
+from noisecrack import deviation, noise_crack
 from regions import thirds
 
 BOX_FACES = np.array(
@@ -159,28 +160,13 @@ def test_demo_end_to_end(tmp_path, capsys):
 
 
 def _noise_baseline_strength(result, settings: Settings, surface: Surface) -> float:
-    """Mean strength of today's industry crack (bench/baseline_noise.py): the low-res crack
+    """Mean strength of today's industry crack (tests/noisecrack.py): the low-res crack
     subdivided to our vertex count and displaced along its normals by fractal noise of our
     crack's RMS deviation, measured like ours."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
-    try:
-        from baseline_noise import deviation, subdivide, vertex_normals
-    finally:
-        sys.path.pop(0)
-    from fracref.field import preset
     from fracref.pipeline import _strength_field, mean_strength
-    from fracref.refine import RefinedCrack
 
-    amplitude = deviation(result.refined, result.crack)
-    sub = subdivide(RefinedCrack.unrefined(result.anim), len(result.refined.vertices))
-    lo, hi = surface.bounds()
-    noise = np.asarray(preset("clay", scale=float(np.linalg.norm(hi - lo)) / 16, seed=1).strength(np.ascontiguousarray(sub.vertices)))
-    noise = (noise - noise.mean()) / noise.std()
-    displaced = sub.vertices + (amplitude * noise)[:, None] * vertex_normals(sub.vertices, sub.faces)
-    return mean_strength(_strength_field(settings, result.crack), surface, displaced, sub.faces)
+    noisy = noise_crack(result.anim, surface, deviation(result.refined, result.crack), len(result.refined.vertices))
+    return mean_strength(_strength_field(settings, result.crack), surface, noisy.vertices, noisy.faces)
 
 
 @pytest.mark.parametrize("seed", [1, 2])

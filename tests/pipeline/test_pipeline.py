@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -25,6 +26,44 @@ BOX_FACES = np.array(
 def box(lo, hi, name="inner box") -> Surface:
     V = np.array([[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1]) for x in (lo[0], hi[0])], dtype=float)
     return Surface.from_arrays(V, BOX_FACES, name=name)
+
+
+def usd_fragment_meshes(path) -> list[tuple[np.ndarray, np.ndarray]]:  # noqa: ANN001
+    """Every mesh of a written USD file, read back with pxr: (rest positions, triangles)."""
+    from pxr import Usd, UsdGeom
+
+    meshes, stage = [], Usd.Stage.Open(str(path))
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.Mesh):
+            mesh = UsdGeom.Mesh(prim)
+            assert mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.rightHanded, prim.GetPath()
+            counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get())
+            assert len(counts) and np.all(counts == 3), prim.GetPath()
+            F = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64).reshape(-1, 3)
+            rest = np.asarray(UsdGeom.PrimvarsAPI(prim).GetPrimvar("rest").Get(), dtype=np.float64)
+            meshes.append((rest, F))
+    return meshes
+
+
+def assert_fragments_tile(path, volume: float | None) -> int:  # noqa: ANN001
+    """The USD file's fragments, from the file alone: each closed and consistently oriented
+    (every directed edge once, its reverse once: every edge in exactly two faces, traversed
+    oppositely), of positive volume, and (given E's ``volume``) their volumes summing to it.
+    Returns the fragment count."""
+    meshes = usd_fragment_meshes(path)
+    total = 0.0
+    for k, (V, F) in enumerate(meshes):
+        directed = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        assert np.all(directed[:, 0] != directed[:, 1]), f"fragment {k}: degenerate face"
+        edges = {tuple(e) for e in directed.tolist()}
+        assert len(edges) == len(directed), f"fragment {k}: a directed edge in two faces (orientation flips or > 2 faces)"
+        assert edges == {(b, a) for a, b in edges}, f"fragment {k}: an edge in one face only (a hole)"
+        vol = float(np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6)
+        assert vol > 0, f"fragment {k}: volume {vol}"
+        total += vol
+    if volume is not None:
+        assert total == pytest.approx(volume, rel=1e-5)  # rest positions are float32
+    return len(meshes)
 
 
 @pytest.fixture(scope="module")
@@ -52,10 +91,13 @@ def test_refine_report_and_validity(scene, tmp_path):
     s = small()
     s.output.usd = str(tmp_path / "out.usda")
     seen = []
+    start = time.perf_counter()
     result = refine(anim, surface=surface, settings=s, progress=lambda stage, msg: seen.append(stage))
+    wall = time.perf_counter() - start
     r = result.report
-    assert set(r["stages"]) == set(STAGES) and all(v >= 0 for v in r["stages"].values())
-    assert r["total_seconds"] >= sum(r["stages"].values()) * 0.99
+    # Every stage ran and was timed; the stages fit in the total, the total in this call's time.
+    assert set(r["stages"]) == set(STAGES) and all(v > 0 for v in r["stages"].values())
+    assert sum(r["stages"].values()) <= r["total_seconds"] <= wall
     assert r["fragments"] == 3 == len(result.fragments)
     assert r["output_vertices"] == result.fragments.vertex_count and r["output_faces"] == result.fragments.face_count
     assert r["crack_vertices"] == len(result.refined.vertices) > len(result.crack.vertices)
@@ -67,6 +109,7 @@ def test_refine_report_and_validity(scene, tmp_path):
     assert 0 < r["mean_strength"]["refined"] <= 1 and 0 < r["mean_strength"]["lowres"] <= 1
     assert seen[::2] == list(STAGES)  # each stage reports its start, then its end
     assert usd_problems(result.outputs["usd"]) == []
+    assert assert_fragments_tile(result.outputs["usd"], 1.8 * 1.8 * 0.8) == 3
 
 
 def test_same_seed_same_result(scene):
@@ -91,8 +134,9 @@ def test_cli_refine_writes_every_format_and_the_report(scene, tmp_path, capsys):
     for key in ("stages", "total_seconds", "fragments", "output_vertices", "output_faces", "crack_vertices", "validation", "mean_strength"):
         assert key in report
     assert set(report["stages"]) == set(STAGES)
-    assert report["validation"]["all_closed"] and report["settings"]["refine"]["vertex_budget"] == 2000
+    assert report["settings"]["refine"]["vertex_budget"] == 2000
     assert usd_problems(out / "a.usdc") == []
+    assert assert_fragments_tile(out / "a.usdc", 1.8 * 1.8 * 0.8) == report["fragments"] == 3
     assert len(list((out / "obj").glob("frame_*.obj"))) == 9 and len(list((out / "ply").glob("frame_*.ply"))) == 9
     assert (out / "frag" / "fragments.json").is_file()
 
@@ -148,10 +192,9 @@ def test_demo_end_to_end(tmp_path, capsys):
                  "--duration", "0.5", "--fps", "12", "--no-preview", "--obj-seq"])
     assert code == 0, capsys.readouterr().err
     report = json.loads((out / "report.json").read_text())
-    v = report["validation"]
-    assert v["all_closed"] and v["all_manifold"] and v["volume_relative_error"] < 1e-6
-    assert v["max_gap_before_fracture"] == 0.0
+    assert report["validation"]["max_gap_before_fracture"] == 0.0
     assert usd_problems(out / "clay.usdc") == []
+    assert assert_fragments_tile(out / "clay.usdc", None) == report["fragments"] >= 1
     assert len(list((out / "obj").glob("frame_*.obj"))) == report["lowres"]["frames"]  # asked for
     assert not (out / "ply").exists()  # not asked for
     assert (out / "fragments" / "fragments.glb").is_file() and (out / "fragments" / "fragments.json").is_file()

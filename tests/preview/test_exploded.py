@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from colours import colour_fraction
 
 from fracref import InputError
 from fracref.cli import main
@@ -14,13 +14,9 @@ from fracref.config import Settings
 from fracref.lowres import extract_crack, save_lowres, split_block
 from fracref.pipeline import refine
 from fracref.preview import EXTERIOR_RGB, FRACTURE_RGB, lowres_rest_pieces, read_rest_pieces, render_exploded
+from regions import thirds
 
 pytest.importorskip("pyvista")
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_preview import colour_fraction  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from regions import thirds  # noqa: E402
 
 W, H = 160, 120
 

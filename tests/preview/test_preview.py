@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from colours import colour_fraction
 
 from fracref import InputError
 from fracref.cli import main
@@ -59,13 +60,6 @@ def test_reads_meshes_subsets_and_time_samples(two_cubes_usd):
     assert anim.up_axis == "Z" and anim.fps == 10
     assert [int(m.fracture.sum()) for m in anim.meshes] == [2, 2]
     assert np.allclose(anim.meshes[1].points[4] - anim.meshes[1].points[0], [0.4, 0, 0])
-
-
-def colour_fraction(img: np.ndarray, rgb: tuple) -> float:
-    target = np.array(rgb) * 255
-    # Shading darkens colours: compare chromaticity (normalised RGB) instead of raw values.
-    pix = img[..., :3].astype(float) + 1e-6
-    return float((np.abs(pix / pix.sum(-1, keepdims=True) - target / target.sum()).max(-1) < 0.02).mean())
 
 
 def test_contact_sheet_shows_both_exterior_and_fracture(two_cubes_usd, tmp_path):

@@ -189,27 +189,30 @@ def test_bad_input_is_a_clear_error(tmp_path):
 
 
 def test_binding_is_bit_identical_whatever_the_thread_count(tmp_path):
+    """RAYON_NUM_THREADS is read once per process, so each thread count binds in its own, from
+    the same inputs: the animation saved, the fragments and cracks pickled."""
     import os
+    import pickle
     import subprocess
     import sys
-    from pathlib import Path
 
-    script = f"""
-import sys
-sys.path.insert(0, {str(Path(__file__).resolve().parent.parent)!r})
-from blockfragments import block_fragments
-from fracref.lowres import extract_crack, split_block
-from fracref.refine import RefinedCrack
-from fracref.rig import bind
-from regions import thirds
-anim = split_block((4, 4, 2), spacing=0.5, label=thirds, frames=5, separate_at=[0.2, 0.4, 0.6])
-crack = extract_crack(anim)
-frags = block_fragments(anim, crack, levels=2)
-bind(frags, RefinedCrack.unrefined(anim), crack, anim).save(sys.argv[1])
-"""
+    from fracref.lowres import save_lowres
+
+    anim = split_block((4, 4, 2), spacing=0.5, label=thirds, frames=5, separate_at=[0.2, 0.4, 0.6])
+    crack = extract_crack(anim)
+    save_lowres(anim, tmp_path / "a.lowres.npz")
+    (tmp_path / "inputs.pkl").write_bytes(pickle.dumps((block_fragments(anim, crack, levels=2), RefinedCrack.unrefined(anim), crack)))
+    script = (
+        "import pickle, sys\n"
+        "from fracref.lowres import load_lowres\n"
+        "from fracref.rig import bind\n"
+        "with open(sys.argv[1], 'rb') as f:\n"
+        "    bind(*pickle.load(f), load_lowres(sys.argv[2])).save(sys.argv[3])\n"
+    )
     for threads in (1, 2):
         env = {**os.environ, "RAYON_NUM_THREADS": str(threads)}
-        subprocess.run([sys.executable, "-c", script, str(tmp_path / f"{threads}.rig.npz")], check=True, env=env)
+        args = [str(tmp_path / "inputs.pkl"), str(tmp_path / "a.lowres.npz"), str(tmp_path / f"{threads}.rig.npz")]
+        subprocess.run([sys.executable, "-c", script, *args], check=True, env=env)
     one, two = load_rig(tmp_path / "1.rig.npz"), load_rig(tmp_path / "2.rig.npz")
     for key in ("before_tet", "before_weights", "after_tet", "after_weights", "switch_time"):
         assert np.array_equal(getattr(one, key), getattr(two, key)), key

@@ -223,9 +223,23 @@ fn crack_copies_coincide_exactly_until_their_face_separates_then_open() {
     assert!(opened > 0);
 }
 
+/// The whole block's motion: turning about z through `[1, 0.5, 0.5]` and drifting from t = 0.
+fn body(x: Vec3, t: f64) -> Vec3 {
+    rigid(x, [1.0, 0.5, 0.5], 0.9 * t, [0.4 * t, -0.3 * t, 0.25 * t])
+}
+
 #[test]
-fn before_any_separation_every_vertex_follows_the_intact_embedding() {
-    let c = case(rigid_pieces(11));
+fn before_any_separation_every_vertex_follows_the_intact_moving_body() {
+    // `rigid_pieces`, carried by the body motion: everything moves from t = 0, the right piece
+    // parts from the left only from t = 0.5 (its faces separate at the frame after).
+    let mut anim = rigid_pieces(11);
+    let n = anim.rest_positions.len();
+    for (k, &t) in anim.times.iter().enumerate() {
+        for x in &mut anim.frames[k * n..(k + 1) * n] {
+            *x = body(*x, t);
+        }
+    }
+    let c = case(anim);
     let rig = c.bind().unwrap();
     let first = c
         .crack
@@ -233,12 +247,43 @@ fn before_any_separation_every_vertex_follows_the_intact_embedding() {
         .iter()
         .cloned()
         .fold(f64::INFINITY, f64::min);
+    assert!(
+        first > T0,
+        "the faces separate after the pieces start parting"
+    );
     assert!(rig.switch_time.iter().all(|&s| s >= first));
-    // With every piece at rest before the first separation, every vertex is at its rest point.
-    let out = rig.evaluate(c.frame(0), c.anim.times[0]).unwrap();
-    for (i, x) in out.iter().enumerate() {
-        assert!(distance(*x, c.points[i]) < 1e-12);
+    let copies: Vec<(usize, usize)> = (0..c.points.len() - 1)
+        .filter(|&i| c.crack_face[i].is_some() && c.points[i] == c.points[i + 1])
+        .map(|i| (i, i + 1))
+        .collect();
+    assert_eq!(copies.len(), 64, "one pair per crack point of `case`");
+    let mut moving = 0;
+    for (k, &t) in c.anim.times.iter().enumerate() {
+        if t <= 0.0 || t >= first {
+            continue;
+        }
+        let out = rig.evaluate(c.frame(k), t).unwrap();
+        for (i, &x) in out.iter().enumerate() {
+            let want = body(c.points[i], t);
+            assert!(
+                distance(x, want) < 1e-12,
+                "vertex {i} at t = {t}: {x:?} vs the body's {want:?}"
+            );
+            assert!(
+                distance(x, c.points[i]) > 0.02,
+                "vertex {i} at rest at t = {t}"
+            );
+        }
+        for &(i, j) in &copies {
+            assert_eq!(
+                distance(out[i], out[j]),
+                0.0,
+                "copies {i}, {j} apart at t = {t}"
+            );
+        }
+        moving += 1;
     }
+    assert_eq!(moving, 5, "the frames t = 0.1 .. 0.5");
 }
 
 #[test]

@@ -16,32 +16,8 @@ use super::corefine::{Corefined, Origin};
 use super::{AssembleError, FaceKind, Fragment, IdMap, PieceLookup};
 use crate::mesh::tet::signed_volume as tet_volume;
 use crate::mesh::vec3::{cross, dot, norm, scale, sub, triangle_normal2, Vec3};
+use crate::mesh::UnionFind;
 use crate::refine::RefinedCrack;
-
-/// Union–find with path halving; the smaller id becomes the root, so classes do not depend on
-/// the order of unions.
-struct Dsu(Vec<u32>);
-
-impl Dsu {
-    fn new(n: usize) -> Self {
-        Dsu((0..n as u32).collect())
-    }
-    fn find(&mut self, mut x: u32) -> u32 {
-        while self.0[x as usize] != x {
-            let p = self.0[self.0[x as usize] as usize];
-            self.0[x as usize] = p;
-            x = p;
-        }
-        x
-    }
-    fn union(&mut self, a: u32, b: u32) {
-        let (a, b) = (self.find(a), self.find(b));
-        if a != b {
-            let (lo, hi) = (a.min(b), a.max(b));
-            self.0[hi as usize] = lo;
-        }
-    }
-}
 
 fn normalize(v: Vec3) -> Vec3 {
     let l = norm(v);
@@ -218,8 +194,8 @@ pub(crate) fn fragments(
     let normals: Vec<Vec3> = core.origin.par_iter().map(|&o| source_normal(o)).collect();
     let half = edge_faces(faces);
 
-    let mut sides = Dsu::new(2 * nf);
-    let mut corners = Dsu::new(6 * nf);
+    let mut sides = UnionFind::new(2 * nf);
+    let mut corners = UnionFind::new(6 * nf);
     let mut pairs = Vec::new();
     for_each_edge(&half, |a, b, group| {
         pairs.clear();

@@ -8,6 +8,7 @@ use super::animation::LowresAnimation;
 use super::problem::LowresProblem;
 use crate::mesh::tet::{RestFaces, TetFace};
 use crate::mesh::vec3::{distance, norm, triangle_normal2, Vec3};
+use crate::mesh::UnionFind;
 
 /// Options of [`extract_crack`].
 #[derive(Debug, Clone, Copy)]
@@ -383,28 +384,6 @@ fn edge_table(faces: &[[u32; 3]]) -> (Vec<[u32; 2]>, Vec<u32>, Vec<u32>) {
     (edges, offsets, ids)
 }
 
-/// Union-find with path halving; `find` returns the smallest member as the root.
-struct Components(Vec<u32>);
-
-impl Components {
-    fn new(n: usize) -> Self {
-        Components((0..n as u32).collect())
-    }
-    fn find(&mut self, mut x: u32) -> u32 {
-        while self.0[x as usize] != x {
-            let up = self.0[self.0[x as usize] as usize];
-            self.0[x as usize] = up;
-            x = up;
-        }
-        x
-    }
-    fn union(&mut self, a: u32, b: u32) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        let (lo, hi) = (ra.min(rb), ra.max(rb));
-        self.0[hi as usize] = lo;
-    }
-}
-
 /// Stage ①: extract the pieces and the crack network of a valid animation.
 ///
 /// Pieces are the connected components of tets through the faces that have not separated at the
@@ -432,7 +411,7 @@ pub fn extract_crack(
             (a.min(b), a.max(b))
         })
         .collect();
-    let mut comps = Components::new(tets.len());
+    let mut comps = UnionFind::new(tets.len());
     for pair in &analysis.faces.interior {
         if !separated.contains(&(pair[0].tet, pair[1].tet)) {
             comps.union(pair[0].tet, pair[1].tet);

@@ -6,6 +6,8 @@
 pub mod bvh;
 pub mod tet;
 pub mod tri;
+pub mod union_find;
 pub mod vec3;
 
+pub use union_find::UnionFind;
 pub use vec3::Vec3;

@@ -5,6 +5,7 @@
 //! share its nodes. Faces are therefore matched by **rest vertex** (the id every twin of a node
 //! maps to), never by node id.
 
+use super::union_find::UnionFind;
 use super::vec3::{cross, distance, dot, sub, Vec3};
 
 /// The four faces of tet `(v0, v1, v2, v3)`, given as local corner indices, each
@@ -163,19 +164,8 @@ pub fn duplicate_nodes(
         faces.interior.len(),
         "one flag per interior face"
     );
-    let slot = |f: TetFace, corner: usize| f.tet as usize * 4 + corner;
-    let mut parent: Vec<usize> = (0..tets.len() * 4).collect();
-    fn find(parent: &mut [usize], mut x: usize) -> usize {
-        while parent[x] != x {
-            parent[x] = parent[parent[x]];
-            x = parent[x];
-        }
-        x
-    }
-    fn union(parent: &mut [usize], a: usize, b: usize) {
-        let (ra, rb) = (find(parent, a), find(parent, b));
-        parent[ra.max(rb)] = ra.min(rb);
-    }
+    let slot = |f: TetFace, corner: usize| f.tet * 4 + corner as u32;
+    let mut corners = UnionFind::new(tets.len() * 4);
     let mut on_separated = vec![false; rest_vertex.len()];
     for (pair, &sep) in faces.interior.iter().zip(separated) {
         let [a, b] = *pair;
@@ -192,7 +182,7 @@ pub fn duplicate_nodes(
                 .iter()
                 .find(|&&j| rest_vertex[tets[b.tet as usize][j] as usize] == rv)
                 .expect("matched faces share their rest vertices");
-            union(&mut parent, slot(a, i), slot(b, j));
+            corners.union(slot(a, i), slot(b, j));
         }
         if sep {
             for &j in &cb {
@@ -201,14 +191,14 @@ pub fn duplicate_nodes(
         }
     }
     // Keep the corners of nodes untouched by any separated face together.
-    let mut first_slot: Vec<usize> = vec![usize::MAX; rest_vertex.len()];
+    let mut first_slot: Vec<u32> = vec![u32::MAX; rest_vertex.len()];
     for (t, tet) in tets.iter().enumerate() {
         for (c, &n) in tet.iter().enumerate() {
-            let s = t * 4 + c;
-            if first_slot[n as usize] == usize::MAX {
+            let s = (t * 4 + c) as u32;
+            if first_slot[n as usize] == u32::MAX {
                 first_slot[n as usize] = s;
             } else if !on_separated[n as usize] {
-                union(&mut parent, first_slot[n as usize], s);
+                corners.union(first_slot[n as usize], s);
             }
         }
     }
@@ -218,7 +208,7 @@ pub fn duplicate_nodes(
     let mut out = tets.to_vec();
     for (t, tet) in tets.iter().enumerate() {
         for (c, &n) in tet.iter().enumerate() {
-            let root = find(&mut parent, t * 4 + c);
+            let root = corners.find((t * 4 + c) as u32) as usize;
             if node_of_root[root] == u32::MAX {
                 node_of_root[root] = if !claimed[n as usize] {
                     claimed[n as usize] = true;

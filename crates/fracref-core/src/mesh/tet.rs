@@ -224,16 +224,18 @@ pub fn duplicate_nodes(
     (out, origin)
 }
 
+/// The unit corner tet (positively oriented), for the tests of the modules that use tets.
+#[cfg(test)]
+pub(crate) const UNIT: [Vec3; 4] = [
+    [0.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, 0.0, 1.0],
+];
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const UNIT: [Vec3; 4] = [
-        [0.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, 0.0, 1.0],
-    ];
 
     #[test]
     fn local_faces_point_outward() {

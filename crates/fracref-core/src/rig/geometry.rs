@@ -46,14 +46,8 @@ pub fn tet_distance(t: [Vec3; 4], lambda: [f64; 4], p: Vec3) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::tet::UNIT;
     use crate::mesh::vec3::{add, scale};
-
-    const UNIT: [Vec3; 4] = [
-        [0.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, 0.0, 1.0],
-    ];
 
     #[test]
     fn barycentric_reproduces_the_point_inside_and_outside() {

@@ -45,7 +45,7 @@ def make_shots(folder: Path, count: int, tets: int, budget: int) -> list[batch.S
     mesh = tetmesh(ball, tets=tets)
     shots = []
     for i in range(count):
-        anim = simulate(mesh, duration=0.6, fps=15, substeps=20, material=MATERIALS["brittle"].replace(strength=1e5), seed=i)
+        anim = simulate(mesh, duration=0.6, fps=15, substeps=20, material=MATERIALS["brittle"].replace(strength=5e4), seed=i)
         lowres = save_lowres(anim, folder / f"shot{i}.lowres.npz")
         settings = Settings()
         settings.refine.vertex_budget = budget

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Callable, Iterator
@@ -90,15 +91,33 @@ def cage_surface(anim: LowresAnimation, *, inset: float = 0.0) -> Surface:
     used, compact = np.unique(boundary, return_inverse=True)
     V, F = anim.rest_positions[used], compact.reshape(-1, 3)
     if inset > 0 and len(F):
-        c = V[F]
-        normal = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])  # length: twice the area
-        vn = np.zeros_like(V)
-        for k in range(3):
-            np.add.at(vn, F[:, k], normal)
-        vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
-        edge = float(np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2).mean())
-        V = V - (inset * edge) * vn
+        V = _inset(V, F, inset)
     return Surface.from_arrays(V, F, name="the low-res tet boundary")
+
+
+def _inset(V: np.ndarray, F: np.ndarray, inset: float) -> np.ndarray:
+    """Every vertex moved inward along its area-weighted normal by ``inset`` × the mean edge."""
+    c = V[F]
+    normal = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])  # length: twice the area
+    vn = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(vn, F[:, k], normal)
+    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
+    edge = float(np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2).mean())
+    return V - (inset * edge) * vn
+
+
+def _is_cage(anim: LowresAnimation, surface: Surface) -> bool:
+    """Whether every vertex of ``surface`` is a vertex of the tet boundary at rest and the two
+    have as many vertices: E given as the tet mesh's own boundary (``--surface shot.msh``)."""
+    from scipy.spatial import cKDTree
+
+    cage = cage_surface(anim)
+    if len(cage.vertices) != len(surface.vertices) or len(cage.vertices) == 0:
+        return False
+    size = float(np.linalg.norm(np.ptp(cage.vertices, axis=0)))
+    gap = cKDTree(cage.vertices).query(surface.vertices)[0]
+    return bool(gap.max() <= 1e-9 * size)
 
 
 def _fit_check(anim: LowresAnimation, surface: Surface) -> None:
@@ -250,6 +269,14 @@ def refine(
     else:
         E = load_surface(surface, repair=repair, self_intersections=True)
     _fit_check(anim, E)
+    if surface is not None and _is_cage(anim, E):
+        # The crack's boundary slides on the tet boundary: an E exactly there is only grazed by
+        # it, so it is moved inside as the default E is (see cage_surface).
+        E = dataclasses.replace(
+            E,
+            vertices=_inset(E.vertices, E.faces, CAGE_INSET),
+            notes=E.notes + (f"{E.name}: is the low-res tet boundary itself; moved {CAGE_INSET:g} of a mean edge inward, as the default E is",),
+        ).validate()
     out = settings.output
     from .atomic import check_folder, check_writable
 

@@ -186,6 +186,22 @@ def test_default_surface_is_the_tet_boundary(scene):
     assert cage.volume() == pytest.approx(4.0)
 
 
+def test_the_tet_boundary_given_as_the_surface_is_cut_cleanly(scene, tmp_path):
+    """E given as the tet mesh's own boundary (``--surface shot.msh``): the crack's boundary
+    would slide on E itself; E is taken slightly inside, said in the report, and the fragments
+    are valid in the written file."""
+    anim, path, _, _ = scene
+    cage = cage_surface(anim).validate()
+    s = Settings()
+    s.refine.vertex_budget = 3000
+    s.output.usd = str(tmp_path / "cage.usdc")
+    result = refine(path, surface=cage, settings=s)
+    assert result.report["validation"]["problems"] == []
+    assert any("tet boundary itself" in n for n in result.report["surface"]["notes"])
+    assert result.surface.volume() < cage.volume()
+    assert assert_fragments_tile(s.output.usd, result.surface.volume()) == 3
+
+
 def test_demo_end_to_end(tmp_path, capsys):
     out = tmp_path / "demo"
     code = main(["demo", "-o", str(out), "--scene", "clay", "--tets", "400", "--vertex-budget", "3000",

@@ -69,21 +69,27 @@ def main() -> None:
     psi = separation_field(strength, crack, width=settings.field.band_width or None, surface=surface)
     target, rounds = pipeline._schedule(crack, E, settings)
 
-    def run():  # noqa: ANN202
+    def run(sweeps: int = settings.refine.travel_sweeps):  # noqa: ANN202
         t = time.perf_counter()
         out = refine_crack(anim, psi, surface=surface, target_edge=target, vertex_budget=args.budget,
-                           iterations=rounds, candidates=settings.refine.candidates,
+                           iterations=rounds, candidates=settings.refine.candidates, travel_sweeps=sweeps,
                            seed=settings.refine.seed, return_stats=True)
         return time.perf_counter() - t, out
 
     run()  # warm-up (fills the field's lazy band blocks)
-    runs = [run() for _ in range(max(args.repeats, 1))]
+    # Interleaved with the flow alone (no travel, the scheme before it), so both see one load.
+    runs, alone = [], []
+    for _ in range(max(args.repeats, 1)):
+        runs.append(run())
+        alone.append(run(0)[0])
     wall = statistics.median(r[0] for r in runs)
+    wall_alone = statistics.median(alone)
     crack_out, stats = runs[-1][1]
     phases = {
         "flow": statistics.median(r[1][1].flow_seconds for r in runs),
         "remesh": statistics.median(r[1][1].remesh_seconds for r in runs),
         "guard": statistics.median(r[1][1].guard_seconds for r in runs),
+        "travel": statistics.median(r[1][1].travel_seconds for r in runs),
     }
     remesh = {
         "split": statistics.median(r[1][1].split_seconds for r in runs),
@@ -103,7 +109,8 @@ def main() -> None:
         ["phase", "seconds"],
         [[k, f"{v:.3f}"] for k, v in phases.items()]
         + [[f"  of remesh: {k}", f"{v:.3f}"] for k, v in remesh.items()]
-        + [["total (wall)", f"{wall:.3f}"], ["exact intersection check", f"{check:.3f}"]],
+        + [["total (wall)", f"{wall:.3f}"], ["without travel (same run)", f"{wall_alone:.3f}"],
+           ["exact intersection check", f"{check:.3f}"]],
     )
     print(f"faces {stats.faces_out}, splits {stats.splits}, insertions {stats.insertions}, flips {stats.flips}, "
           f"refused {stats.refused}, rejected steps {stats.rejected}, rounds {rounds}, target edge {target:.4g}, "
@@ -118,7 +125,9 @@ def main() -> None:
         "faces_out": stats.faces_out,
         "rounds": rounds,
         "target_edge": target,
-        "seconds": {**phases, "remesh_parts": remesh, "total": wall, "intersection_check": check},
+        "seconds": {**phases, "remesh_parts": remesh, "total": wall, "without_travel": wall_alone,
+                    "intersection_check": check},
+        "travel_over_flow_alone": wall / wall_alone,
         "repeats": len(runs),
         "intersecting_pairs": hits,
         "mean_strength": {"lowres": s_low, "refined": s_ref},

@@ -31,6 +31,13 @@ pub mod travel;
 pub use constraints::{Constraint, Surface};
 pub use network::{Network, NetworkInvariant};
 
+/// The line searches ([`travel`]) run on the rounds whose split length is at least this many
+/// mean low-res crack edges ℓ. On finer rounds a vertex reaches less than a tenth of ℓ, so they
+/// add little departure (bunny drop at 30,000 vertices: RMS 0.186 → 0.185 ℓ, mean strength ratio
+/// 0.713 → 0.715) and most of the cost (100,000 vertices: refinement took 1.8 × as long as
+/// the flow alone, now 1.3 ×, each measured against it in the same run).
+pub const TRAVEL_ROUNDS: f64 = 0.2;
+
 /// The role of a refined crack vertex, which decides how it may move.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u8)]
@@ -145,7 +152,8 @@ pub struct RefineOptions {
     /// Flow steps per round. Default 8.
     pub flow_steps: usize,
     /// Sweeps of per-vertex line searches per round, before the flow steps (see
-    /// [`travel`]): how far the crack may travel toward weak material. Default 4.
+    /// [`travel`]; on the rounds of [`TRAVEL_ROUNDS`]): how far the crack may travel toward weak
+    /// material. Default 4.
     pub travel_sweeps: usize,
     /// Random candidate points per face per round. Default 4.
     pub candidates: usize,
@@ -466,7 +474,11 @@ pub fn refine_crack(
             &cage,
             exterior,
             &travel::TravelOptions {
-                sweeps: options.travel_sweeps,
+                sweeps: if round_lengths.max_edge >= TRAVEL_ROUNDS * ell {
+                    options.travel_sweeps
+                } else {
+                    0
+                },
                 min_edge: 0.5 * target,
                 clearance: 0.25 * target,
                 checks,

@@ -8,7 +8,7 @@ import pytest
 
 from assemble_cases import plane_crack, single_piece_block, sphere
 from fracref.assemble import Fragments, assemble, validate_fragments
-from fracref.assemble.assemble import _collapse_needles, _flip_slivers, _zero_area_faces
+from fracref.assemble.assemble import SLIVER, ZERO, _areas2, _collapse_needles, _flip_slivers, _zero_area_faces
 from fracref.assemble.fragments import Fragment
 
 BLOCK = single_piece_block()
@@ -74,3 +74,25 @@ def test_a_needle_is_collapsed_keeping_the_crack_vertex():
     out = Fragments([Fragment(0, V2, F2, kind2, source2, crack2)])
     assert validate_fragments(out).ok
     assert out[0].volume() == pytest.approx(4 / 3, rel=1e-9)
+
+
+def test_a_flip_never_makes_a_face_of_three_collinear_cut_points():
+    # Three points of one cut line, P, M and far R (M between), and an E vertex Q a few
+    # micrometres from P and M: the small triangle (P, M, Q) is a sliver by area, its longest
+    # edge M–Q, and across it lies (Q, M, R). Flipping M–Q would make (P, M, R): zero-area in
+    # float64, though rounding to float32 lifts M off the line (as USD stores it, it looks
+    # fine). Seen on the default E of the pipeline block, where such a face then blocked the
+    # collapse of the real needle beside it (every move of its corners looked like a fold).
+    base = np.array([1.0, 0.002011844635, 0.997988155365])
+    P = base + np.array([8.2063e-6, 6.42e-8, 0.0])
+    direction = np.array([4.15e-8, 8.1172e-6, 0.0])
+    M, R = P + direction, P + 3600 * direction
+    Q = base
+    far = [base + [0.0, 0.0, -1.0], base + [-1.0, 0.0, 0.0]]
+    V = np.array([P, M, Q, R, *far])
+    F = np.array([[0, 1, 2], [2, 1, 3], [2, 3, 4], [4, 5, 2]])
+    assert _areas2(V, F[:1])[0] <= SLIVER  # the extent is about 1
+    assert _areas2(V, np.array([[0, 1, 3]]))[0] <= ZERO <= _areas2(V.astype(np.float32).astype(float), np.array([[0, 1, 3]]))[0]
+    faces, kind, source = F.copy(), np.zeros(len(F), np.uint8), np.arange(len(F))
+    _flip_slivers(V, faces, kind, source)
+    assert (_areas2(V, faces) > ZERO).all(), faces.tolist()

@@ -180,6 +180,23 @@ def test_bad_input_is_one_line_exit_2_nothing_written(scene, tmp_path, capsys, a
     assert not (tmp_path / "out.usda").exists()
 
 
+def test_default_surface_gives_no_zero_area_face(scene):
+    """With the default E (the tet boundary moved inward), a crack edge along the bisector of a
+    cage edge passes a hair from E's crease there: the cut leaves a needle beside three cut
+    points on one line. The sliver flip must not join those three into a face that is flat
+    in float64 (it looked fine in float32), which blocked the needle's collapse and left a
+    zero-area face (issue #21)."""
+    anim, _, _, _ = scene
+    result = refine(anim, settings=small())
+    assert result.report["validation"]["problems"] == []
+    for f in result.fragments:
+        V, F = np.asarray(f.vertices), np.asarray(f.faces)
+        for W in (V, V.astype(np.float32).astype(np.float64)):
+            p = W[F]
+            area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+            assert (area2 > 1e-12 * np.ptp(W, axis=0).max() ** 2).all()
+
+
 def test_default_surface_is_the_tet_boundary(scene):
     anim, _, _, _ = scene
     cage = cage_surface(anim).validate()

@@ -64,6 +64,15 @@ def _areas2(V32: np.ndarray, F: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.cross(p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 0, :]), axis=-1)
 
 
+def _areas2_both(V: np.ndarray, V32: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Twice the areas, the smaller of float64 (``V``) and float32 (``V32``, the same
+    vertices rounded). Rounding can lift three collinear points (cut points on one
+    intersection line) off their line: such a face is zero-area in float64 though not as
+    exported, so a flip or collapse must not make it (it also blocks later collapses: its
+    normal is noise, so every move of its corners looks like a fold-over)."""
+    return np.minimum(_areas2(V, F), _areas2(V32, F))
+
+
 def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.ndarray) -> np.ndarray:
     """Flip away the slivers of one closed fragment (in place); returns the faces changed.
 
@@ -77,17 +86,17 @@ def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.nda
     V32 = V.astype(np.float32).astype(np.float64)
     ext = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
     tol, floor = SLIVER * ext * ext, FLOOR * ext * ext
-    area = _areas2(V32, F)
+    area = _areas2_both(V, V32, F)
     if not (area <= tol).any():
         return np.zeros(0, dtype=np.int64)
     he = {(int(F[f, k]), int(F[f, (k + 1) % 3])): f for f in range(len(F)) for k in range(3)}
     changed: set[int] = set()
     for _ in range(8):
-        bad = np.flatnonzero(_areas2(V32, F) <= tol)
+        bad = np.flatnonzero(_areas2_both(V, V32, F) <= tol)
         progress = False
         for f in bad.tolist():
             tri = F[f].tolist()
-            if _areas2(V32, np.array(tri)) > tol:
+            if _areas2_both(V, V32, np.array(tri)) > tol:
                 continue
             lengths = [np.linalg.norm(V[tri[(k + 1) % 3]] - V[tri[k]]) for k in range(3)]
             for k in np.argsort(lengths)[::-1].tolist():
@@ -99,7 +108,7 @@ def _flip_slivers(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np.nda
                 if d == c or (c, d) in he or (d, c) in he:
                     continue
                 new = np.array([[c, a, d], [c, d, b]])
-                if (_areas2(V32, new) <= floor).any():
+                if (_areas2_both(V, V32, new) <= floor).any():
                     continue
                 pg = V[F[g]]
                 ng = np.cross(pg[1] - pg[0], pg[2] - pg[0])
@@ -139,7 +148,7 @@ def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np
     ext = float(np.ptp(V, axis=0).max()) if len(V) else 0.0
     # Only faces that are (nearly) zero-area are collapsed: this moves a vertex, a flip does not.
     tol, floor = FLOOR * ext * ext, 2 * ZERO * ext * ext
-    bad = np.flatnonzero(_areas2(V32, F) <= tol)
+    bad = np.flatnonzero(_areas2_both(V, V32, F) <= tol)
     touched = np.zeros(len(F), dtype=bool)
     if not len(bad):
         return V, F, kind, source, crack_face, np.ones(len(F), dtype=bool), touched
@@ -157,7 +166,7 @@ def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np
     for _ in range(4):  # a collapse can unblock its neighbours' (link condition)
         progress = False
         for f in bad.tolist():
-            if not alive[f] or _areas2(V32, F[f]) > tol:
+            if not alive[f] or _areas2_both(V, V32, F[f]) > tol:
                 continue
             tri = F[f].tolist()
             lengths = [np.linalg.norm(V[tri[(k + 1) % 3]] - V[tri[k]]) for k in range(3)]
@@ -176,7 +185,7 @@ def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np
                 for g in faces_of[b] - shared:
                     row = F[g].copy()
                     row[row == b] = a
-                    if normal(row) @ normal(F[g]) <= 0 or _areas2(V32, row) <= floor:
+                    if normal(row) @ normal(F[g]) <= 0 or _areas2_both(V, V32, row) <= floor:
                         break
                     moved.append((g, row))
                 else:
@@ -193,7 +202,7 @@ def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np
                     break
         if not progress:
             break
-        bad = np.flatnonzero(alive & (_areas2(V32, F) <= tol))
+        bad = np.flatnonzero(alive & (_areas2_both(V, V32, F) <= tol))
     F, kind, source, touched = F[alive], kind[alive], source[alive], touched[alive]
     used, inverse = np.unique(F, return_inverse=True)
     return V[used], inverse.reshape(-1, 3), kind, source, crack_face[used], alive, touched

@@ -260,6 +260,56 @@ fn a_crack_ending_exactly_on_e_is_extended_through_it() {
     assert!(assemble(&e.0, &e.1, &b.build(), &lookup, &options).is_err());
 }
 
+/// A sheet between pieces 0 and 1 ending on E's flat bottom (the cage's bottom there, as a
+/// lattice plane at E's lowest point makes it), and a slit of piece 1 leaving the sheet's
+/// bottom edge upward: the edges where the two meet lie on E but are no open boundary, so
+/// only the sheet's free boundary used to be pushed out. The general-position shift then
+/// moved them inside E, and piece 0's side of the sheet met the slit's underside (piece 1)
+/// around them: `PieceConflict` (scorpion_odedstein.obj, issue #21).
+fn sheet_and_slit_meeting_on_e() -> RefinedCrack {
+    let mut b = CrackBuilder::default();
+    let x = 1.037;
+    // The sheet x = 1.037 over y ∈ [−0.48, 1.52], z ∈ [0, 1.5]: front (x > 1.037) piece 1.
+    b.sheet(
+        8,
+        6,
+        |s, t| [x, -0.48 + 2.0 * s, 1.5 * t],
+        [0, 1],
+        |_, j| j == 0,
+    );
+    // The slit from its bottom edge y ∈ [0.27, 0.77] up into piece 1 at 45°.
+    b.sheet(
+        2,
+        2,
+        |s, t| [x + 0.3 * t, 0.27 + 0.5 * s, 0.3 * t],
+        [1, 1],
+        |_, j| j == 0,
+    );
+    b.build()
+}
+
+#[test]
+fn a_sheet_and_a_slit_meeting_on_e_are_pushed_out_together() {
+    let e = boxed([0.0, 0.0, 0.0], [2.0, 1.0, 1.0], 4);
+    let crack = sheet_and_slit_meeting_on_e();
+    let out = check(&e, &crack, 0);
+    assert_eq!(pieces(&out), vec![0, 1]);
+    let v: Vec<f64> = out.fragments.iter().map(|f| f.volume()).collect();
+    assert!(
+        (v[0] - 1.037).abs() < 1e-6 && (v[1] - 0.963).abs() < 1e-6,
+        "{v:?}"
+    );
+    // The slit is inside piece 1: both its sides are in fragment 1.
+    let slit = crack.faces.len() - 8;
+    let sides = out.fragments[1]
+        .face_kind
+        .iter()
+        .zip(&out.fragments[1].face_source)
+        .filter(|(&k, &s)| k == FaceKind::Fracture && s as usize >= slit)
+        .count();
+    assert!(sides >= 16 && sides % 2 == 0, "{sides}");
+}
+
 #[test]
 fn a_plane_grazing_e_at_a_vertex() {
     let e = icosphere(2, 1.0, [0.0; 3]);

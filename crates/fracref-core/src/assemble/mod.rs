@@ -16,8 +16,11 @@
 //! 4. Fragment p = every shell of piece p, each face oriented away from its cell.
 //!
 //! **Cracks ending on E.** The open boundary of every sheet between two different pieces lies
-//! on the cage; when E is the cage itself it lies on E, touching instead of crossing. It is
-//! first pushed outward in its sheet by `options.boundary_extension` × E's diagonal.
+//! on the cage, and so do the edges where a sheet meets a slit or another sheet there (around
+//! them one wedge lies outside the material: the sides facing it carry different pieces).
+//! Where E lies on the cage too (E is the cage itself; a flat side of E on a lattice plane of
+//! the tet mesh) such edges touch E instead of crossing it. They are first pushed outward, into
+//! their outer wedge, by `options.boundary_extension` × E's diagonal.
 //!
 //! **Degeneracies.** A crack vertex exactly on an E plane, an E vertex on a crack plane, or
 //! edges through edges make the signs zero. Then the whole crack is translated by a tiny
@@ -362,54 +365,108 @@ fn check_inputs(
     Ok(())
 }
 
-/// The crack positions with the open boundary of every sheet between two different pieces
-/// moved by `distance` outward in the sheet (slit tips stay). Such a boundary lies on the cage,
-/// where E may end too; pushed out, the sheet crosses E there instead of touching it.
+/// The crack positions with every edge that borders the outside of the material moved by
+/// `distance` outward, away from the crack.
+///
+/// Around a crack edge the faces are taken in angular order; the wedge between two
+/// consecutive faces lies in one piece, so the two sides facing it carry the same piece —
+/// except in a wedge outside the material, beyond the cage. Such an *open* wedge is the
+/// whole turn around a sheet's free boundary edge (a sheet between two pieces ending on the
+/// cage), and the outer wedge of an edge where a sheet and a slit (or two sheets) meet on
+/// the cage. Those edges lie on the cage, where E may lie too (E given as the cage itself; a
+/// flat side of E on a lattice plane of the tet mesh): each of their vertices moves along
+/// the mean of the bisectors of its open wedges, so the crack crosses E there instead of
+/// touching it, and the general-position shift cannot bring such an edge inside E, where
+/// the two pieces beside it would meet around it. A slit's tip (both sides one piece) and
+/// every vertex inside the material stay.
 fn extend_boundary(crack: &RefinedCrack, distance: f64) -> Vec<Vec3> {
     use crate::mesh::vec3::{add, cross, dot, norm, scale, sub};
     let mut out = crack.vertices.clone();
     if !(distance > 0.0) {
         return out;
     }
-    let mut count: IdMap<[u32; 2], (u32, usize, usize)> = Default::default();
+    let p = |i: u32| crack.vertices[i as usize];
+    let mut half: Vec<(u64, u32)> = Vec::with_capacity(3 * crack.faces.len());
     for (f, t) in crack.faces.iter().enumerate() {
         for k in 0..3 {
             let (a, b) = (t[k], t[(k + 1) % 3]);
-            let e = count.entry([a.min(b), a.max(b)]).or_insert((0, f, k));
-            e.0 += 1;
+            half.push(((u64::from(a.min(b)) << 32) | u64::from(a.max(b)), f as u32));
         }
     }
+    half.sort_unstable();
     let mut push = vec![[0.0; 3]; out.len()];
-    let mut pinned = vec![false; out.len()];
-    let mut edges: Vec<_> = count.into_iter().filter(|e| e.1 .0 == 1).collect();
-    edges.sort_unstable_by_key(|e| e.0);
-    for (_, (_, f, k)) in edges {
-        let t = crack.faces[f];
-        let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
-        if crack.face_pieces[f][0] == crack.face_pieces[f][1] {
-            pinned[a as usize] = true;
-            pinned[b as usize] = true;
-            continue;
+    let mut ring: Vec<(f64, u32)> = Vec::new();
+    let mut start = 0;
+    while start < half.len() {
+        let key = half[start].0;
+        let mut end = start + 1;
+        while end < half.len() && half[end].0 == key {
+            end += 1;
         }
-        let p = |i: u32| crack.vertices[i as usize];
+        let (a, b) = ((key >> 32) as u32, key as u32);
+        let group = &half[start..end];
+        start = end;
         let e = sub(p(b), p(a));
-        let n = cross(e, sub(p(c), p(a)));
-        // In the face's plane, perpendicular to the edge, away from the third vertex.
-        let out_dir = cross(e, n);
-        let l = norm(out_dir);
-        if !(l > 0.0) {
+        let le = norm(e);
+        if !(le > 0.0) {
             continue;
         }
-        let mut d = scale(out_dir, 1.0 / l);
-        if dot(d, sub(p(c), p(a))) > 0.0 {
-            d = scale(d, -1.0);
+        let d = scale(e, 1.0 / le);
+        // Each face's direction away from the edge, in its plane; angles about d from the
+        // first one. A face running a → b has its normal d × w: its front faces increasing
+        // angle.
+        let mut basis: Option<(Vec3, Vec3)> = None;
+        ring.clear();
+        for &(_, f) in group {
+            let t = crack.faces[f as usize];
+            let c = t.iter().copied().find(|&x| x != a && x != b).unwrap_or(a);
+            let r = sub(p(c), p(a));
+            let w = sub(r, scale(d, dot(r, d)));
+            if !(norm(w) > 0.0) {
+                continue;
+            }
+            let (u, v) = *basis.get_or_insert_with(|| {
+                let u = scale(w, 1.0 / norm(w));
+                (u, cross(d, u))
+            });
+            ring.push((dot(w, v).atan2(dot(w, u)), f));
         }
-        push[a as usize] = add(push[a as usize], d);
-        push[b as usize] = add(push[b as usize], d);
+        let Some((u, v)) = basis else { continue };
+        ring.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        let runs_ab = |f: u32| {
+            let t = crack.faces[f as usize];
+            (0..3).any(|k| t[k] == a && t[(k + 1) % 3] == b)
+        };
+        // The piece on the side of face f facing increasing (`inc`) or decreasing angle.
+        let piece = |f: u32, inc: bool| {
+            let front = runs_ab(f) == inc;
+            crack.face_pieces[f as usize][usize::from(front)]
+        };
+        let n = ring.len();
+        let mut dir = [0.0; 3];
+        for k in 0..n {
+            let (t0, f) = ring[k];
+            let (t1, g) = ring[(k + 1) % n];
+            if piece(f, true) == piece(g, false) {
+                continue;
+            }
+            let mut span = t1 - t0;
+            if k + 1 == n {
+                span += std::f64::consts::TAU;
+            }
+            let phi = t0 + 0.5 * span;
+            dir = add(dir, add(scale(u, phi.cos()), scale(v, phi.sin())));
+        }
+        let l = norm(dir);
+        if l > 0.0 {
+            let dir = scale(dir, 1.0 / l);
+            push[a as usize] = add(push[a as usize], dir);
+            push[b as usize] = add(push[b as usize], dir);
+        }
     }
     for (v, d) in push.iter().enumerate() {
         let l = norm(*d);
-        if l > 0.0 && !pinned[v] {
+        if l > 0.0 {
             out[v] = add(out[v], scale(*d, distance / l));
         }
     }

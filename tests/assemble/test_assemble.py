@@ -74,6 +74,38 @@ def test_e_may_be_the_cage_itself():
         assemble(e, refined, anim, boundary_extension=0.0)
 
 
+def test_a_sheet_and_a_slit_meeting_on_a_flat_side_of_e():
+    """A sheet between pieces 0 and 1 ends on E's flat bottom (the cage's bottom there), and a
+    slit of piece 1 leaves its bottom edge at 45°: the edges the two share lie on E without
+    being a free boundary. They must be pushed out with the sheet's boundary, or the
+    general-position shift moves them inside E and piece 0 meets piece 1 around them
+    (scorpion_odedstein.obj, issue #21)."""
+    import trimesh
+
+    m = trimesh.creation.box(bounds=[[0.1, 0.1, 0.0], [1.9, 0.9, 0.9]]).subdivide()
+    e = Surface.from_arrays(m.vertices, m.faces, name="flat bottom on the cage")
+    x = 1.037
+    rows = {}
+
+    def vertex(p) -> int:  # noqa: ANN001
+        return rows.setdefault(tuple(np.round(p, 12)), len(rows))
+
+    faces, pieces = [], []
+    for grid, piece in (((8, 6, lambda s, t: (x, -0.48 + 2 * s, 1.5 * t)), (0, 1)), ((2, 2, lambda s, t: (x + 0.3 * t, 0.27 + 0.5 * s, 0.3 * t)), (1, 1))):
+        n, k, at = grid
+        for i in range(n):
+            for j in range(k):
+                q = [vertex(at((i + a) / n, (j + b) / k)) for a, b in ((0, 0), (1, 0), (1, 1), (0, 1))]
+                faces += [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]
+                pieces += [piece, piece]
+    V = np.array(sorted(rows, key=rows.get))
+    refined = crack(V, faces, pieces)
+    frags = assemble(e, refined, BLOCK)
+    check(frags, e, refined)
+    assert [f.piece for f in frags] == [0, 1]
+    assert [f.volume() for f in frags] == pytest.approx([(x - 0.1) * 0.8 * 0.9, (1.9 - x) * 0.8 * 0.9], rel=1e-4)
+
+
 @pytest.mark.parametrize("k", [3, 4])
 def test_junctions_of_three_and_four_pieces(k):
     e = sphere(centre=(1.01, 0.49, 0.5))

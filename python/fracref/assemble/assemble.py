@@ -235,10 +235,12 @@ def assemble(
     ``anim`` supplies the low-res tets (and, through ``crack`` or :func:`extract_crack`, their
     pieces) that label the parts of E no crack reaches. A crack vertex, E vertex or edge lying
     exactly on the other mesh is handled by translating the crack by ``perturbation`` × E's
-    diagonal (deterministically; ``Fragments.crack_offset`` reports it). The open boundary of
-    every sheet between two pieces (on the cage) is first pushed outward in its sheet by
-    ``boundary_extension`` × the diagonal, so a crack ending exactly on E (E given as the cage
-    itself) still crosses it. With ``validate`` the
+    diagonal (deterministically; ``Fragments.crack_offset`` reports it). Every crack edge on
+    the cage (the open boundary of a sheet between two pieces; an edge where a sheet meets a
+    slit or another sheet there, whose outer wedge has different pieces on its two sides) is
+    first pushed outward, into that wedge, by ``boundary_extension`` × the diagonal, so a crack
+    ending exactly on E (E given as the cage itself, or a flat side of E on a lattice plane)
+    still crosses it. With ``validate`` the
     fragments are checked (closed, manifold, outward, volumes adding up) before returning.
     ``check_self_intersections`` runs the exact self-intersection test of E first (skip it only
     for a surface already checked).

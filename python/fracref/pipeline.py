@@ -255,7 +255,7 @@ def refine(
     from .export import MaterialOptions, write_fragments, write_sequence, write_usd
     from .export.usd import check_material_paths, parse_color
     from .field import separation_field
-    from .refine import crack_intersections, refine_crack
+    from .refine import RefineStats, crack_intersections, refine_crack
     from .rig import bind
 
     settings = settings or Settings()
@@ -298,39 +298,49 @@ def refine(
     with stage("extract") as note:
         crack = extract_crack(anim)
         note["summary"] = f"{crack.piece_count} pieces, {len(crack.faces)} crack faces"
-    with stage("field") as note:
-        strength = _strength_field(settings, crack)
-        psi = separation_field(strength, crack, width=settings.field.band_width or None, surface=E)
-        note["summary"] = f"{settings.strength.preset} strength, stress proxy"
-    r = settings.refine
-    target_edge, rounds = _schedule(crack, E, settings)
-    sweeps, retried = r.travel_sweeps, []
-    while True:
-        with stage("refine") as note:
-            refined, refine_stats = refine_crack(
-                anim,
-                psi,
-                surface=E,
-                target_edge=target_edge,
-                vertex_budget=r.vertex_budget,
-                iterations=rounds,
-                travel_sweeps=sweeps,
-                candidates=r.candidates,
-                seed=r.seed,
-                return_stats=True,
-            )
-            note["summary"] = f"{len(refined.vertices):,} crack vertices"
-        try:
-            with stage("assemble") as note:
-                fragments = assemble(E, refined, anim, crack=crack, check_self_intersections=surface is None)
-                note["summary"] = f"{len(fragments)} fragments, {fragments.vertex_count:,} vertices"
-            break
-        except DegenerateCrackError:
-            # A near-contact the travelled crack made: travel less, as far as not at all.
-            if sweeps == 0:
-                raise
-            retried.append(sweeps)
-            sweeps //= 2
+    if len(crack.faces) == 0:
+        # Nothing broke: E is animated whole, as one fragment; there is no crack to refine.
+        strength, refined, retried = None, RefinedCrack.unrefined(anim), []
+        refine_stats = RefineStats(**{f.name: () if f.name == "energies" else 0 for f in dataclasses.fields(RefineStats)})
+        rounds = sweeps = 0
+        E = dataclasses.replace(E, notes=E.notes + ("the animation never breaks: the surface is one fragment, with no crack to refine",))
+        with stage("assemble") as note:
+            fragments = assemble(E, refined, anim, crack=crack, check_self_intersections=surface is None)
+            note["summary"] = f"{len(fragments)} fragment (nothing broke)"
+    else:
+        with stage("field") as note:
+            strength = _strength_field(settings, crack)
+            psi = separation_field(strength, crack, width=settings.field.band_width or None, surface=E)
+            note["summary"] = f"{settings.strength.preset} strength, stress proxy"
+        r = settings.refine
+        target_edge, rounds = _schedule(crack, E, settings)
+        sweeps, retried = r.travel_sweeps, []
+        while True:
+            with stage("refine") as note:
+                refined, refine_stats = refine_crack(
+                    anim,
+                    psi,
+                    surface=E,
+                    target_edge=target_edge,
+                    vertex_budget=r.vertex_budget,
+                    iterations=rounds,
+                    travel_sweeps=sweeps,
+                    candidates=r.candidates,
+                    seed=r.seed,
+                    return_stats=True,
+                )
+                note["summary"] = f"{len(refined.vertices):,} crack vertices"
+            try:
+                with stage("assemble") as note:
+                    fragments = assemble(E, refined, anim, crack=crack, check_self_intersections=surface is None)
+                    note["summary"] = f"{len(fragments)} fragments, {fragments.vertex_count:,} vertices"
+                break
+            except DegenerateCrackError:
+                # A near-contact the travelled crack made: travel less, as far as not at all.
+                if sweeps == 0:
+                    raise
+                retried.append(sweeps)
+                sweeps //= 2
     with stage("bind") as note:
         rig = bind(fragments, refined, crack, anim)
     with stage("animate") as note:
@@ -381,8 +391,8 @@ def refine(
             "crack_intersecting_pairs": len(crack_intersections(refined.vertices, refined.faces)),
         },
         "mean_strength": {
-            "lowres": mean_strength(strength, E, crack.vertices, crack.faces),
-            "refined": mean_strength(strength, E, refined.vertices, refined.faces),
+            "lowres": None if strength is None else mean_strength(strength, E, crack.vertices, crack.faces),
+            "refined": None if strength is None else mean_strength(strength, E, refined.vertices, refined.faces),
         },
         "surface": {
             "name": E.name,

@@ -219,6 +219,21 @@ def test_the_tet_boundary_given_as_the_surface_is_cut_cleanly(scene, tmp_path):
     assert assert_fragments_tile(s.output.usd, result.surface.volume()) == 3
 
 
+def test_an_animation_that_never_breaks_gives_the_surface_whole(tmp_path):
+    """Nothing separated (a drop too gentle to break the object): E comes out whole, as one
+    fragment that follows the low-res motion, and the report says why."""
+    anim = split_block((4, 4, 4), spacing=0.25, label=lambda c: np.zeros(len(c), dtype=int), frames=5, separate_at=0.5)
+    path = save_lowres(anim, tmp_path / "whole.lowres.npz")
+    surface = box([0.1, 0.1, 0.1], [0.9, 0.9, 0.9])
+    s = Settings()
+    s.output.usd = str(tmp_path / "whole.usdc")
+    result = refine(path, surface=surface, settings=s)
+    assert result.report["validation"]["problems"] == []
+    assert len(result.refined.faces) == 0
+    assert any("never breaks" in n for n in result.report["surface"]["notes"])
+    assert assert_fragments_tile(s.output.usd, surface.volume()) == 1
+
+
 def test_demo_end_to_end(tmp_path, capsys):
     out = tmp_path / "demo"
     code = main(["demo", "-o", str(out), "--scene", "clay", "--tets", "400", "--vertex-budget", "3000",

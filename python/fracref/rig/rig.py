@@ -248,7 +248,8 @@ def bind(fragments: Fragments, refined: RefinedCrack, crack: Crack, anim: Lowres
             )
         if not 0 <= frag.piece < crack.piece_count:
             raise InputError(f"fragment {i}: piece {frag.piece} is not a piece of the crack (0..{crack.piece_count - 1})")
-        source = np.where(vcf >= 0, np.asarray(refined.face_source)[np.maximum(vcf, 0)], -1)
+        face_source = np.asarray(refined.face_source, dtype=np.int64)
+        source = np.where(vcf >= 0, face_source[np.maximum(vcf, 0)], -1) if len(face_source) else np.full(len(vcf), -1)
         if len(source) and source.max(initial=-1) >= len(crack.faces):
             raise InputError(
                 f"fragment {i}: the refined crack names low-res crack face {int(source.max())}, "

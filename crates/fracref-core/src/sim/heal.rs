@@ -7,13 +7,13 @@
 //! and pins them there (measured: on a bunny drop 74 % of the crack faces were slits, and
 //! closing those that opened less than a quarter edge took the refined crack's departure from
 //! the low-res faces from 0.08 ℓ to 0.19 ℓ). [`heal_slits`] closes such a slit again: the
-//! copies of each of its nodes are merged back into one node whose trajectory is the mean of
-//! theirs, so the face is an intact face of the final topology and not a crack face. Slits
+//! copies of each of its nodes are merged back into one node that follows the oldest of them,
+//! so the face is an intact face of the final topology and not a crack face. Slits
 //! that opened further, and every face between two pieces, are kept.
 
 use super::lattice::tet_components;
 use crate::mesh::tet::{RestFaces, TET_FACES};
-use crate::mesh::vec3::{add, distance, scale, Vec3};
+use crate::mesh::vec3::{distance, Vec3};
 
 /// The node topology and trajectories after [`heal_slits`].
 pub(crate) struct Healed {
@@ -33,7 +33,7 @@ pub(crate) struct Healed {
 /// final topology; `frames[f]` holds the nodes that existed at frame `f` (a prefix, since
 /// copies are appended; a copy sits on the node it was split from before it exists). In each
 /// frame, the copies of a rest vertex that are merged or coincide form a class, and a merged
-/// node sits at the mean of its class: what coincided still does, so no gap opens before a
+/// node follows the oldest copy of its class: what coincided still does, so no gap opens before a
 /// crack's time. Deterministic: merged nodes are numbered by their smallest member.
 pub(crate) fn heal_slits(
     tets: &[[u32; 4]],
@@ -113,7 +113,7 @@ pub(crate) fn heal_slits(
     let m = first_member.len();
     // The copies of each rest vertex that has several. In every frame they fall into classes:
     // copies joined by the merge, and copies that coincide there (a copy before its split, or
-    // twins across a face not separated yet). Every class moves to the mean of its members, so
+    // twins across a face not separated yet). Every class follows its oldest member, so
     // what coincided still does and no gap opens before a crack's time.
     let mut copies: Vec<Vec<u32>> =
         vec![Vec::new(); rest_vertex.iter().max().map_or(0, |&r| r as usize + 1)];
@@ -138,19 +138,10 @@ pub(crate) fn heal_slits(
             }
             for a in 0..group.len() {
                 let r = root(&mut class, a);
-                let members: Vec<usize> = (0..group.len())
-                    .filter(|&b| root(&mut class, b) == r)
-                    .collect();
-                // The mean of the distinct positions, so a copy joining or leaving the class
-                // by coinciding does not shift it.
-                let (mut mean, mut distinct) = ([0.0; 3], 0usize);
-                for (i, &b) in members.iter().enumerate() {
-                    if members[..i].iter().all(|&c| x[c] != x[b]) {
-                        mean = add(mean, x[b]);
-                        distinct += 1;
-                    }
-                }
-                out[base + merged[group[a] as usize] as usize] = scale(mean, 1.0 / distinct as f64);
+                // The class follows its oldest copy (the smallest node): a simulated
+                // trajectory, which contact kept out of the other pieces; an average of
+                // copies could sit inside one.
+                out[base + merged[group[a] as usize] as usize] = x[r];
             }
         }
     }

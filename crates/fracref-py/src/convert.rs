@@ -4,11 +4,12 @@
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
 };
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-fn shape_error(name: &str, expected: &str, shape: &[usize]) -> PyErr {
-    PyValueError::new_err(format!("{name}: expected shape {expected}, got {shape:?}"))
+use crate::errors::invalid;
+
+pub fn shape_error(name: &str, expected: &str, shape: &[usize]) -> PyErr {
+    invalid(format!("{name}: expected shape {expected}, got {shape:?}"))
 }
 
 /// `(n, 3)` float64 → `Vec<[f64; 3]>`.
@@ -28,7 +29,7 @@ pub fn frames(name: &str, a: &PyReadonlyArray3<'_, f64>) -> PyResult<Vec<[f64; 3
     }
     let flat = v
         .as_slice()
-        .ok_or_else(|| PyValueError::new_err(format!("{name}: not contiguous")))?;
+        .ok_or_else(|| invalid(format!("{name}: not contiguous")))?;
     Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
 
@@ -45,9 +46,8 @@ pub fn index_rows<const K: usize>(
     for (i, r) in v.rows().into_iter().enumerate() {
         let mut row = [0u32; K];
         for (k, &x) in r.iter().enumerate() {
-            row[k] = u32::try_from(x).map_err(|_| {
-                PyValueError::new_err(format!("{name}[{i}, {k}] = {x} is not a valid index"))
-            })?;
+            row[k] = u32::try_from(x)
+                .map_err(|_| invalid(format!("{name}[{i}, {k}] = {x} is not a valid index")))?;
         }
         out.push(row);
     }
@@ -67,7 +67,7 @@ pub fn triangle_mesh(
         .enumerate()
         .find(|(_, t)| t.iter().any(|&x| x as usize >= v.len()))
     {
-        return Err(PyValueError::new_err(format!(
+        return Err(invalid(format!(
             "faces[{i}] = {t:?} refers to a vertex beyond the {} vertices",
             v.len()
         )));
@@ -81,11 +81,26 @@ pub fn indices(name: &str, a: &PyReadonlyArray1<'_, i64>) -> PyResult<Vec<u32>> 
         .iter()
         .enumerate()
         .map(|(i, &x)| {
-            u32::try_from(x).map_err(|_| {
-                PyValueError::new_err(format!("{name}[{i}] = {x} is not a valid index"))
-            })
+            u32::try_from(x).map_err(|_| invalid(format!("{name}[{i}] = {x} is not a valid index")))
         })
         .collect()
+}
+
+/// An optional surface given as both arrays or neither: `(n, 3)` vertices, `(m, 3)` faces.
+pub fn surface_arrays(
+    vertices: Option<PyReadonlyArray2<'_, f64>>,
+    faces: Option<PyReadonlyArray2<'_, i64>>,
+) -> PyResult<Option<(Vec<[f64; 3]>, Vec<[u32; 3]>)>> {
+    match (vertices, faces) {
+        (Some(v), Some(f)) => Ok(Some((
+            points("surface_vertices", &v)?,
+            index_rows::<3>("surface_faces", &f)?,
+        ))),
+        (None, None) => Ok(None),
+        _ => Err(invalid(
+            "give both surface_vertices and surface_faces, or neither",
+        )),
+    }
 }
 
 /// `(n,)` float64 → `Vec<f64>`.

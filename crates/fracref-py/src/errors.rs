@@ -42,6 +42,14 @@ pub fn fracref_error(py: Python<'_>, class: &str, error: &dyn std::fmt::Display)
     exception(py, "fracref.errors", class, error)
 }
 
+pyo3::import_exception!(fracref.errors, InputError);
+
+/// A `fracref.errors.InputError` with `message`: a bad argument the binding itself found (a
+/// shape, an index, a missing pair), shown as one line like every other input error.
+pub fn invalid(message: impl Into<String>) -> PyErr {
+    InputError::new_err(message.into())
+}
+
 /// A `fracref.errors.InputError` carrying a core error's message (the input is at fault: the
 /// typed errors of `field`, `sim`, ... say what to fix).
 pub fn input_error(py: Python<'_>, error: &dyn std::fmt::Display) -> PyErr {

@@ -3,13 +3,13 @@
 
 use std::path::PathBuf;
 
+use crate::errors::invalid;
 use fracref_core::export::{
     move_normals as core_move_normals, write_frames, FrameJob, SequenceMesh, Topology,
 };
 use numpy::{
     PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods,
 };
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use crate::convert::index_rows;
@@ -22,10 +22,7 @@ fn export_error(e: fracref_core::export::ExportError) -> PyErr {
 fn offsets(name: &str, a: &PyReadonlyArray1<'_, i64>) -> PyResult<Vec<usize>> {
     a.as_array()
         .iter()
-        .map(|&o| {
-            usize::try_from(o)
-                .map_err(|_| PyValueError::new_err(format!("{name}: {o} is negative")))
-        })
+        .map(|&o| usize::try_from(o).map_err(|_| invalid(format!("{name}: {o} is negative"))))
         .collect()
 }
 
@@ -65,29 +62,25 @@ impl PySequenceWriter {
         };
         let inner = match format {
             "obj" => {
-                let uv = corner_uv.ok_or_else(|| PyValueError::new_err("obj needs corner_uv"))?;
+                let uv = corner_uv.ok_or_else(|| invalid("obj needs corner_uv"))?;
                 if uv.shape()[1..] != [3, 2] {
-                    return Err(PyValueError::new_err(format!(
+                    return Err(invalid(format!(
                         "corner_uv: expected shape (m, 3, 2), got {:?}",
                         uv.shape()
                     )));
                 }
                 let flat = uv
                     .as_slice()
-                    .map_err(|_| PyValueError::new_err("corner_uv: not C-contiguous"))?;
+                    .map_err(|_| invalid("corner_uv: not C-contiguous"))?;
                 let uv: Vec<[[f64; 2]; 3]> = flat
                     .chunks_exact(6)
                     .map(|c| [[c[0], c[1]], [c[2], c[3]], [c[4], c[5]]])
                     .collect();
-                let names = names.ok_or_else(|| PyValueError::new_err("obj needs names"))?;
+                let names = names.ok_or_else(|| invalid("obj needs names"))?;
                 py.detach(|| SequenceMesh::obj(topo, &uv, &names))
             }
             "ply" => py.detach(|| SequenceMesh::ply(topo)),
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "format {other:?}: use obj or ply"
-                )))
-            }
+            other => return Err(invalid(format!("format {other:?}: use obj or ply"))),
         }
         .map_err(export_error)?;
         Ok(PySequenceWriter { inner })
@@ -116,7 +109,7 @@ impl PySequenceWriter {
             || files.len() != k
             || headers.len() != k
         {
-            return Err(PyValueError::new_err(format!(
+            return Err(invalid(format!(
                 "frames {:?}, {} times, {} files, {} headers: expected ({k}, {}, 3) and {k} of each",
                 shape,
                 times.len(),
@@ -126,7 +119,7 @@ impl PySequenceWriter {
             )));
         }
         if rig.len() != self.inner.vertex_count() {
-            return Err(PyValueError::new_err(format!(
+            return Err(invalid(format!(
                 "the rig binds {} vertices but the fragments have {}",
                 rig.len(),
                 self.inner.vertex_count()
@@ -134,7 +127,7 @@ impl PySequenceWriter {
         }
         let flat = frames
             .as_slice()
-            .map_err(|_| PyValueError::new_err("frames: not C-contiguous"))?;
+            .map_err(|_| invalid("frames: not C-contiguous"))?;
         let nodes: Vec<[f64; 3]> = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
         let times: Vec<f64> = times.as_array().iter().copied().collect();
         let jobs: Vec<FrameJob> = files
@@ -166,7 +159,7 @@ impl PySequenceWriter {
     ) -> PyResult<u64> {
         let p = positions.as_array();
         if p.ncols() != 3 || p.nrows() != self.inner.vertex_count() {
-            return Err(PyValueError::new_err(format!(
+            return Err(invalid(format!(
                 "positions: expected shape ({}, 3), got {:?}",
                 self.inner.vertex_count(),
                 p.shape()
@@ -201,13 +194,13 @@ fn rows<'a, T: numpy::Element, const K: usize>(
 ) -> PyResult<&'a [[T; K]]> {
     let shape = a.shape();
     if shape[1] != K {
-        return Err(PyValueError::new_err(format!(
+        return Err(invalid(format!(
             "{name}: expected shape (n, {K}), got {shape:?}"
         )));
     }
     let flat = a
         .as_slice()
-        .map_err(|_| PyValueError::new_err(format!("{name}: not C-contiguous")))?;
+        .map_err(|_| invalid(format!("{name}: not C-contiguous")))?;
     // SAFETY: `[T; K]` has the size of K `T`s and the alignment of one; the slice holds
     // rows × K elements and lives as long as `a`.
     Ok(unsafe { std::slice::from_raw_parts(flat.as_ptr().cast::<[T; K]>(), flat.len() / K) })
@@ -215,7 +208,7 @@ fn rows<'a, T: numpy::Element, const K: usize>(
 
 fn flat<'a, T: numpy::Element>(name: &str, a: &'a PyReadonlyArray1<'_, T>) -> PyResult<&'a [T]> {
     a.as_slice()
-        .map_err(|_| PyValueError::new_err(format!("{name}: not contiguous")))
+        .map_err(|_| invalid(format!("{name}: not contiguous")))
 }
 
 /// Normals moved by the rig into `out` (k, 3) float32: see `fracref_core::export::move_normals`.
@@ -249,9 +242,9 @@ fn move_normals(
     let mut guard = out.readwrite();
     let o = guard
         .as_slice_mut()
-        .map_err(|_| PyValueError::new_err("out: not C-contiguous"))?;
+        .map_err(|_| invalid("out: not C-contiguous"))?;
     if o.len() % 3 != 0 {
-        return Err(PyValueError::new_err("out: expected shape (k, 3)"));
+        return Err(invalid("out: expected shape (k, 3)"));
     }
     // SAFETY: as in `rows`, for an exclusive borrow.
     let o: &mut [[f32; 3]] =

@@ -132,7 +132,7 @@ fn rest_vertices<'py>(
             .iter()
             .position(|&o| o as usize >= anim.rest_positions.len())
         {
-            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+            return Err(crate::errors::invalid(format!(
                 "node_origin[{i}] is out of range"
             )));
         }
@@ -165,7 +165,7 @@ fn duplicate_nodes<'py>(
         .enumerate()
         .find(|(_, t)| t.iter().any(|&v| v as usize >= rest_vertex.len()))
     {
-        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+        return Err(crate::errors::invalid(format!(
             "tets[{i}] refers to a node beyond rest_vertex ({} nodes)",
             rest_vertex.len()
         )));

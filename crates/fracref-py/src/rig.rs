@@ -1,12 +1,12 @@
 //! Bindings of `fracref_core::rig`: `bind` returns the rig as arrays; the `Rig` class holds a
 //! bound rig and evaluates frames without the GIL.
 
+use crate::errors::invalid;
 use fracref_core::rig::{bind as core_bind, BindPoints, CrackFaces, Embedding, Rig, Weights};
 use numpy::{
     IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
     PyUntypedArrayMethods,
 };
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -91,7 +91,7 @@ fn weights(
 ) -> PyResult<Weights> {
     let wa = w.as_array();
     if wa.ncols() != 4 {
-        return Err(PyValueError::new_err(format!(
+        return Err(invalid(format!(
             "{name}_weights: expected shape (n, 4), got {:?}",
             wa.shape()
         )));
@@ -126,7 +126,7 @@ impl PyRig {
         }
         let flat = frame
             .as_slice()
-            .map_err(|_| PyValueError::new_err("frame: not C-contiguous"))?;
+            .map_err(|_| invalid("frame: not C-contiguous"))?;
         Ok(as_rows(flat))
     }
 }
@@ -198,13 +198,11 @@ impl PyRig {
             || runs.last() != Some(&self.inner.len())
             || runs.windows(2).any(|w| w[0] > w[1])
         {
-            return Err(PyValueError::new_err(
-                "offsets must rise from 0 to the vertex count",
-            ));
+            return Err(invalid("offsets must rise from 0 to the vertex count"));
         }
         let mut guard = out.readwrite();
         if guard.as_array().shape() != [self.inner.len(), 3] {
-            return Err(PyValueError::new_err(format!(
+            return Err(invalid(format!(
                 "out: expected shape ({}, 3), got {:?}",
                 self.inner.len(),
                 guard.as_array().shape()
@@ -212,7 +210,7 @@ impl PyRig {
         }
         let slice = guard
             .as_slice_mut()
-            .map_err(|_| PyValueError::new_err("out: not C-contiguous"))?;
+            .map_err(|_| invalid("out: not C-contiguous"))?;
         let rows = as_rows_mut_f32(slice);
         let rig = &self.inner;
         let bounds = py

@@ -57,7 +57,7 @@ fn interior_faces<'py>(
 ) -> PyResult<(Bound<'py, PyArray2<i64>>, Bound<'py, PyArray2<i64>>)> {
     let t = index_rows::<4>("tets", &tets)?;
     if t.iter().flatten().any(|&i| i as usize >= node_count) {
-        return Err(pyo3::exceptions::PyValueError::new_err(
+        return Err(crate::errors::invalid(
             "tets refer to nodes beyond node_count",
         ));
     }
@@ -79,7 +79,7 @@ fn interior_faces<'py>(
 fn vec3(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<[f64; 3]> {
     let s = scalars(a);
     if s.len() != 3 {
-        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+        return Err(crate::errors::invalid(format!(
             "{name}: expected 3 values, got {}",
             s.len()
         )));
@@ -90,7 +90,7 @@ fn vec3(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<[f64; 3]> {
 fn rows<const K: usize>(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; K]>> {
     let v = a.as_array();
     if v.ncols() != K {
-        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+        return Err(crate::errors::invalid(format!(
             "{name}: expected shape (n, {K}), got {:?}",
             v.shape()
         )));
@@ -158,7 +158,7 @@ fn simulate<'py>(
     let nodes = crate::convert::indices("prescribed_nodes", &prescribed_nodes)?;
     let pv = points("prescribed_velocities", &prescribed_velocities)?;
     if pv.len() != nodes.len() {
-        return Err(pyo3::exceptions::PyValueError::new_err(
+        return Err(crate::errors::invalid(
             "prescribed_velocities needs one row per prescribed node",
         ));
     }

@@ -1,4 +1,4 @@
-"""The typed stub `_core.pyi` and the native module stay in step."""
+"""The typed stub `_core.pyi` and the native module stay in step; its errors are fracref's."""
 
 from __future__ import annotations
 
@@ -6,8 +6,12 @@ import ast
 import inspect
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 import fracref
 from fracref import _core
+from fracref.errors import InputError
 
 
 def params(fn: ast.FunctionDef) -> list[str]:
@@ -44,3 +48,20 @@ def test_every_native_class_and_method_is_in_the_stub():
         for m in methods:
             sig = list(inspect.signature(getattr(cls, m)).parameters)
             assert [p for p in sig if p != "self"] == [p for p in classes[name][m] if p != "self"], f"{name}.{m}"
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: _core.interior_faces(np.full((1, 4), 5, dtype=np.int64), 2),
+        lambda: _core.surface_problems(np.zeros((3, 2)), np.zeros((1, 3), dtype=np.int64)),
+        lambda: _core.crack_intersections(np.zeros((3, 3)), np.array([[0, 1, -1]])),
+        lambda: _core.Field.combine([_core.Field.uniform(1.0)], "xor"),
+        lambda: _core.Field.uniform(1.0).with_stress(np.eye(3), np.array([[0, 1, 2]]), surface_vertices=np.eye(3)),
+    ],
+    ids=["node range", "shape", "index", "option", "surface pair"],
+)
+def test_argument_errors_found_by_the_bindings_are_input_errors(call):
+    """One line from the command line (FracrefError), and a ValueError for other code."""
+    with pytest.raises(InputError):
+        call()

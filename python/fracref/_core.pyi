@@ -12,6 +12,7 @@ __version__: str
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
 
+def defaults() -> dict[str, dict[str, Any]]: ...
 def cancel_request() -> None: ...
 def cancel_reset() -> None: ...
 def cancel_requested() -> bool: ...
@@ -77,18 +78,18 @@ def refine_crack(
     surface_vertices: F64 | None = None,
     surface_faces: I64 | None = None,
     *,
-    target_edge: float = 0.0,
-    max_edge: float = 0.0,
-    coarse_factor: float = 4.0,
-    vertex_budget: int = 100_000,
-    iterations: int = 6,
-    flow_steps: int = 8,
-    travel_sweeps: int = 4,
-    candidates: int = 4,
-    resolve_tolerance: float = 1e-3,
-    cage_margin: float = 0.0,
-    seed: int = 0,
-    check_invariants: bool = False,
+    target_edge: float | None = None,
+    max_edge: float | None = None,
+    coarse_factor: float | None = None,
+    vertex_budget: int | None = None,
+    iterations: int | None = None,
+    flow_steps: int | None = None,
+    travel_sweeps: int | None = None,
+    candidates: int | None = None,
+    resolve_tolerance: float | None = None,
+    cage_margin: float | None = None,
+    seed: int | None = None,
+    check_invariants: bool | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]: ...
 def crack_intersections(vertices: F64, faces: I64) -> I64: ...
 def surface_self_intersections(vertices: F64, faces: I64) -> I64: ...
@@ -120,8 +121,8 @@ class Field:
         *,
         scale: float | None = None,
         s_min: float | None = None,
-        contrast: float = 1.0,
-        seed: int = 0,
+        contrast: float | None = None,
+        seed: int | None = None,
         axis: list[float] | None = None,
         center: list[float] | None = None,
         strength: float | None = None,

@@ -1,8 +1,9 @@
 """Shot settings of ``fracref refine``: documented defaults, a TOML file, command-line overrides.
 
-Precedence: command line > ``--config shot.toml`` > defaults. Every key has one name, the same
-in the TOML file (``[section] key``), in Python (``Settings.section.key``) and on the command
-line (``--section-key``, with the short forms listed in :data:`FLAGS`).
+Precedence: command line > ``--config shot.toml`` > defaults: the core's (``_core.defaults()``),
+0 / empty for "the library chooses", or ``fracref refine``'s own, said so. Every key has one
+name, the same in the TOML file (``[section] key``), in Python (``Settings.section.key``) and on
+the command line (``--section-key``, with the short forms listed in :data:`FLAGS`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from dataclasses import field as _field
 from pathlib import Path
 from typing import Any
 
+from . import _core
 from .errors import InputError, not_a_file
 
 __all__ = ["Settings", "load_settings", "dump_settings", "FLAGS"]
@@ -28,15 +30,15 @@ class StrengthSettings:
     """A preset (uniform, rock, clay, wood, marble, glass) or a volume file (.npy + .json, .nrrd)."""
     scale: float = 0.0
     """Feature size in scene units (grain size, ring or vein spacing); 0 sizes it to the crack:
-    a preset multiple of the mean low-res crack edge ℓ (rock 2, clay 3, wood 1, marble 2,
-    glass 0.5). Smaller makes the crack rougher, larger makes it follow broader features."""
-    contrast: float = 1.0
+    the preset's ``feature_scale`` × the mean low-res crack edge ℓ (fracref.field.DEFAULTS).
+    Smaller makes the crack rougher, larger makes it follow broader features."""
+    contrast: float = _core.defaults()["preset"]["contrast"]
     """Sharpness of the weak features, in (0, 1]: the weak bands' width ∝ 1/contrast, so lower
     is softer and wider."""
     s_min: float = 0.0
-    """The lowest strength, in (0, 1]; 0 takes the preset's own (rock 0.2, clay 0.3, wood 0.15,
-    marble 0.1, glass 0.9; volumes 0.1). Lower makes the weak material pull harder."""
-    seed: int = 0
+    """The lowest strength, in (0, 1]; 0 takes the preset's own (fracref.field.DEFAULTS; volumes
+    0.1). Lower makes the weak material pull harder."""
+    seed: int = _core.defaults()["preset"]["seed"]
     """Seed of the procedural texture."""
 
 
@@ -54,19 +56,21 @@ class RefineSettings:
 
     target_edge: float = 0.0
     """Target (minimum) crack edge length in scene units; 0 derives it from the vertex budget."""
-    vertex_budget: int = 100_000
+    vertex_budget: int = _core.defaults()["refine"]["vertex_budget"]
     """The most crack vertices refinement may create."""
     iterations: int = 0
-    """Flow/remesh rounds; 0 chooses from the budget (6, plus one per halving of the target edge
-    below 1/8 of the low-res edge, so the first rounds always flow on the coarse crack)."""
-    travel_sweeps: int = 4
+    """Flow/remesh rounds; 0 chooses from the budget (the library's rounds, plus one per halving
+    of the target edge below 1/8 of the low-res edge, so the first rounds flow on the coarse
+    crack)."""
+    travel_sweeps: int = _core.defaults()["refine"]["travel_sweeps"]
     """Sweeps of per-vertex line searches per round: how far the crack travels toward weak
     material (0: only the explicit flow, which keeps it near the low-res faces). Should assembly
     find the crack touching E without crossing it, refinement runs again with half as many."""
     candidates: int = 0
-    """Random candidate points per face per round, inserted where ψ is resolved worst; 0 refines
-    by edge splits alone, which lets the flow travel farther into the weak material."""
-    seed: int = 0
+    """Random candidate points per face per round, inserted where ψ is resolved worst; 0 (this
+    command's own choice, not the library's default) refines by edge splits alone, which lets
+    the flow travel farther into the weak material."""
+    seed: int = _core.defaults()["refine"]["seed"]
     """Seed of the random candidate points (same seed, same result)."""
 
 

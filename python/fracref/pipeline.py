@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from .assemble import Fragments
 from .config import Settings
 from .errors import InputError
@@ -80,8 +81,6 @@ def cage_surface(anim: LowresAnimation, *, inset: float = 0.0) -> Surface:
     crack edges between boundary vertices cut chords inside E at convex creases, so assembly
     finds pieces that leak into each other); a slightly smaller E is crossed cleanly.
     """
-    from . import _core
-
     rv = _core.rest_vertices(anim.rest_positions, anim.node_origin)
     tets = rv[anim.tets]  # intact topology: twins merged
     local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
@@ -135,15 +134,10 @@ def _fit_check(anim: LowresAnimation, surface: Surface) -> None:
         )
 
 
-FEATURE_SCALE: dict[str, float] = {"rock": 2.0, "clay": 3.0, "wood": 1.0, "marble": 2.0, "glass": 0.5}
-"""A preset's feature size (grain, ring or vein spacing) in mean low-res crack edges ℓ, when
-``[strength] scale`` is 0: features of the order of the crack's resolution are what the refined
-crack can follow (a grain of the object's size leaves the coarse crack as it is)."""
-
-
 def _strength_field(settings: Settings, crack: Crack):  # noqa: ANN202
     """The strength field of ``settings``; unset values (0) mean the library's defaults: the
-    preset's own s_min, and a feature scale of :data:`FEATURE_SCALE` × ℓ."""
+    preset's own s_min, and its ``feature_scale`` × ℓ (:data:`fracref.field.DEFAULTS`, the core's
+    preset table)."""
     from . import field as fieldmod
     from .field.separation import mean_edge_length
 
@@ -153,14 +147,12 @@ def _strength_field(settings: Settings, crack: Crack):  # noqa: ANN202
         return fieldmod.load_volume(s.preset, s_min=s_min)
     if s.preset == "uniform":
         return fieldmod.preset("uniform")
-    scale = s.scale or (FEATURE_SCALE.get(s.preset, 1.0) * mean_edge_length(crack) if len(crack.faces) else None)
+    scale = s.scale or (fieldmod.DEFAULTS[s.preset]["feature_scale"] * mean_edge_length(crack) if len(crack.faces) else None)
     return fieldmod.preset(s.preset, scale=scale, s_min=s_min, contrast=s.contrast, seed=s.seed)
 
 
 def _crack_inside(surface: Surface, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) whether each crack face's centroid lies inside E."""
-    from . import _core
-
     centroids = np.ascontiguousarray(vertices[faces].mean(axis=1))
     return np.asarray(_core.surface_contains(surface.vertices, surface.faces, centroids))
 
@@ -180,7 +172,9 @@ def mean_strength(strength, surface: Surface, vertices: np.ndarray, faces: np.nd
 
 
 def _schedule(crack: Crack, surface: Surface, settings: Settings) -> tuple[float, int]:
-    """The target edge and the number of rounds refinement uses (resolved from 0 = automatic).
+    """The target edge and the number of rounds refinement uses (resolved from 0 = automatic):
+    the one definition of ``fracref refine``'s refinement policy (the core's defaults are per
+    call, this sizes them to the vertex budget and E).
 
     Refinement splits edges coarse to fine (round r down to 3 × target × 2^(rounds − 1 − r)), and
     the flow travels far only on the coarse rounds: each step moves a vertex at most a quarter
@@ -205,7 +199,7 @@ def _schedule(crack: Crack, surface: Surface, settings: Settings) -> tuple[float
         target = min(ell / 8.0, needed) if needed > 0 else ell / 8.0
     rounds = r.iterations
     if rounds <= 0:
-        rounds = 6 + max(0, int(np.ceil(np.log2(ell / 8.0 / target) - 1e-9)))
+        rounds = _core.defaults()["refine"]["iterations"] + max(0, int(np.ceil(np.log2(ell / 8.0 / target) - 1e-9)))
     return target, rounds
 
 

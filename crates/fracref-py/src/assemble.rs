@@ -12,20 +12,15 @@ use pyo3::types::{PyDict, PyList};
 
 use crate::convert::{index_rows, indices, points, rows_to_py, triangle_mesh};
 
-/// A `fracref.assemble.AssembleError` with the core message.
-fn assemble_error(py: Python<'_>, e: &AssembleError) -> PyErr {
-    if let AssembleError::Cancelled(_) = e {
-        return crate::cancel::cancelled_error();
+/// A `fracref.assemble.AssembleError` (`DegenerateCrackError` for a degenerate crack) with the
+/// core message.
+fn assemble_error(e: &AssembleError) -> PyErr {
+    use crate::errors::{AssembleError as PyAssembleError, DegenerateCrackError};
+    match e {
+        AssembleError::Cancelled(_) => crate::cancel::cancelled_error(),
+        AssembleError::Degenerate { .. } => DegenerateCrackError::new_err(e.to_string()),
+        _ => PyAssembleError::new_err(e.to_string()),
     }
-    if let AssembleError::Degenerate { .. } = e {
-        return crate::errors::exception(
-            py,
-            "fracref.assemble.assemble",
-            "DegenerateCrackError",
-            e,
-        );
-    }
-    crate::errors::exception(py, "fracref.assemble.assemble", "AssembleError", e)
 }
 
 fn fragment_dict<'py>(py: Python<'py>, f: &Fragment) -> PyResult<Bound<'py, PyDict>> {
@@ -104,7 +99,7 @@ fn assemble<'py>(
     };
     let out = py
         .detach(|| core_assemble(&ev, &ef, &crack, &lookup, &options))
-        .map_err(|e| assemble_error(py, &e))?;
+        .map_err(|e| assemble_error(&e))?;
     let d = PyDict::new(py);
     let list = PyList::empty(py);
     for f in &out.fragments {

@@ -12,13 +12,24 @@ pub fn shape_error(name: &str, expected: &str, shape: &[usize]) -> PyErr {
     invalid(format!("{name}: expected shape {expected}, got {shape:?}"))
 }
 
+/// `(n, K)` float64 → `Vec<[f64; K]>`.
+pub fn float_rows<const K: usize>(
+    name: &str,
+    a: &PyReadonlyArray2<'_, f64>,
+) -> PyResult<Vec<[f64; K]>> {
+    let v = a.as_array();
+    if v.ncols() != K {
+        return Err(shape_error(name, &format!("(n, {K})"), v.shape()));
+    }
+    Ok(v.rows()
+        .into_iter()
+        .map(|r| std::array::from_fn(|k| r[k]))
+        .collect())
+}
+
 /// `(n, 3)` float64 → `Vec<[f64; 3]>`.
 pub fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 3]>> {
-    let v = a.as_array();
-    if v.ncols() != 3 {
-        return Err(shape_error(name, "(n, 3)", v.shape()));
-    }
-    Ok(v.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect())
+    float_rows::<3>(name, a)
 }
 
 /// `(f, n, 3)` float64 → frame-major `Vec<[f64; 3]>`.

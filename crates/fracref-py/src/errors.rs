@@ -23,26 +23,10 @@ pub fn lowres_error(py: Python<'_>, problems: &[LowresProblem]) -> PyErr {
     build().unwrap_or_else(|e| e)
 }
 
-/// An exception of class `module.class` carrying `error`'s message.
-pub fn exception(
-    py: Python<'_>,
-    module: &str,
-    class: &str,
-    error: &dyn std::fmt::Display,
-) -> PyErr {
-    let build = || -> PyResult<PyErr> {
-        let cls = py.import(module)?.getattr(class)?;
-        Ok(PyErr::from_value(cls.call1((error.to_string(),))?))
-    };
-    build().unwrap_or_else(|e| e)
-}
-
-/// An exception of class `class` of the `fracref.errors` family carrying `error`'s message.
-pub fn fracref_error(py: Python<'_>, class: &str, error: &dyn std::fmt::Display) -> PyErr {
-    exception(py, "fracref.errors", class, error)
-}
-
 pyo3::import_exception!(fracref.errors, InputError);
+pyo3::import_exception!(fracref.errors, FracrefError);
+pyo3::import_exception!(fracref.assemble.assemble, AssembleError);
+pyo3::import_exception!(fracref.assemble.assemble, DegenerateCrackError);
 
 /// A `fracref.errors.InputError` with `message`: a bad argument the binding itself found (a
 /// shape, an index, a missing pair), shown as one line like every other input error.
@@ -52,6 +36,6 @@ pub fn invalid(message: impl Into<String>) -> PyErr {
 
 /// A `fracref.errors.InputError` carrying a core error's message (the input is at fault: the
 /// typed errors of `field`, `sim`, ... say what to fix).
-pub fn input_error(py: Python<'_>, error: &dyn std::fmt::Display) -> PyErr {
-    fracref_error(py, "InputError", error)
+pub fn input_error(error: impl std::fmt::Display) -> PyErr {
+    invalid(error.to_string())
 }

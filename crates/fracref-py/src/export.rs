@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 
-use crate::errors::invalid;
 use fracref_core::export::{
     move_normals as core_move_normals, write_frames, FrameJob, SequenceMesh, Topology,
 };
@@ -12,12 +11,9 @@ use numpy::{
 };
 use pyo3::prelude::*;
 
-use crate::convert::index_rows;
+use crate::convert::{index_rows, shape_error};
+use crate::errors::{input_error, invalid};
 use crate::rig::PyRig;
-
-fn export_error(e: fracref_core::export::ExportError) -> PyErr {
-    Python::attach(|py| crate::errors::input_error(py, &e))
-}
 
 fn offsets(name: &str, a: &PyReadonlyArray1<'_, i64>) -> PyResult<Vec<usize>> {
     a.as_array()
@@ -82,7 +78,7 @@ impl PySequenceWriter {
             "ply" => py.detach(|| SequenceMesh::ply(topo)),
             other => return Err(invalid(format!("format {other:?}: use obj or ply"))),
         }
-        .map_err(export_error)?;
+        .map_err(input_error)?;
         Ok(PySequenceWriter { inner })
     }
 
@@ -144,7 +140,7 @@ impl PySequenceWriter {
                 })
             })
         })
-        .map_err(export_error)
+        .map_err(input_error)
     }
 
     /// Write one file `folder/file` from given positions (n, 3) float64 (e.g. the rest pose),
@@ -179,7 +175,7 @@ impl PySequenceWriter {
             })
         })
         .map(|b| b[0])
-        .map_err(export_error)
+        .map_err(input_error)
     }
 
     /// Number of vertices per frame.
@@ -194,9 +190,7 @@ fn rows<'a, T: numpy::Element, const K: usize>(
 ) -> PyResult<&'a [[T; K]]> {
     let shape = a.shape();
     if shape[1] != K {
-        return Err(invalid(format!(
-            "{name}: expected shape (n, {K}), got {shape:?}"
-        )));
+        return Err(shape_error(name, &format!("(n, {K})"), shape));
     }
     let flat = a
         .as_slice()
@@ -250,7 +244,7 @@ fn move_normals(
     let o: &mut [[f32; 3]] =
         unsafe { std::slice::from_raw_parts_mut(o.as_mut_ptr().cast::<[f32; 3]>(), o.len() / 3) };
     py.detach(|| core_move_normals(frame, quads, qb, qa, mb, ma, sw, time, o))
-        .map_err(export_error)
+        .map_err(input_error)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

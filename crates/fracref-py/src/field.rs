@@ -9,12 +9,11 @@ use fracref_core::field::{
     StressOptions, Uniform, Volume, VolumeOptions, Voxelized,
 };
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2, PyReadonlyArray3};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{index_rows, points};
-use crate::errors::input_error;
+use crate::convert::{index_rows, points, surface_arrays};
+use crate::errors::{input_error, invalid};
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 
 /// A separation field ψ (and the strength s behind it), sampled in Rust. Other bindings (refine)
@@ -38,7 +37,7 @@ impl PyField {
 
     fn strength_source(&self, role: &str) -> PyResult<Arc<dyn StrengthField>> {
         self.inner.strength_field().ok_or_else(|| {
-            PyValueError::new_err(format!(
+            invalid(format!(
                 "{role}: {} is a separation field with a stress proxy already; give a strength \
                  field (a preset, a volume, a voxelized mesh or a combination)",
                 self.label
@@ -49,9 +48,8 @@ impl PyField {
 
 fn vec3(name: &str, v: Option<Vec<f64>>) -> PyResult<Option<[f64; 3]>> {
     v.map(|v| {
-        <[f64; 3]>::try_from(v.as_slice()).map_err(|_| {
-            PyValueError::new_err(format!("{name}: expected 3 numbers, got {}", v.len()))
-        })
+        <[f64; 3]>::try_from(v.as_slice())
+            .map_err(|_| invalid(format!("{name}: expected 3 numbers, got {}", v.len())))
     })
     .transpose()
 }
@@ -62,7 +60,7 @@ impl PyField {
     #[staticmethod]
     fn uniform(strength: f64) -> PyResult<Self> {
         if !(strength > 0.0 && strength <= 1.0) {
-            return Err(PyValueError::new_err(format!(
+            return Err(invalid(format!(
                 "strength = {strength}: a uniform strength must be in (0, 1]"
             )));
         }
@@ -74,29 +72,30 @@ impl PyField {
 
     /// A procedural strength preset (ψ = s); see `fracref_core::field::preset`.
     #[staticmethod]
-    #[pyo3(signature = (name, *, scale=None, s_min=None, contrast=1.0, seed=0, axis=None, center=None, strength=None))]
+    /// `contrast`, `seed`, `center`: None for `PresetParams::default()`'s.
+    #[pyo3(signature = (name, *, scale=None, s_min=None, contrast=None, seed=None, axis=None, center=None, strength=None))]
     #[allow(clippy::too_many_arguments)]
     fn preset(
-        py: Python<'_>,
         name: &str,
         scale: Option<f64>,
         s_min: Option<f64>,
-        contrast: f64,
-        seed: u64,
+        contrast: Option<f64>,
+        seed: Option<u64>,
         axis: Option<Vec<f64>>,
         center: Option<Vec<f64>>,
         strength: Option<f64>,
     ) -> PyResult<Self> {
+        let d = PresetParams::default();
         let params = PresetParams {
             scale,
             s_min,
-            contrast,
-            seed,
+            contrast: contrast.unwrap_or(d.contrast),
+            seed: seed.unwrap_or(d.seed),
             axis: vec3("axis", axis)?,
-            center: vec3("center", center)?.unwrap_or([0.0; 3]),
+            center: vec3("center", center)?.unwrap_or(d.center),
             strength,
         };
-        let s = core_preset(name, &params).map_err(|e| input_error(py, &e))?;
+        let s = core_preset(name, &params).map_err(|e| input_error(&e))?;
         Ok(Self::from_strength(s))
     }
 
@@ -128,7 +127,7 @@ impl PyField {
         };
         let v = py
             .detach(|| Volume::new(&flat, dims, &options))
-            .map_err(|e| input_error(py, &e))?;
+            .map_err(|e| input_error(&e))?;
         Ok(Self::from_strength(Arc::new(v)))
     }
 
@@ -149,7 +148,7 @@ impl PyField {
         let f = index_rows::<3>("faces", &faces)?;
         let field = py
             .detach(|| Voxelized::new(&v, &f, inside, outside, width, voxel))
-            .map_err(|e| input_error(py, &e))?;
+            .map_err(|e| input_error(&e))?;
         Ok(Self::from_strength(Arc::new(field)))
     }
 
@@ -157,7 +156,6 @@ impl PyField {
     #[staticmethod]
     #[pyo3(signature = (fields, op, weights=None))]
     fn combine(
-        py: Python<'_>,
         fields: Vec<PyRef<'_, PyField>>,
         op: &str,
         weights: Option<Vec<f64>>,
@@ -169,12 +167,12 @@ impl PyField {
             ("blend", Some(w)) => ComposeOp::Blend(w),
             ("blend", None) => ComposeOp::Blend(vec![1.0; fields.len()]),
             ("min" | "max" | "multiply", Some(_)) => {
-                return Err(PyValueError::new_err(format!(
+                return Err(invalid(format!(
                     "weights are only used by op=\"blend\", not {op:?}"
                 )))
             }
             _ => {
-                return Err(PyValueError::new_err(format!(
+                return Err(invalid(format!(
                     "op = {op:?}: use \"min\", \"max\", \"multiply\" or \"blend\""
                 )))
             }
@@ -183,7 +181,7 @@ impl PyField {
             .iter()
             .map(|f| f.strength_source("combine"))
             .collect::<PyResult<Vec<_>>>()?;
-        let c = Compose::new(inputs, op).map_err(|e| input_error(py, &e))?;
+        let c = Compose::new(inputs, op).map_err(|e| input_error(&e))?;
         Ok(Self::from_strength(Arc::new(c)))
     }
 
@@ -210,18 +208,7 @@ impl PyField {
         let strength = self.strength_source("with_stress")?;
         let v = points("crack_vertices", &crack_vertices)?;
         let f = index_rows::<3>("crack_faces", &crack_faces)?;
-        let surface = match (surface_vertices, surface_faces) {
-            (Some(sv), Some(sf)) => Some((
-                points("surface_vertices", &sv)?,
-                index_rows::<3>("surface_faces", &sf)?,
-            )),
-            (None, None) => None,
-            _ => {
-                return Err(PyValueError::new_err(
-                    "give both surface_vertices and surface_faces, or neither",
-                ))
-            }
-        };
+        let surface = surface_arrays(surface_vertices, surface_faces)?;
         let options = StressOptions {
             width,
             surface,
@@ -249,7 +236,7 @@ impl PyField {
                 inner: Arc::new(band),
             })
         });
-        built.map_err(|e| input_error(py, &e))
+        built.map_err(|e| input_error(&e))
     }
 
     /// The narrow band's size when this field is one, else `None`: a dict with `voxel`,

@@ -12,6 +12,7 @@ use pyo3::prelude::*;
 mod assemble;
 mod cancel;
 mod convert;
+mod defaults;
 mod errors;
 mod export;
 mod field;
@@ -25,6 +26,7 @@ mod sim;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     cancel::register(m)?;
+    defaults::register(m)?;
     lowres::register(m)?;
     field::register(m)?;
     mesh::register(m)?;

@@ -11,7 +11,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use crate::convert::{frames, index_rows, indices, points, rows_to_py, scalars};
-use crate::errors::{lowres_error, problem_list};
+use crate::errors::{invalid, lowres_error, problem_list};
 
 /// A low-res animation converted once into Rust; every low-res binding takes one.
 #[pyclass(name = "Animation", module = "fracref._core", frozen)]
@@ -132,9 +132,7 @@ fn rest_vertices<'py>(
             .iter()
             .position(|&o| o as usize >= anim.rest_positions.len())
         {
-            return Err(crate::errors::invalid(format!(
-                "node_origin[{i}] is out of range"
-            )));
+            return Err(invalid(format!("node_origin[{i}] is out of range")));
         }
     }
     let rest = anim.rest_vertices().map_err(|p| lowres_error(py, &[p]))?;
@@ -165,7 +163,7 @@ fn duplicate_nodes<'py>(
         .enumerate()
         .find(|(_, t)| t.iter().any(|&v| v as usize >= rest_vertex.len()))
     {
-        return Err(crate::errors::invalid(format!(
+        return Err(invalid(format!(
             "tets[{i}] refers to a node beyond rest_vertex ({} nodes)",
             rest_vertex.len()
         )));

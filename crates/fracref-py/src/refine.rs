@@ -8,7 +8,8 @@ use numpy::{IntoPyArray, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{index_rows, points, rows_to_py, triangle_mesh};
+use crate::convert::{rows_to_py, surface_arrays, triangle_mesh};
+use crate::defaults::{fields, or_default};
 use crate::errors::lowres_error;
 use crate::field::PyField;
 use crate::lowres::PyAnimation;
@@ -36,48 +37,34 @@ pub fn refined_dict<'py>(py: Python<'py>, c: &RefinedCrack) -> PyResult<Bound<'p
 }
 
 fn stats_dict<'py>(py: Python<'py>, s: &RefineStats) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("flow_seconds", s.flow_seconds)?;
-    d.set_item("remesh_seconds", s.remesh_seconds)?;
-    d.set_item("guard_seconds", s.guard_seconds)?;
-    d.set_item("travel_seconds", s.travel_seconds)?;
-    d.set_item("travel_moves", s.travel_moves)?;
-    d.set_item("travel_distance", s.travel_distance)?;
-    d.set_item("split_seconds", s.split_seconds)?;
-    d.set_item("insert_seconds", s.insert_seconds)?;
-    d.set_item("flip_seconds", s.flip_seconds)?;
-    d.set_item("total_seconds", s.total_seconds)?;
-    d.set_item("vertices_in", s.vertices_in)?;
-    d.set_item("vertices_out", s.vertices_out)?;
-    d.set_item("faces_out", s.faces_out)?;
-    d.set_item("splits", s.splits)?;
-    d.set_item("insertions", s.insertions)?;
-    d.set_item("flips", s.flips)?;
-    d.set_item("refused", s.refused)?;
-    d.set_item("rejected", s.rejected)?;
+    let d = fields! {
+        py, s, flow_seconds, remesh_seconds, guard_seconds, travel_seconds, travel_moves,
+        travel_distance, split_seconds, insert_seconds, flip_seconds, total_seconds, vertices_in,
+        vertices_out, faces_out, splits, insertions, flips, refused, rejected, target_edge, max_edge
+    };
     d.set_item("energies", s.energies.clone())?;
-    d.set_item("target_edge", s.target_edge)?;
-    d.set_item("max_edge", s.max_edge)?;
     Ok(d)
 }
 
 /// A refinement error as `fracref.errors.InputError` (bad input) or `FracrefError` (a bug).
-fn refine_error(py: Python<'_>, e: &RefineError) -> PyErr {
-    let class = match e {
-        RefineError::Cancelled(_) => return crate::cancel::cancelled_error(),
-        RefineError::Invariant(_) | RefineError::Intersection(..) => "FracrefError",
-        _ => "InputError",
-    };
-    crate::errors::fracref_error(py, class, e)
+fn refine_error(e: &RefineError) -> PyErr {
+    match e {
+        RefineError::Cancelled(_) => crate::cancel::cancelled_error(),
+        RefineError::Invariant(_) | RefineError::Intersection(..) => {
+            crate::errors::FracrefError::new_err(e.to_string())
+        }
+        _ => crate::errors::invalid(e.to_string()),
+    }
 }
 
 /// Stage ③: refine the crack of an animation. Returns `(refined crack dict, stats dict)`.
+/// Every option left `None` takes `RefineOptions::default()`'s value.
 /// Raises `LowresError` for a bad animation, `InputError` for bad options or surface.
 #[pyfunction]
 #[pyo3(signature = (
-    animation, field, surface_vertices=None, surface_faces=None, *, target_edge=0.0, max_edge=0.0,
-    coarse_factor=4.0, vertex_budget=100_000, iterations=6, flow_steps=8, travel_sweeps=4, candidates=4,
-    resolve_tolerance=1e-3, cage_margin=0.0, seed=0, check_invariants=false
+    animation, field, surface_vertices=None, surface_faces=None, *, target_edge=None, max_edge=None,
+    coarse_factor=None, vertex_budget=None, iterations=None, flow_steps=None, travel_sweeps=None,
+    candidates=None, resolve_tolerance=None, cage_margin=None, seed=None, check_invariants=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn refine_crack<'py>(
@@ -86,45 +73,25 @@ fn refine_crack<'py>(
     field: PyRef<'py, PyField>,
     surface_vertices: Option<PyReadonlyArray2<'py, f64>>,
     surface_faces: Option<PyReadonlyArray2<'py, i64>>,
-    target_edge: f64,
-    max_edge: f64,
-    coarse_factor: f64,
-    vertex_budget: usize,
-    iterations: usize,
-    flow_steps: usize,
-    travel_sweeps: usize,
-    candidates: usize,
-    resolve_tolerance: f64,
-    cage_margin: f64,
-    seed: u64,
-    check_invariants: bool,
+    target_edge: Option<f64>,
+    max_edge: Option<f64>,
+    coarse_factor: Option<f64>,
+    vertex_budget: Option<usize>,
+    iterations: Option<usize>,
+    flow_steps: Option<usize>,
+    travel_sweeps: Option<usize>,
+    candidates: Option<usize>,
+    resolve_tolerance: Option<f64>,
+    cage_margin: Option<f64>,
+    seed: Option<u64>,
+    check_invariants: Option<bool>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
     let anim = animation.inner.clone();
-    let surface = match (surface_vertices, surface_faces) {
-        (Some(v), Some(f)) => Some((
-            points("surface_vertices", &v)?,
-            index_rows::<3>("surface_faces", &f)?,
-        )),
-        (None, None) => None,
-        _ => {
-            return Err(pyo3::exceptions::PyValueError::new_err(
-                "give both surface_vertices and surface_faces, or neither",
-            ))
-        }
-    };
-    let options = RefineOptions {
-        target_edge,
-        max_edge,
-        coarse_factor,
-        vertex_budget,
-        iterations,
-        flow_steps,
-        travel_sweeps,
-        candidates,
-        resolve_tolerance,
-        cage_margin,
-        seed,
-        check_invariants,
+    let surface = surface_arrays(surface_vertices, surface_faces)?;
+    let options = or_default! {
+        RefineOptions: target_edge, max_edge, coarse_factor, vertex_budget, iterations,
+        flow_steps, travel_sweeps, candidates, resolve_tolerance, cage_margin, seed,
+        check_invariants
     };
     let inner = field.inner.clone();
     let result = py.detach(|| {
@@ -138,7 +105,7 @@ fn refine_crack<'py>(
     });
     match result {
         Ok(r) => Ok((refined_dict(py, &r.crack)?, stats_dict(py, &r.stats)?)),
-        Err(Ok(e)) => Err(refine_error(py, &e)),
+        Err(Ok(e)) => Err(refine_error(&e)),
         Err(Err(problems)) => Err(lowres_error(py, &problems)),
     }
 }

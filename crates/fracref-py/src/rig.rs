@@ -1,7 +1,6 @@
 //! Bindings of `fracref_core::rig`: `bind` returns the rig as arrays; the `Rig` class holds a
 //! bound rig and evaluates frames without the GIL.
 
-use crate::errors::invalid;
 use fracref_core::rig::{bind as core_bind, BindPoints, CrackFaces, Embedding, Rig, Weights};
 use numpy::{
     IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2,
@@ -11,10 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{index_rows, indices, points, rows_to_py, scalars};
-
-fn rig_error(e: fracref_core::rig::RigError) -> PyErr {
-    Python::attach(|py| crate::errors::input_error(py, &e))
-}
+use crate::errors::{input_error, invalid};
 
 /// Stage ⑤: bind output vertices to the low-res tets; returns the rig as a dict of arrays.
 ///
@@ -69,7 +65,7 @@ fn bind<'py>(
                 },
             )
         })
-        .map_err(rig_error)?;
+        .map_err(input_error)?;
     let d = PyDict::new(py);
     for (name, side) in [("before", &rig.before), ("after", &rig.after)] {
         let tet: Vec<i64> = side.tet.iter().map(|&t| t as i64).collect();
@@ -118,7 +114,7 @@ impl PyRig {
     fn frame_rows<'a>(&self, frame: &'a PyReadonlyArray2<'_, f64>) -> PyResult<&'a [[f64; 3]]> {
         let f = frame.as_array();
         if f.ncols() != 3 || f.nrows() != self.inner.node_count {
-            return Err(rig_error(fracref_core::rig::RigError::Length {
+            return Err(input_error(fracref_core::rig::RigError::Length {
                 what: "frame (rows of node positions)",
                 got: f.nrows(),
                 expected: self.inner.node_count,
@@ -152,7 +148,7 @@ impl PyRig {
             after: weights(&after_tet, &after_nodes, &after_weights, "after")?,
             switch_time: scalars(&switch_time),
         };
-        inner.validate().map_err(rig_error)?;
+        inner.validate().map_err(input_error)?;
         Ok(PyRig { inner })
     }
 
@@ -172,7 +168,7 @@ impl PyRig {
             let rows = as_rows_mut(slice);
             let rig = &self.inner;
             py.detach(|| rig.evaluate_into(nodes, time, rows))
-                .map_err(rig_error)?;
+                .map_err(input_error)?;
         }
         debug_assert_eq!(out.shape(), [self.inner.len(), 3]);
         Ok(out)
@@ -218,7 +214,7 @@ impl PyRig {
                 rig.evaluate_with(nodes, time, rows, |x| x.map(|c| c as f32))?;
                 Ok(fracref_core::rig::run_bounds(rows, &runs))
             })
-            .map_err(rig_error)?;
+            .map_err(|e: fracref_core::rig::RigError| input_error(e))?;
         let flat: Vec<f32> = bounds.iter().flatten().flatten().copied().collect();
         Ok(numpy::PyArray1::from_vec(py, flat)
             .reshape([bounds.len(), 2, 3])

@@ -9,8 +9,9 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2}
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{index_rows, points, rows_to_py, scalars, triangle_mesh};
-use crate::errors::input_error;
+use crate::convert::{float_rows, index_rows, points, rows_to_py, scalars, triangle_mesh};
+use crate::defaults::fields;
+use crate::errors::{input_error, invalid};
 
 /// The BCC lattice clipped to a surface: `(vertices, tets, inside_fraction, cell)`.
 #[pyfunction]
@@ -36,7 +37,7 @@ fn lattice_tetmesh<'py>(
     };
     let l = py
         .detach(|| lattice(&v, &f, size))
-        .map_err(|e| input_error(py, &e))?;
+        .map_err(|e| input_error(&e))?;
     let t: Vec<[i64; 4]> = l.tets.iter().map(|t| t.map(i64::from)).collect();
     Ok((
         rows_to_py(py, &l.vertices),
@@ -57,9 +58,7 @@ fn interior_faces<'py>(
 ) -> PyResult<(Bound<'py, PyArray2<i64>>, Bound<'py, PyArray2<i64>>)> {
     let t = index_rows::<4>("tets", &tets)?;
     if t.iter().flatten().any(|&i| i as usize >= node_count) {
-        return Err(crate::errors::invalid(
-            "tets refer to nodes beyond node_count",
-        ));
+        return Err(invalid("tets refer to nodes beyond node_count"));
     }
     let identity: Vec<u32> = (0..node_count as u32).collect();
     let faces = py.detach(|| RestFaces::build(&t, &identity));
@@ -79,32 +78,12 @@ fn interior_faces<'py>(
 fn vec3(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<[f64; 3]> {
     let s = scalars(a);
     if s.len() != 3 {
-        return Err(crate::errors::invalid(format!(
+        return Err(invalid(format!(
             "{name}: expected 3 values, got {}",
             s.len()
         )));
     }
     Ok([s[0], s[1], s[2]])
-}
-
-fn rows<const K: usize>(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; K]>> {
-    let v = a.as_array();
-    if v.ncols() != K {
-        return Err(crate::errors::invalid(format!(
-            "{name}: expected shape (n, {K}), got {:?}",
-            v.shape()
-        )));
-    }
-    Ok(v.rows()
-        .into_iter()
-        .map(|r| {
-            let mut out = [0.0; K];
-            for (k, x) in r.iter().enumerate() {
-                out[k] = *x;
-            }
-            out
-        })
-        .collect())
 }
 
 /// Run the fracture solver. `spheres` rows: centre, velocity, radius, release time; `plates` rows: point,
@@ -158,7 +137,7 @@ fn simulate<'py>(
     let nodes = crate::convert::indices("prescribed_nodes", &prescribed_nodes)?;
     let pv = points("prescribed_velocities", &prescribed_velocities)?;
     if pv.len() != nodes.len() {
-        return Err(crate::errors::invalid(
+        return Err(invalid(
             "prescribed_velocities needs one row per prescribed node",
         ));
     }
@@ -170,7 +149,7 @@ fn simulate<'py>(
         velocities: points("velocities", &velocities)?,
         gravity: vec3("gravity", &gravity)?,
         ground,
-        spheres: rows::<8>("spheres", &spheres)?
+        spheres: float_rows::<8>("spheres", &spheres)?
             .into_iter()
             .map(|r| Sphere {
                 center: [r[0], r[1], r[2]],
@@ -179,7 +158,7 @@ fn simulate<'py>(
                 release: r[7],
             })
             .collect(),
-        plates: rows::<10>("plates", &plates)?
+        plates: float_rows::<10>("plates", &plates)?
             .into_iter()
             .map(|r| Plate {
                 point: [r[0], r[1], r[2]],
@@ -246,10 +225,12 @@ fn simulate<'py>(
             return Err(callback_error
                 .unwrap_or_else(|| pyo3::exceptions::PyKeyboardInterrupt::new_err("interrupted")))
         }
-        Err(e) => return Err(input_error(py, &e)),
+        Err(e) => return Err(input_error(&e)),
     };
     let a = &out.animation;
-    let d = PyDict::new(py);
+    let d = fields! {
+        py, &out, pieces, separated_faces, flagged_faces, healed_faces, substeps, deepest_contact
+    };
     d.set_item("rest_positions", rows_to_py(py, &a.rest_positions))?;
     let t: Vec<[i64; 4]> = a.tets.iter().map(|t| t.map(i64::from)).collect();
     d.set_item("tets", rows_to_py(py, &t))?;
@@ -277,12 +258,6 @@ fn simulate<'py>(
         .map(|&x| x as i64)
         .collect();
     d.set_item("node_origin", origin.into_pyarray(py))?;
-    d.set_item("pieces", out.pieces)?;
-    d.set_item("separated_faces", out.separated_faces)?;
-    d.set_item("flagged_faces", out.flagged_faces)?;
-    d.set_item("healed_faces", out.healed_faces)?;
-    d.set_item("substeps", out.substeps)?;
-    d.set_item("deepest_contact", out.deepest_contact)?;
     Ok(d)
 }
 

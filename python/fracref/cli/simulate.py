@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from .. import _core
 from ..errors import InputError
 from ..lowres import save_lowres, save_pvd
 from ..sim import DEFAULT_MATERIAL, MATERIALS, SCENARIO_PARAMS, SCENARIOS, simulate
@@ -35,9 +36,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--material", choices=sorted(MATERIALS), default=None,
                    help="material preset (default: the scenario's, see above)")
     p.add_argument("--tets", type=int, default=3000, help="approximate number of lattice tets")
-    p.add_argument("--duration", type=float, default=2.0, help="seconds to simulate")
-    p.add_argument("--fps", type=float, default=30.0, help="output frames per second")
-    p.add_argument("--seed", type=int, default=0, help="seed of the per-face strength variation")
+    core = _core.defaults()["sim"]
+    p.add_argument("--duration", type=float, default=core["duration"], help="seconds to simulate")
+    p.add_argument("--fps", type=float, default=core["fps"], help="output frames per second")
+    p.add_argument("--seed", type=int, default=core["seed"], help="seed of the per-face strength variation")
     p.add_argument("--substeps", type=int, default=None, help="solver substeps per frame (default: about 1200 per second)")
     p.add_argument("--size", type=float, default=None,
                    help="simulate as if the object were this many metres across (bounding-box diagonal); "

@@ -25,14 +25,10 @@ PRESETS: dict[str, str] = {
 }
 """Preset name → what it looks like."""
 
-DEFAULTS: dict[str, dict[str, float]] = {
-    "rock": {"scale": 0.25, "s_min": 0.2},
-    "clay": {"scale": 0.5, "s_min": 0.3},
-    "wood": {"scale": 0.1, "s_min": 0.15},
-    "marble": {"scale": 0.3, "s_min": 0.1},
-    "glass": {"scale": 0.05, "s_min": 0.9},
-}
-"""Per-preset defaults of ``scale`` and ``s_min``."""
+DEFAULTS: dict[str, dict[str, float]] = _core.defaults()["presets"]
+"""Per-preset defaults of ``scale``, ``s_min`` and ``feature_scale`` (the scale ``fracref refine``
+gives it, in mean low-res crack edges ℓ), as the core defines them (``field/preset.rs``)."""
+_PARAMS = _core.defaults()["preset"]
 
 PARAMETERS: dict[str, str] = {
     "scale": "feature size in scene units (grain size, ring spacing, vein spacing)",
@@ -68,8 +64,8 @@ def preset(
     *,
     scale: float | None = None,
     s_min: float | None = None,
-    contrast: float = 1.0,
-    seed: int = 0,
+    contrast: float = _PARAMS["contrast"],
+    seed: int = _PARAMS["seed"],
     axis: Sequence[float] | None = None,
     center: Sequence[float] | None = None,
     strength: float | None = None,

@@ -55,8 +55,8 @@ def mean_edge_length(crack: Any) -> float:
 
 
 def default_width(crack: Any) -> float:
-    """The default stress band width: 1.5 × :func:`mean_edge_length`."""
-    return 1.5 * mean_edge_length(crack)
+    """The default stress band width: 1.5 × :func:`mean_edge_length` (the core's ``WIDTH_EDGES``)."""
+    return _core.defaults()["stress"]["width_edges"] * mean_edge_length(crack)
 
 
 def combine(*fields: _core.Field, op: str = "min", weights: Any = None) -> _core.Field:

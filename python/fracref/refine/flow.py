@@ -15,6 +15,9 @@ from .crack import RefinedCrack
 
 __all__ = ["RefineStats", "refine_crack"]
 
+_D = _core.defaults()["refine"]
+"""The core's ``RefineOptions::default()``: the one definition of every default below."""
+
 
 @dataclass(frozen=True)
 class RefineStats:
@@ -71,18 +74,18 @@ def refine_crack(
     field: _core.Field,
     *,
     surface: Any = None,
-    target_edge: float = 0.0,
-    max_edge: float = 0.0,
-    coarse_factor: float = 4.0,
-    vertex_budget: int = 100_000,
-    iterations: int = 6,
-    flow_steps: int = 8,
-    travel_sweeps: int = 4,
-    candidates: int = 4,
-    resolve_tolerance: float = 1e-3,
-    cage_margin: float = 0.0,
-    seed: int = 0,
-    check_invariants: bool = False,
+    target_edge: float = _D["target_edge"],
+    max_edge: float = _D["max_edge"],
+    coarse_factor: float = _D["coarse_factor"],
+    vertex_budget: int = _D["vertex_budget"],
+    iterations: int = _D["iterations"],
+    flow_steps: int = _D["flow_steps"],
+    travel_sweeps: int = _D["travel_sweeps"],
+    candidates: int = _D["candidates"],
+    resolve_tolerance: float = _D["resolve_tolerance"],
+    cage_margin: float = _D["cage_margin"],
+    seed: int = _D["seed"],
+    check_invariants: bool = _D["check_invariants"],
     return_stats: bool = False,
 ) -> RefinedCrack | tuple[RefinedCrack, RefineStats]:
     """Refine the crack of ``anim`` toward low ψ (``field``), in material space.
@@ -108,30 +111,12 @@ def refine_crack(
     """
     if not isinstance(field, _core.Field):
         raise InputError(f"field must be a fracref Field (e.g. Field.uniform(1.0)), got {type(field).__name__}")
-    for name, value in (("vertex_budget", vertex_budget), ("iterations", iterations), ("flow_steps", flow_steps),
-                        ("travel_sweeps", travel_sweeps),
-                        ("candidates", candidates), ("seed", seed)):
-        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 0:
+    options = {k: v for k, v in locals().items() if k in _D}  # typed as the core default, below
+    for name, value in options.items():
+        if type(_D[name]) is int and (not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 0):
             raise InputError(f"{name} = {value!r}: must be a non-negative integer")
     sv, sf = _surface(surface) if surface is not None else (None, None)
-    crack, stats = _core.refine_crack(
-        anim.core,
-        field,
-        sv,
-        sf,
-        target_edge=float(target_edge),
-        max_edge=float(max_edge),
-        coarse_factor=float(coarse_factor),
-        vertex_budget=int(vertex_budget),
-        iterations=int(iterations),
-        flow_steps=int(flow_steps),
-        travel_sweeps=int(travel_sweeps),
-        candidates=int(candidates),
-        resolve_tolerance=float(resolve_tolerance),
-        cage_margin=float(cage_margin),
-        seed=int(seed),
-        check_invariants=bool(check_invariants),
-    )
+    crack, stats = _core.refine_crack(anim.core, field, sv, sf, **{k: type(_D[k])(v) for k, v in options.items()})
     refined = RefinedCrack.from_dict(crack)
     if not return_stats:
         return refined

@@ -26,6 +26,8 @@ from .mesh import TET_SUFFIXES, load_tetmesh, tetmesh
 
 __all__ = ["Material", "MATERIALS", "SCENARIOS", "DEFAULT_MATERIAL", "SCENARIO_PARAMS", "simulate", "interior_faces"]
 
+_SIM = _core.defaults()["sim"]  # SimOptions::default(): the one definition of these defaults
+
 
 @dataclass(frozen=True)
 class Material:
@@ -248,14 +250,14 @@ def simulate(
     scenario: str = "drop",
     material: str | Material | None = None,
     tets: int | None = 3000,
-    duration: float = 2.0,
-    fps: float = 30.0,
-    seed: int = 0,
+    duration: float = _SIM["duration"],
+    fps: float = _SIM["fps"],
+    seed: int = _SIM["seed"],
     substeps: int | None = None,
-    iterations: int = 1,
+    iterations: int = _SIM["iterations"],
     size: float | None = None,
     strength: Any = None,
-    min_piece: float = 0.01,
+    min_piece: float = _SIM["min_piece"],
     heal_slits: float | None = None,
     progress: Callable[[int, int], object] | None = None,
     repair: bool = False,
@@ -272,7 +274,7 @@ def simulate(
     callable of rest points (uniform when None). ``min_piece``: nothing smaller than this fraction of the
     object's volume (and never fewer than a few tets) breaks off. ``heal_slits``: partial cracks
     (slits) whose sides never move apart by more than this fraction of the mean edge are closed
-    again afterwards (None: the core's default, 0.25; 0 keeps them all). ``params``: the scenario's parameters
+    again afterwards (None: the core's default; 0 keeps them all). ``params``: the scenario's parameters
     (:data:`SCENARIO_PARAMS`). ``progress(done, total)`` is called after every frame.
 
     ``size``: simulate as if the object's bounding-box diagonal were this many metres. By
@@ -360,7 +362,7 @@ def simulate(
         substeps=int(substeps),
         iterations=int(iterations),
         seed=int(seed),
-        max_separations=0,
+        max_separations=_SIM["max_separations"],
         min_piece=float(min_piece),
         heal_slits=None if heal_slits is None else float(heal_slits),
         progress=progress,

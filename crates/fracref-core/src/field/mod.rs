@@ -35,8 +35,8 @@ use crate::mesh::Vec3;
 
 pub use band::{BandOptions, NarrowBand};
 pub use compose::{Compose, ComposeOp};
-pub use preset::{preset, PresetParams, PRESETS};
-pub use stress::{StressField, StressOptions};
+pub use preset::{preset, PresetParams, PRESETS, PRESET_DEFAULTS};
+pub use stress::{StressField, StressOptions, WIDTH_EDGES};
 pub use volume::{Outside, Volume, VolumeOptions};
 pub use voxelized::Voxelized;
 

@@ -14,7 +14,7 @@
 //! | `axis` | wood: the trunk axis; marble: the normal of the vein layering |
 //! | `center` | wood: a point on the trunk axis; other presets: the pattern origin |
 //!
-//! | preset | pattern | defaults (scale, s_min) |
+//! | preset | pattern | defaults (scale, s_min: [`PRESET_DEFAULTS`]) |
 //! |---|---|---|
 //! | `uniform` | constant `strength` (default 1) | — |
 //! | `rock` | Worley cells of size `scale`; weak along the grain boundaries (F2 − F1 ≈ 0), band width 0.08 · scale / contrast | 0.25, 0.2 |
@@ -32,6 +32,18 @@ use crate::mesh::vec3::{add, cross, dot, norm, scale, sub, Vec3};
 
 /// The preset names, in the order documentation lists them.
 pub const PRESETS: [&str; 6] = ["uniform", "rock", "clay", "wood", "marble", "glass"];
+
+/// The one definition of each pattern preset's defaults: `(name, scale, s_min, feature)`, where
+/// `feature` is the feature size in mean low-res crack edges ℓ that `fracref refine` uses when
+/// no scale is given (features of the order of the crack's resolution are what the refined
+/// crack can follow; a grain of the object's size leaves the coarse crack as it is).
+pub const PRESET_DEFAULTS: [(&str, f64, f64, f64); 5] = [
+    ("rock", 0.25, 0.2, 2.0),
+    ("clay", 0.5, 0.3, 3.0),
+    ("wood", 0.1, 0.15, 1.0),
+    ("marble", 0.3, 0.1, 2.0),
+    ("glass", 0.05, 0.9, 0.5),
+];
 
 /// Parameters of a preset; `None` means the preset's default (see the module table).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -68,22 +80,16 @@ impl Default for PresetParams {
 
 /// The preset `name` with `params`. Errors name the bad parameter and its valid range.
 pub fn preset(name: &str, params: &PresetParams) -> Result<Arc<dyn StrengthField>, FieldError> {
-    let defaults = match name {
-        "uniform" => {
-            let strength = check_s_min("strength", params.strength.unwrap_or(1.0))?;
-            return Ok(Arc::new(Uniform { strength }));
-        }
-        "rock" => (0.25, 0.2),
-        "clay" => (0.5, 0.3),
-        "wood" => (0.1, 0.15),
-        "marble" => (0.3, 0.1),
-        "glass" => (0.05, 0.9),
-        _ => {
-            return Err(FieldError::UnknownPreset {
-                name: name.to_string(),
-            })
-        }
+    if name == "uniform" {
+        let strength = check_s_min("strength", params.strength.unwrap_or(1.0))?;
+        return Ok(Arc::new(Uniform { strength }));
+    }
+    let Some(&(_, scale_0, s_min_0, _)) = PRESET_DEFAULTS.iter().find(|d| d.0 == name) else {
+        return Err(FieldError::UnknownPreset {
+            name: name.to_string(),
+        });
     };
+    let defaults = (scale_0, s_min_0);
     let p = Pattern {
         scale: positive("scale", params.scale.unwrap_or(defaults.0))?,
         s_min: check_s_min("s_min", params.s_min.unwrap_or(defaults.1))?,

@@ -44,9 +44,12 @@ pub fn mean_edge_length(vertices: &[Vec3], faces: &[[u32; 3]]) -> f64 {
     total / edges.len().max(1) as f64
 }
 
-/// The default stress band width: 1.5 × [`mean_edge_length`] of the crack.
+/// The default stress band width in mean crack edges (see the module doc).
+pub const WIDTH_EDGES: f64 = 1.5;
+
+/// The default stress band width: [`WIDTH_EDGES`] × [`mean_edge_length`] of the crack.
 pub fn default_width(vertices: &[Vec3], faces: &[[u32; 3]]) -> f64 {
-    1.5 * mean_edge_length(vertices, faces)
+    WIDTH_EDGES * mean_edge_length(vertices, faces)
 }
 
 /// ψ = s · (1 + (d/w)²), with s = 1 outside the exterior surface when one is given.
@@ -78,7 +81,7 @@ impl StressField {
         let mean_edge = mean_edge_length(vertices, faces);
         let width = match options.width {
             Some(w) => positive("width", w)?,
-            None => 1.5 * mean_edge,
+            None => WIDTH_EDGES * mean_edge,
         };
         if !(width > 0.0) {
             return Err(FieldError::Parameter {

@@ -1,0 +1,67 @@
+//! `defaults()`: the core's `Default`s and preset table as dicts, so the Python layer states
+//! no default of its own (tests/test_defaults.py keeps the stub, wrappers and CLI to them).
+
+use fracref_core::field::{PresetParams, PRESET_DEFAULTS, WIDTH_EDGES};
+use fracref_core::refine::RefineOptions;
+use fracref_core::sim::SimOptions;
+use pyo3::prelude::*;
+use pyo3::types::{IntoPyDict, PyDict};
+
+/// A dict of the named (copied) fields of a struct value or reference.
+macro_rules! fields {
+    ($py:expr, $value:expr, $($f:ident),+) => {{
+        let (d, v) = (PyDict::new($py), $value);
+        $(d.set_item(stringify!($f), v.$f)?;)+
+        d
+    }};
+}
+pub(crate) use fields;
+
+/// `Type { field: field.unwrap_or(Type::default().field), .. }` for binding parameters named
+/// as the fields: `None` means the core's `Default`.
+macro_rules! or_default {
+    ($t:ident: $($f:ident),+) => {{
+        let d = $t::default();
+        $t { $($f: $f.unwrap_or(d.$f)),+ }
+    }};
+}
+pub(crate) use or_default;
+
+/// `{"refine": RefineOptions, "sim": SimOptions, "preset": PresetParams' contrast and seed,
+/// "presets": {name: {scale, s_min, feature_scale}}, "stress": {width_edges}}`, each the core's
+/// `Default` (`feature_scale`: the scale `fracref refine` gives a preset, in mean crack edges).
+#[pyfunction]
+fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let refine = fields! {
+        py, RefineOptions::default(), target_edge, max_edge, coarse_factor, vertex_budget,
+        iterations, flow_steps, travel_sweeps, candidates, resolve_tolerance, cage_margin, seed,
+        check_invariants
+    };
+    let sim = fields! {
+        py, SimOptions::default(), duration, fps, substeps, iterations, seed, max_separations,
+        min_piece, heal_slits
+    };
+    let presets = PyDict::new(py);
+    for (name, scale, s_min, feature) in PRESET_DEFAULTS {
+        let entry = [
+            ("scale", scale),
+            ("s_min", s_min),
+            ("feature_scale", feature),
+        ];
+        presets.set_item(name, entry.into_py_dict(py)?)?;
+    }
+    let d = PyDict::new(py);
+    d.set_item("refine", refine)?;
+    d.set_item("sim", sim)?;
+    d.set_item(
+        "preset",
+        fields! { py, PresetParams::default(), contrast, seed },
+    )?;
+    d.set_item("presets", presets)?;
+    d.set_item("stress", [("width_edges", WIDTH_EDGES)].into_py_dict(py)?)?;
+    Ok(d)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(defaults, m)?)
+}

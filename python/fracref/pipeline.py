@@ -377,9 +377,9 @@ def refine(
             "travel_retried_from": retried,
         },
         "validation": {
-            "all_closed": not any("open" in p or "boundary" in p for p in check.problems),
-            "all_manifold": not any("manifold" in p for p in check.problems),
-            "problems": check.problems,
+            "all_closed": check.closed,
+            "all_manifold": check.manifold,
+            "problems": [str(p) for p in check.problems],
             "volume_relative_error": abs(check.total_volume - check.expected_volume) / abs(check.expected_volume),
             "max_gap_before_fracture": gap,
             "crack_intersecting_pairs": len(crack_intersections(refined.vertices, refined.faces)),

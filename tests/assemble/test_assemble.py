@@ -181,6 +181,29 @@ def test_validation_reports_and_raises():
     assert any("volumes sum" in p for p in validate_fragments(half).problems)
 
 
+def test_validation_codes_say_which_property_failed():
+    """The report's closed / manifold come from the problems' codes, not their words."""
+    frags = assemble(sphere(), plane_crack((1.0, 0.5, 0.5), (0.2, 0.1, 1.0)), BLOCK)
+    f = frags[1]
+    n = len(f.vertices)
+
+    def report(vertices, faces):  # noqa: ANN001, ANN202
+        return validate_fragments(Fragments(fragments=[type(f)(**{**f.__dict__, "vertices": vertices, "faces": faces})]))
+
+    assert report(f.vertices, f.faces).problems == []
+    opened = report(f.vertices, f.faces[:-1])
+    assert [p.code for p in opened.problems] == ["open"] and not opened.closed and opened.manifold
+    # A second copy sharing one vertex with the first: closed, but pinched at that vertex.
+    second = f.faces + n
+    second[second == n] = 0
+    pinched = report(np.concatenate([f.vertices, f.vertices + 3.0]), np.concatenate([f.faces, second]))
+    assert "non_manifold_vertex" in {p.code for p in pinched.problems} and pinched.closed and not pinched.manifold
+    fin = report(np.concatenate([f.vertices, [[9.0, 9.0, 9.0]]]), np.concatenate([f.faces, [[*f.faces[0][:2], n]]]))
+    assert {"non_manifold_edge", "open"} <= {p.code for p in fin.problems} and not fin.closed and not fin.manifold
+    half = Fragments(fragments=[frags[0]], exterior_volume=frags.exterior_volume)
+    assert [p.code for p in validate_fragments(half).problems] == ["volume"]
+
+
 SHAPES = {"sphere": sphere, "torus": torus, "box": box}
 
 

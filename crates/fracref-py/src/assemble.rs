@@ -2,7 +2,7 @@
 
 use fracref_core::assemble::{
     assemble as core_assemble, validate_fragments as core_validate, AssembleError, AssembleOptions,
-    FaceKind, Fragment, PieceLookup,
+    FaceKind, Fragment, FragmentProblem, PieceLookup,
 };
 use fracref_core::mesh::tri::self_intersections;
 use fracref_core::refine::{RefinedCrack, VertexKind};
@@ -112,14 +112,15 @@ fn assemble<'py>(
     Ok(d)
 }
 
-/// Problems of a fragment set: `meshes` is a list of `(piece, vertices, faces)`.
+/// Problems of a fragment set as `(code, message)`: `meshes` is a list of `(piece, vertices,
+/// faces)`; the code is the surface problem's (`SurfaceProblem::code`) or `"volume"`.
 #[pyfunction]
 #[pyo3(signature = (meshes, exterior_volume = None))]
 fn validate_fragments(
     py: Python<'_>,
     meshes: Vec<(u32, PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, i64>)>,
     exterior_volume: Option<f64>,
-) -> PyResult<Vec<String>> {
+) -> PyResult<Vec<(&'static str, String)>> {
     let mut frags = Vec::with_capacity(meshes.len());
     for (i, (piece, v, f)) in meshes.iter().enumerate() {
         let vertices = points(&format!("fragment {i} vertices"), v)?;
@@ -138,7 +139,10 @@ fn validate_fragments(
     Ok(py
         .detach(|| core_validate(&frags, exterior_volume))
         .iter()
-        .map(|p| p.to_string())
+        .map(|p| match p {
+            FragmentProblem::Surface { problem, .. } => (problem.code(), p.to_string()),
+            FragmentProblem::Volume { .. } => ("volume", p.to_string()),
+        })
         .collect())
 }
 

@@ -20,7 +20,7 @@ from ..refine.crack import RefinedCrack
 from ..surface import Surface, barycentric
 from .fragments import Fragment, Fragments
 
-__all__ = ["AssembleError", "DegenerateCrackError", "FragmentReport", "assemble", "validate_fragments"]
+__all__ = ["AssembleError", "DegenerateCrackError", "FragmentReport", "Problem", "assemble", "validate_fragments"]
 
 
 class AssembleError(InputError):
@@ -323,12 +323,23 @@ def assemble(
     )
 
 
+class Problem(str):
+    """A defect's message (a ``str``) with ``code``, its kind: ``SurfaceProblem::code`` of the core
+    (open, non_manifold_edge, non_manifold_vertex, inconsistent, inward, degenerate, bad_face),
+    ``volume`` or ``zero_area``."""
+
+    def __new__(cls, code: str, message: str) -> Problem:
+        self = super().__new__(cls, message)
+        self.code = code
+        return self
+
+
 @dataclass(frozen=True)
 class FragmentReport:
     """What :func:`validate_fragments` found."""
 
-    problems: list[str] = field(default_factory=list)
-    """Every defect, one message each (empty when valid)."""
+    problems: list[Problem] = field(default_factory=list)
+    """Every defect, one message each with its code (empty when valid)."""
     volumes: list[float] = field(default_factory=list)
     """Signed volume of each fragment."""
     expected_volume: float | None = None
@@ -338,6 +349,16 @@ class FragmentReport:
     def ok(self) -> bool:
         """True when no problem was found."""
         return not self.problems
+
+    @property
+    def closed(self) -> bool:
+        """True when every fragment is closed (no edge with a single face)."""
+        return not any(p.code == "open" for p in self.problems)
+
+    @property
+    def manifold(self) -> bool:
+        """True when every fragment is edge- and vertex-manifold."""
+        return not any(p.code in ("non_manifold_edge", "non_manifold_vertex") for p in self.problems)
 
     @property
     def total_volume(self) -> float:
@@ -359,11 +380,11 @@ def validate_fragments(fragments: Fragments, surface: Surface | None = None, *, 
         (int(f.piece), np.ascontiguousarray(f.vertices, dtype=np.float64), np.ascontiguousarray(f.faces, dtype=np.int64))
         for f in fragments
     ]
-    problems = list(_core.validate_fragments(meshes, expected))
+    problems = [Problem(code, message) for code, message in _core.validate_fragments(meshes, expected)]
     for i, (piece, V, F) in enumerate(meshes):
         zero = _zero_area_faces(V, F)
         if zero:
-            problems.append(f"fragment {i} (piece {piece}): {zero} zero-area face(s) (as exported in float32)")
+            problems.append(Problem("zero_area", f"fragment {i} (piece {piece}): {zero} zero-area face(s) (as exported in float32)"))
     report = FragmentReport(problems=problems, volumes=[f.volume() for f in fragments], expected_volume=expected)
     if raise_on_error and problems:
         raise AssembleError("invalid fragments: " + "; ".join(problems))

@@ -71,6 +71,23 @@ pub enum SurfaceProblem {
     },
 }
 
+impl SurfaceProblem {
+    /// The problem's kind as a stable code for programs (`"open"`, `"non_manifold_edge"`, ...):
+    /// what callers test instead of the message's words.
+    pub fn code(&self) -> &'static str {
+        use SurfaceProblem::*;
+        match self {
+            BadFace { .. } => "bad_face",
+            Degenerate { .. } => "degenerate",
+            Open { .. } => "open",
+            NonManifoldEdge { .. } => "non_manifold_edge",
+            NonManifoldVertex { .. } => "non_manifold_vertex",
+            Inconsistent { .. } => "inconsistent",
+            Inward { .. } => "inward",
+        }
+    }
+}
+
 /// Signed volume enclosed by a closed, consistently oriented surface (positive when outward).
 pub fn signed_volume(vertices: &[Vec3], faces: &[[u32; 3]]) -> f64 {
     faces

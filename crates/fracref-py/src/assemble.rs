@@ -2,7 +2,7 @@
 
 use fracref_core::assemble::{
     assemble as core_assemble, validate_fragments as core_validate, AssembleError, AssembleOptions,
-    FaceKind, Fragment, PieceLookup,
+    FaceKind, Fragment, FragmentProblem, PieceLookup,
 };
 use fracref_core::mesh::tri::self_intersections;
 use fracref_core::refine::{RefinedCrack, VertexKind};
@@ -12,20 +12,15 @@ use pyo3::types::{PyDict, PyList};
 
 use crate::convert::{index_rows, indices, points, rows_to_py, triangle_mesh};
 
-/// A `fracref.assemble.AssembleError` with the core message.
-fn assemble_error(py: Python<'_>, e: &AssembleError) -> PyErr {
-    if let AssembleError::Cancelled(_) = e {
-        return crate::cancel::cancelled_error();
+/// A `fracref.assemble.AssembleError` (`DegenerateCrackError` for a degenerate crack) with the
+/// core message.
+fn assemble_error(e: &AssembleError) -> PyErr {
+    use crate::errors::{AssembleError as PyAssembleError, DegenerateCrackError};
+    match e {
+        AssembleError::Cancelled(_) => crate::cancel::cancelled_error(),
+        AssembleError::Degenerate { .. } => DegenerateCrackError::new_err(e.to_string()),
+        _ => PyAssembleError::new_err(e.to_string()),
     }
-    if let AssembleError::Degenerate { .. } = e {
-        return crate::errors::exception(
-            py,
-            "fracref.assemble.assemble",
-            "DegenerateCrackError",
-            e,
-        );
-    }
-    crate::errors::exception(py, "fracref.assemble.assemble", "AssembleError", e)
 }
 
 fn fragment_dict<'py>(py: Python<'py>, f: &Fragment) -> PyResult<Bound<'py, PyDict>> {
@@ -104,7 +99,7 @@ fn assemble<'py>(
     };
     let out = py
         .detach(|| core_assemble(&ev, &ef, &crack, &lookup, &options))
-        .map_err(|e| assemble_error(py, &e))?;
+        .map_err(|e| assemble_error(&e))?;
     let d = PyDict::new(py);
     let list = PyList::empty(py);
     for f in &out.fragments {
@@ -117,14 +112,15 @@ fn assemble<'py>(
     Ok(d)
 }
 
-/// Problems of a fragment set: `meshes` is a list of `(piece, vertices, faces)`.
+/// Problems of a fragment set as `(code, message)`: `meshes` is a list of `(piece, vertices,
+/// faces)`; the code is the surface problem's (`SurfaceProblem::code`) or `"volume"`.
 #[pyfunction]
 #[pyo3(signature = (meshes, exterior_volume = None))]
 fn validate_fragments(
     py: Python<'_>,
     meshes: Vec<(u32, PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, i64>)>,
     exterior_volume: Option<f64>,
-) -> PyResult<Vec<String>> {
+) -> PyResult<Vec<(&'static str, String)>> {
     let mut frags = Vec::with_capacity(meshes.len());
     for (i, (piece, v, f)) in meshes.iter().enumerate() {
         let vertices = points(&format!("fragment {i} vertices"), v)?;
@@ -143,7 +139,10 @@ fn validate_fragments(
     Ok(py
         .detach(|| core_validate(&frags, exterior_volume))
         .iter()
-        .map(|p| p.to_string())
+        .map(|p| match p {
+            FragmentProblem::Surface { problem, .. } => (problem.code(), p.to_string()),
+            FragmentProblem::Volume { .. } => ("volume", p.to_string()),
+        })
         .collect())
 }
 

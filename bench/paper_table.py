@@ -5,7 +5,9 @@
 Each case is simulated once (timed apart), then refined end to end (``fracref.pipeline.refine``)
 ``1 + repeats`` times: a warm-up, then the median of ``repeats``. *Generation* is what the paper
 times: extract + field + refine + assemble + bind + evaluating every frame in memory; the disk
-export is timed separately (one ``.usdc``). Results go to ``bench/results/paper_table.json`` with
+export is timed separately (one ``.usdc``). The core's fixed reference kernel
+(``_core.reference_kernel_seconds``, a single-threaded float chain) is timed in the same run, and
+every generation time is also given in its units (u), which compare across machines. Results go to ``bench/results/paper_table.json`` with
 the machine, the build and the commit. A case that fails is reported as failed, with its error.
 """
 
@@ -89,7 +91,17 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--quick", action="store_true", help="a quarter of the vertex budgets (a smoke run)")
     args = ap.parse_args()
+    from fracref import _core
+
+    # The reference kernel before and after the cases (median of five), in this same run: every
+    # time is also given in its units, which machines of different speed share.
+    kernel = [_core.reference_kernel_seconds() for _ in range(5)]
     results = [run_case(c, args.repeats, args.quick) for c in args.cases.split(",")]
+    kernel += [_core.reference_kernel_seconds() for _ in range(5)]
+    unit = statistics.median(kernel)
+    for r in results:
+        if "generation_seconds" in r:
+            r["generation_units"] = r["generation_seconds"] / unit
     rows = []
     for r in results:
         if "error" in r:
@@ -97,18 +109,20 @@ def main() -> None:
             continue
         v = r["validation"]
         rows.append([
-            r["case"], r["paper_seconds"], r["generation_seconds"], f"{r['ratio_to_paper']:.2f}",
+            r["case"], r["paper_seconds"], f"{r['generation_seconds']:.2f} ({r['generation_units']:.0f} u)", f"{r['ratio_to_paper']:.2f}",
             f"{r['output_vertices']:,} / {r['paper_vertices']:,}", r["fragments"],
             f"{r['simulate_seconds']:.1f} / {r['export_usdc_seconds']:.1f}",
             f"closed {v['all_closed']} vol.err {v['volume_relative_error']:.1e} gap {v['max_gap_before_fracture']:.1e} "
             f"crack ∩ {v['crack_intersecting_pairs']}",
         ])
     print_table(
-        "paper table (generation = extract+field+refine+assemble+bind+animate; median of runs)",
+        f"paper table (generation = extract+field+refine+assemble+bind+animate; median of runs; "
+        f"u = the reference kernel, {unit:.3f} s here)",
         ["case", "paper s", "ours s", "ratio", "vertices ours/paper", "fragments", "sim/export s", "validation"],
         rows,
     )
-    path = write_json("paper_table", {"repeats": args.repeats, "quick": args.quick, "cases": results})
+    path = write_json("paper_table", {"repeats": args.repeats, "quick": args.quick, "reference_kernel_seconds": unit,
+                                      "reference_kernel_runs": kernel, "cases": results})
     print(f"wrote {path}")
 
 

@@ -31,6 +31,7 @@ pub mod export;
 pub mod field;
 pub mod lowres;
 pub mod mesh;
+pub mod reference;
 pub mod refine;
 pub mod rig;
 pub mod sim;

@@ -44,7 +44,7 @@ fn corner(faces: &[[u32; 3]], s: u32, v: u32) -> u32 {
 }
 
 /// Every (undirected edge key `a << 32 | b` with a < b, face) pair, sorted.
-fn edge_faces(faces: &[[u32; 3]]) -> Vec<(u64, u32)> {
+pub(super) fn edge_faces(faces: &[[u32; 3]]) -> Vec<(u64, u32)> {
     let mut half: Vec<(u64, u32)> = faces
         .par_iter()
         .enumerate()
@@ -64,7 +64,7 @@ fn edge_key(a: u32, b: u32) -> u64 {
 }
 
 /// Call `visit(a, b, faces)` for each edge `a < b` of the sorted `half` list.
-fn for_each_edge(half: &[(u64, u32)], mut visit: impl FnMut(u32, u32, &[(u64, u32)])) {
+pub(super) fn for_each_edge(half: &[(u64, u32)], mut visit: impl FnMut(u32, u32, &[(u64, u32)])) {
     let mut start = 0;
     while start < half.len() {
         let key = half[start].0;

@@ -386,30 +386,14 @@ fn extend_boundary(crack: &RefinedCrack, distance: f64) -> Vec<Vec3> {
         return out;
     }
     let p = |i: u32| crack.vertices[i as usize];
-    let mut half: Vec<(u64, u32)> = Vec::with_capacity(3 * crack.faces.len());
-    for (f, t) in crack.faces.iter().enumerate() {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            half.push(((u64::from(a.min(b)) << 32) | u64::from(a.max(b)), f as u32));
-        }
-    }
-    half.sort_unstable();
+    let half = cells::edge_faces(&crack.faces);
     let mut push = vec![[0.0; 3]; out.len()];
     let mut ring: Vec<(f64, u32)> = Vec::new();
-    let mut start = 0;
-    while start < half.len() {
-        let key = half[start].0;
-        let mut end = start + 1;
-        while end < half.len() && half[end].0 == key {
-            end += 1;
-        }
-        let (a, b) = ((key >> 32) as u32, key as u32);
-        let group = &half[start..end];
-        start = end;
+    cells::for_each_edge(&half, |a, b, group| {
         let e = sub(p(b), p(a));
         let le = norm(e);
         if !(le > 0.0) {
-            continue;
+            return;
         }
         let d = scale(e, 1.0 / le);
         // Each face's direction away from the edge, in its plane; angles about d from the
@@ -431,7 +415,7 @@ fn extend_boundary(crack: &RefinedCrack, distance: f64) -> Vec<Vec3> {
             });
             ring.push((dot(w, v).atan2(dot(w, u)), f));
         }
-        let Some((u, v)) = basis else { continue };
+        let Some((u, v)) = basis else { return };
         ring.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
         let runs_ab = |f: u32| {
             let t = crack.faces[f as usize];
@@ -463,7 +447,7 @@ fn extend_boundary(crack: &RefinedCrack, distance: f64) -> Vec<Vec3> {
             push[a as usize] = add(push[a as usize], dir);
             push[b as usize] = add(push[b as usize], dir);
         }
-    }
+    });
     for (v, d) in push.iter().enumerate() {
         let l = norm(*d);
         if l > 0.0 {

@@ -185,7 +185,10 @@ def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np
                 for g in faces_of[b] - shared:
                     row = F[g].copy()
                     row[row == b] = a
-                    if normal(row) @ normal(F[g]) <= 0 or _areas2_both(V, V32, row) <= floor:
+                    # A face that already was a sliver has no normal to fold over and is no
+                    # new sliver: only faces with an area are held to both rules.
+                    was_sliver = _areas2_both(V, V32, F[g]) <= floor
+                    if not was_sliver and (normal(row) @ normal(F[g]) <= 0 or _areas2_both(V, V32, row) <= floor):
                         break
                     moved.append((g, row))
                 else:

@@ -149,8 +149,7 @@ pub struct RefineOptions {
     /// Rounds of remeshing, each followed by flow steps, coarse to fine: round r splits edges
     /// down to `max_edge` × 2^(iterations − 1 − r). Default 6.
     pub iterations: usize,
-    /// Flow steps per round (half of them, rounded up, on the rounds finer than
-    /// [`TRAVEL_ROUNDS`]). Default 8.
+    /// Flow steps per round. Default 8.
     pub flow_steps: usize,
     /// Sweeps of per-vertex line searches per round, before the flow steps (see
     /// [`travel`]; on the rounds of [`TRAVEL_ROUNDS`]): how far the crack may travel toward weak
@@ -503,16 +502,7 @@ pub fn refine_crack(
             &mut samples,
             &cage,
             exterior,
-            &flow::FlowOptions {
-                // The finest rounds (those without travel) flow half as long: bunny at 100,000
-                // vertices, 7.1 → 5.1 s and guard 3.5 → 1.6 s, mean strength 0.647 → 0.655.
-                steps: if round_lengths.max_edge >= TRAVEL_ROUNDS * ell {
-                    flow_options.steps
-                } else {
-                    flow_options.steps.div_ceil(2)
-                },
-                ..flow_options
-            },
+            &flow_options,
             tau,
         )?;
         tau = report.tau;

@@ -14,6 +14,7 @@
 use super::lattice::tet_components;
 use crate::mesh::tet::{RestFaces, TET_FACES};
 use crate::mesh::vec3::{distance, Vec3};
+use crate::mesh::UnionFind;
 
 /// The node topology and trajectories after [`heal_slits`].
 pub(crate) struct Healed {
@@ -52,21 +53,7 @@ pub(crate) fn heal_slits(
         frames[f][j]
     };
     let (piece, _) = tet_components(tets, n);
-    let mut link: Vec<u32> = (0..n as u32).collect();
-    fn find(link: &mut [u32], mut x: u32) -> u32 {
-        while link[x as usize] != x {
-            let up = link[link[x as usize] as usize];
-            link[x as usize] = up;
-            x = up;
-        }
-        x
-    }
-    fn root(class: &mut [usize], mut a: usize) -> usize {
-        while class[a] != a {
-            a = class[a];
-        }
-        a
-    }
+    let mut link = UnionFind::new(n);
     let mut closed = 0;
     for (fi, pair) in faces.interior.iter().enumerate() {
         let [a, b] = *pair;
@@ -95,15 +82,14 @@ pub(crate) fn heal_slits(
         flagged[fi] = false;
         closed += 1;
         for (p, q) in twins {
-            let (rp, rq) = (find(&mut link, p), find(&mut link, q));
-            link[rp.max(rq) as usize] = rp.min(rq);
+            link.union(p, q);
         }
     }
     // Merged nodes in order of their smallest member (each root is its group's smallest).
     let mut merged = vec![u32::MAX; n];
     let mut first_member = Vec::new();
     for j in 0..n as u32 {
-        let r = find(&mut link, j);
+        let r = link.find(j);
         if merged[r as usize] == u32::MAX {
             merged[r as usize] = first_member.len() as u32;
             first_member.push(j);
@@ -127,17 +113,16 @@ pub(crate) fn heal_slits(
         out.extend(first_member.iter().map(|&j| position(f, j as usize)));
         for group in &copies {
             let x: Vec<Vec3> = group.iter().map(|&j| position(f, j as usize)).collect();
-            let mut class: Vec<usize> = (0..group.len()).collect();
+            let mut class = UnionFind::new(group.len());
             for a in 0..group.len() {
                 for b in 0..a {
                     if merged[group[a] as usize] == merged[group[b] as usize] || x[a] == x[b] {
-                        let (ra, rb) = (root(&mut class, a), root(&mut class, b));
-                        class[ra.max(rb)] = ra.min(rb);
+                        class.union(a as u32, b as u32);
                     }
                 }
             }
             for a in 0..group.len() {
-                let r = root(&mut class, a);
+                let r = class.find(a as u32) as usize;
                 // The class follows its oldest copy (the smallest node): a simulated
                 // trajectory, which contact kept out of the other pieces; an average of
                 // copies could sit inside one.

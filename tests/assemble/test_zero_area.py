@@ -96,3 +96,23 @@ def test_a_flip_never_makes_a_face_of_three_collinear_cut_points():
     faces, kind, source = F.copy(), np.zeros(len(F), np.uint8), np.arange(len(F))
     _flip_slivers(V, faces, kind, source)
     assert (_areas2(V, faces) > ZERO).all(), faces.tolist()
+
+
+def test_a_cluster_of_cut_points_nanometres_apart_is_collapsed_whole():
+    # An octahedron whose face 0-2-4 is split around a point a, and again around b and c, each
+    # a nanometre from a: in float32 the three are one point, so the small triangle (a, b, c)
+    # and the needles beside it are all zero-area. Each collapse moves a needle that already
+    # was a sliver; refusing it for being one (as if the collapse had made it) left them all.
+    V = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=float)
+    a = (V[0] + V[2] + V[4]) / 3
+    V = np.vstack([V, a, a + [1e-9, 0, 0], a + [0, 1e-9, 0]])
+    F = np.array([[0, 2, 6], [2, 4, 6], [4, 0, 6], [0, 2, 7], [6, 0, 7], [2, 6, 8], [6, 7, 8], [7, 2, 8],
+                  [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    F = np.delete(F, 0, axis=0)  # face 0-2-6 was split by 7 and 8
+    frag = Fragment(0, V, F, np.zeros(len(F), np.uint8), np.arange(len(F)), np.full(len(V), -1))
+    assert validate_fragments(Fragments([frag])).problems != []  # closed, but zero-area faces
+    V2, F2, kind2, source2, crack2, alive, touched = _collapse_needles(V, F.copy(), frag.face_kind.copy(), frag.face_source.copy(), frag.vertex_crack_face)
+    out = Fragments([Fragment(0, V2, F2, kind2, source2, crack2)])
+    assert validate_fragments(out).ok, validate_fragments(out).problems
+    assert len(V2) == 7 and len(F2) == 10
+    assert out[0].volume() == pytest.approx(4 / 3, rel=1e-9)

@@ -615,6 +615,12 @@ fn slits_that_never_opened_are_closed_and_nothing_else_changes() {
     let raw = simulate(&scene, &weak, &keep, &mut |_, _| true).unwrap();
     let healed = simulate(&scene, &weak, &quick(0.6), &mut |_, _| true).unwrap();
     assert_eq!(raw.healed_faces, 0);
+    // heal_slits = 0 keeps every face flagged by fracture: as many crack rows as faces whose
+    // tets no longer share their nodes.
+    assert_eq!(
+        raw.separated_faces,
+        raw.animation.crack_tets.as_ref().unwrap().len()
+    );
     assert!(raw.animation.validate().is_empty());
     assert!(healed.animation.validate().is_empty());
     let edge = raw.animation.mean_edge_length();

@@ -57,7 +57,8 @@ pub(crate) fn heal_slits(
     let mut closed = 0;
     for (fi, pair) in faces.interior.iter().enumerate() {
         let [a, b] = *pair;
-        if !flagged[fi] || piece[a.tet as usize] != piece[b.tet as usize] {
+        // A tolerance of 0 keeps every slit (even one whose copies never moved apart).
+        if !(tolerance > 0.0) || !flagged[fi] || piece[a.tet as usize] != piece[b.tet as usize] {
             continue;
         }
         let twins: Vec<(u32, u32)> = TET_FACES[a.local as usize]

@@ -55,7 +55,7 @@ def test_every_native_class_and_method_is_in_the_stub():
     [
         lambda: _core.interior_faces(np.full((1, 4), 5, dtype=np.int64), 2),
         lambda: _core.surface_problems(np.zeros((3, 2)), np.zeros((1, 3), dtype=np.int64)),
-        lambda: _core.crack_intersections(np.zeros((3, 3)), np.array([[0, 1, -1]])),
+        lambda: _core.self_intersections(np.zeros((3, 3)), np.array([[0, 1, -1]])),
         lambda: _core.Field.combine([_core.Field.uniform(1.0)], "xor"),
         lambda: _core.Field.uniform(1.0).with_stress(np.eye(3), np.array([[0, 1, 2]]), surface_vertices=np.eye(3)),
     ],

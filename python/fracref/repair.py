@@ -301,7 +301,7 @@ def _topology(V: np.ndarray, F: np.ndarray, origin: np.ndarray, counts: dict[str
 
 
 def _self_pairs(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    return np.asarray(_core.surface_self_intersections(np.ascontiguousarray(V), np.ascontiguousarray(F)), dtype=np.int64).reshape(-1, 2)
+    return np.asarray(_core.self_intersections(np.ascontiguousarray(V), np.ascontiguousarray(F)), dtype=np.int64).reshape(-1, 2)
 
 
 def _ring(F: np.ndarray, faces: np.ndarray, rings: int) -> np.ndarray:

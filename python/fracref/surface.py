@@ -98,7 +98,7 @@ class Surface:
         """
         problems = list(_core.surface_problems(self.vertices, self.faces))
         if self_intersections and not problems:
-            pairs = _core.surface_self_intersections(self.vertices, self.faces)
+            pairs = _core.self_intersections(self.vertices, self.faces)
             if len(pairs):
                 f, g = (int(x) for x in pairs[0])
                 problems.append(

@@ -25,9 +25,10 @@ use fracref_core::field::{
     preset, BandOptions, NarrowBand, PresetParams, SeparationField, StressField, StressOptions,
 };
 use fracref_core::lowres::{extract_crack, ExtractOptions, LowresAnimation};
+use fracref_core::mesh::tri::self_intersections;
 use fracref_core::mesh::vec3::{add, dot, norm, scale, sub, triangle_normal2, Vec3};
 use fracref_core::refine::flow::{flow, gradient_of, vertex_areas, FlowOptions, Samples};
-use fracref_core::refine::guard::{guard_step, intersecting_pairs, Guard};
+use fracref_core::refine::guard::{guard_step, Guard};
 use fracref_core::refine::remesh::{
     flip_edges, insert_candidates, split_long_edges, Lengths, Sizing,
 };
@@ -494,7 +495,7 @@ fn ladder(c: &mut Criterion) {
     for r in &rungs {
         g.throughput(Throughput::Elements(faces(r) as u64));
         g.bench_with_input(BenchmarkId::new("faces", faces(r)), r, |b, r| {
-            b.iter(|| intersecting_pairs(&r.net.positions, &r.net.faces))
+            b.iter(|| self_intersections(&r.net.positions, &r.net.faces))
         });
     }
     g.finish();

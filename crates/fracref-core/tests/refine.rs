@@ -6,11 +6,9 @@ mod common;
 use common::*;
 use fracref_core::field::{SeparationField, Uniform};
 use fracref_core::lowres::{extract_crack, Crack, ExtractOptions, LowresAnimation};
+use fracref_core::mesh::tri::{self_intersections, self_intersections_all};
 use fracref_core::mesh::vec3::{add, distance, dot, norm, scale, sub, Vec3};
 use fracref_core::refine::constraints::closest_point_triangle;
-use fracref_core::refine::guard::{
-    intersecting_pairs, intersecting_pairs_all, triangles_intersect,
-};
 use fracref_core::refine::{
     flow, refine_crack, remesh, Network, RefineError, RefineOptions, RefinedCrack, Refinement,
     Surface, VertexKind,
@@ -199,9 +197,9 @@ fn refined_crack_is_intersection_free() {
     let crack = extract(&anim);
     let field = Rock::new(&crack, 1.15);
     let r = run(&anim, &field, &options());
-    let all = intersecting_pairs_all(&r.crack.vertices, &r.crack.faces);
+    let all = self_intersections_all(&r.crack.vertices, &r.crack.faces);
     assert!(all.is_empty(), "intersecting faces {all:?}");
-    assert_eq!(intersecting_pairs(&r.crack.vertices, &r.crack.faces), all);
+    assert_eq!(self_intersections(&r.crack.vertices, &r.crack.faces), all);
 }
 
 #[test]
@@ -226,31 +224,11 @@ fn bvh_checker_agrees_with_all_pairs_on_a_tangled_soup() {
         }
         faces.push([3 * t, 3 * t + 1, 3 * t + 2]);
     }
-    let all = intersecting_pairs_all(&vertices, &faces);
+    let all = self_intersections_all(&vertices, &faces);
     assert!(!all.is_empty());
     let mut all_sorted = all.clone();
     all_sorted.sort_unstable();
-    assert_eq!(intersecting_pairs(&vertices, &faces), all_sorted);
-}
-
-#[test]
-fn exact_triangle_tests_know_shared_elements() {
-    let t = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
-    // Sharing an edge, bent: fine. Folded flat onto itself: an intersection.
-    let bent = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
-    assert!(!triangles_intersect([0, 1, 2], t, [0, 1, 3], bent));
-    let folded = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.2, 0.5, 0.0]];
-    assert!(triangles_intersect([0, 1, 2], t, [0, 1, 3], folded));
-    let across = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.2, -0.5, 0.0]];
-    assert!(!triangles_intersect([0, 1, 2], t, [0, 1, 3], across));
-    // Sharing a vertex, piercing: an intersection; apart: fine.
-    let pierce = [[0.0, 0.0, 0.0], [0.3, 0.3, 1.0], [0.3, 0.3, -1.0]];
-    assert!(triangles_intersect([0, 1, 2], t, [0, 4, 5], pierce));
-    let apart = [[0.0, 0.0, 0.0], [-1.0, 0.0, 1.0], [-1.0, 0.0, -1.0]];
-    assert!(!triangles_intersect([0, 1, 2], t, [0, 4, 5], apart));
-    // Disjoint ids but touching at a point: an intersection.
-    let touch = [[0.25, 0.25, 0.0], [0.25, 0.25, 1.0], [1.0, 1.0, 1.0]];
-    assert!(triangles_intersect([0, 1, 2], t, [6, 7, 8], touch));
+    assert_eq!(self_intersections(&vertices, &faces), all_sorted);
 }
 
 #[test]
@@ -567,41 +545,6 @@ fn bad_options_are_rejected_with_a_hint() {
     assert!(matches!(e, RefineError::Mismatch { .. }));
 }
 
-mod filters {
-    use fracref_core::mesh::vec3::Vec3;
-    use fracref_core::refine::guard::{triangles_intersect, triangles_intersect_exact};
-    use proptest::prelude::*;
-
-    /// Coordinates on a coarse grid, so coplanar, collinear and touching cases are common.
-    fn point() -> impl Strategy<Value = Vec3> {
-        (-3i32..=3, -3i32..=3, -2i32..=2)
-            .prop_map(|(x, y, z)| [x as f64 * 0.5, y as f64 * 0.5, z as f64 * 0.25])
-    }
-
-    fn nondegenerate(p: [Vec3; 3]) -> bool {
-        let n = fracref_core::mesh::vec3::triangle_normal2(p[0], p[1], p[2]);
-        n.iter().any(|&x| x != 0.0)
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(4000))]
-        #[test]
-        fn filtered_test_is_the_exact_test(
-            t in proptest::array::uniform3(point()),
-            u in proptest::array::uniform3(point()),
-            share in 0usize..3,
-        ) {
-            let mut u = u;
-            let ti = [0, 1, 2];
-            let mut ui = [3, 4, 5];
-            u[..share].copy_from_slice(&t[..share]);
-            ui[..share].copy_from_slice(&ti[..share]);
-            prop_assume!(nondegenerate(t) && nondegenerate(u));
-            prop_assert_eq!(triangles_intersect(ti, t, ui, u), triangles_intersect_exact(ti, t, ui, u));
-        }
-    }
-}
-
 #[test]
 fn guard_refuses_the_moves_that_would_intersect_and_keeps_the_others() {
     use fracref_core::refine::guard::guard_step;
@@ -621,7 +564,7 @@ fn guard_refuses_the_moves_that_would_intersect_and_keeps_the_others() {
     ];
     // A third sheet far away, whose move is harmless.
     let faces = vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7], [8, 9, 10]];
-    assert!(intersecting_pairs_all(&old, &faces).is_empty());
+    assert!(self_intersections_all(&old, &faces).is_empty());
     let mut new = old.clone();
     new[4][2] = -0.5; // pokes through sheet A
     new[10][2] = 5.3; // harmless
@@ -629,13 +572,13 @@ fn guard_refuses_the_moves_that_would_intersect_and_keeps_the_others() {
     assert_eq!(report.refused, 1);
     assert_eq!(new[4], old[4]);
     assert_eq!(new[10][2], 5.3);
-    assert!(intersecting_pairs_all(&new, &faces).is_empty());
+    assert!(self_intersections_all(&new, &faces).is_empty());
     // Turning a face over is refused too.
     let mut flipped = old.clone();
     flipped[5] = [0.1, 0.9, 0.1];
     flipped[4] = [0.9, 0.1, 0.1];
     guard_step(&old, &mut flipped, &faces);
-    assert!(intersecting_pairs_all(&flipped, &faces).is_empty());
+    assert!(self_intersections_all(&flipped, &faces).is_empty());
     assert!(flipped[4] == old[4] || flipped[5] == old[5]);
 }
 
@@ -653,12 +596,12 @@ fn guard_refuses_a_face_swinging_through_its_neighbour_around_their_edge() {
         at(180.0 * deg),
     ];
     let faces = vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]];
-    assert!(intersecting_pairs_all(&old, &faces).is_empty());
+    assert!(self_intersections_all(&old, &faces).is_empty());
     // Face 1 turns from +20° to −20°, through face 0: no static test sees it (they only share
     // the edge, before and after), but the cyclic order around the edge changed.
     let mut new = old.clone();
     new[3] = at(-20.0 * deg);
-    assert!(intersecting_pairs_all(&new, &faces).is_empty());
+    assert!(self_intersections_all(&new, &faces).is_empty());
     let report = guard_step(&old, &mut new, &faces);
     assert_eq!(report.refused, 1);
     assert_eq!(new[3], old[3]);
@@ -961,7 +904,7 @@ fn remeshing_is_the_same_on_one_or_two_threads_and_stays_valid_and_intersection_
     assert_eq!(bits(&a), bits(&b));
     assert_eq!(a.faces, b.faces);
     a.validate().unwrap();
-    assert_eq!(intersecting_pairs(&a.positions, &a.faces), vec![]);
+    assert!(self_intersections(&a.positions, &a.faces).is_empty());
 }
 
 #[test]
@@ -1072,8 +1015,8 @@ fn fast_guard_matches_the_reference_bit_for_bit_on_random_moves_of_a_refined_net
         assert_eq!(got_one.pairs_tested, expected.pairs_tested, "round {round}");
         refused_somewhere |= expected.refused > 0;
         assert_eq!(
-            intersecting_pairs(&reference, &net.faces),
-            vec![],
+            self_intersections(&reference, &net.faces),
+            Vec::<[u32; 2]>::new(),
             "round {round}"
         );
     }
@@ -1115,10 +1058,7 @@ fn line_searches_let_the_crack_travel_to_a_weak_layer_half_an_element_away() {
         "mean strength with line searches {sb}, without {sa}"
     );
     // Intersection-free (the checks already ran after every phase; once more on the output).
-    assert!(
-        fracref_core::refine::guard::intersecting_pairs(&b.crack.vertices, &b.crack.faces)
-            .is_empty()
-    );
+    assert!(self_intersections(&b.crack.vertices, &b.crack.faces).is_empty());
 }
 
 #[test]
@@ -1155,7 +1095,7 @@ fn travel_lowers_the_energy_at_every_sweep_and_keeps_the_network_valid() {
     let e = flow::energy_of(&field, &net.positions, &net.faces);
     assert!((e - report.energies.last().unwrap()).abs() <= 1e-12 * e);
     net.validate().unwrap();
-    assert!(fracref_core::refine::guard::intersecting_pairs(&net.positions, &net.faces).is_empty());
+    assert!(self_intersections(&net.positions, &net.faces).is_empty());
     // Fixed vertices stayed.
     for v in 0..before.len() {
         if net.constraint[v] == fracref_core::refine::Constraint::Fixed {

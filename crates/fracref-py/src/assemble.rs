@@ -1,16 +1,15 @@
-//! Bindings of `fracref_core::assemble` (and the exact surface self-intersection check).
+//! Bindings of `fracref_core::assemble`.
 
 use fracref_core::assemble::{
     assemble as core_assemble, validate_fragments as core_validate, AssembleError, AssembleOptions,
     FaceKind, Fragment, FragmentProblem, PieceLookup,
 };
-use fracref_core::mesh::tri::self_intersections;
 use fracref_core::refine::{RefinedCrack, VertexKind};
 use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::convert::{index_rows, indices, points, rows_to_py, triangle_mesh};
+use crate::convert::{index_rows, indices, points, rows_to_py};
 
 /// A `fracref.assemble.AssembleError` (`DegenerateCrackError` for a degenerate crack) with the
 /// core message.
@@ -146,22 +145,8 @@ fn validate_fragments(
         .collect())
 }
 
-/// Pairs of faces that intersect other than along what they share (exact).
-#[pyfunction]
-fn surface_self_intersections<'py>(
-    py: Python<'py>,
-    vertices: PyReadonlyArray2<'py, f64>,
-    faces: PyReadonlyArray2<'py, i64>,
-) -> PyResult<Bound<'py, numpy::PyArray2<i64>>> {
-    let (v, f) = triangle_mesh(&vertices, &faces)?;
-    let pairs = py.detach(|| self_intersections(&v, &f));
-    let wide: Vec<[i64; 2]> = pairs.iter().map(|p| p.map(i64::from)).collect();
-    Ok(rows_to_py(py, &wide))
-}
-
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(assemble, m)?)?;
     m.add_function(wrap_pyfunction!(validate_fragments, m)?)?;
-    m.add_function(wrap_pyfunction!(surface_self_intersections, m)?)?;
     Ok(())
 }

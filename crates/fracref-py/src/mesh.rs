@@ -1,10 +1,12 @@
 //! Bindings of `fracref_core::mesh`: surface checks.
 
-use fracref_core::mesh::tri::{signed_volume, surface_problems as core_problems};
+use fracref_core::mesh::tri::{
+    self_intersections as core_self_intersections, signed_volume, surface_problems as core_problems,
+};
 use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
 
-use crate::convert::{index_rows, points, triangle_mesh};
+use crate::convert::{index_rows, points, rows_to_py, triangle_mesh};
 
 /// Every problem of a closed surface (V #V×3, F #F×3) as messages; empty when valid.
 #[pyfunction]
@@ -54,7 +56,22 @@ fn surface_contains<'py>(
     Ok(inside.into_pyarray(py))
 }
 
+/// Every face pair `(i, j)`, `i < j`, ascending, that intersects other than along what the two
+/// share (exact, touching counts; a BVH): a `(k, 2)` int64 array, empty when there is none.
+#[pyfunction]
+fn self_intersections<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, i64>,
+) -> PyResult<Bound<'py, numpy::PyArray2<i64>>> {
+    let (v, f) = triangle_mesh(&vertices, &faces)?;
+    let pairs = py.detach(|| core_self_intersections(&v, &f));
+    let wide: Vec<[i64; 2]> = pairs.iter().map(|p| p.map(i64::from)).collect();
+    Ok(rows_to_py(py, &wide))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(self_intersections, m)?)?;
     m.add_function(wrap_pyfunction!(surface_contains, m)?)?;
     m.add_function(wrap_pyfunction!(surface_problems, m)?)?;
     m.add_function(wrap_pyfunction!(surface_volume, m)?)?;

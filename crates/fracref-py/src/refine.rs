@@ -1,14 +1,13 @@
 //! Bindings of `fracref_core::refine`.
 
 use fracref_core::refine::{
-    guard::intersecting_pairs, refine_crack as core_refine, RefineError, RefineOptions,
-    RefineStats, RefinedCrack, Surface,
+    refine_crack as core_refine, RefineError, RefineOptions, RefineStats, RefinedCrack, Surface,
 };
 use numpy::{IntoPyArray, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{rows_to_py, surface_arrays, triangle_mesh};
+use crate::convert::{rows_to_py, surface_arrays};
 use crate::defaults::{fields, or_default};
 use crate::errors::lowres_error;
 use crate::field::PyField;
@@ -110,22 +109,7 @@ fn refine_crack<'py>(
     }
 }
 
-/// Every intersecting face pair `(i, j)`, `i < j`, of a triangle mesh (exact predicates, BVH):
-/// a `(k, 2)` int64 array, empty when the mesh is intersection-free.
-#[pyfunction]
-fn crack_intersections<'py>(
-    py: Python<'py>,
-    vertices: PyReadonlyArray2<'py, f64>,
-    faces: PyReadonlyArray2<'py, i64>,
-) -> PyResult<Bound<'py, numpy::PyArray2<i64>>> {
-    let (v, f) = triangle_mesh(&vertices, &faces)?;
-    let pairs = py.detach(|| intersecting_pairs(&v, &f));
-    let rows: Vec<[i64; 2]> = pairs.iter().map(|&(a, b)| [a as i64, b as i64]).collect();
-    Ok(rows_to_py(py, &rows))
-}
-
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(refine_crack, m)?)?;
-    m.add_function(wrap_pyfunction!(crack_intersections, m)?)?;
     Ok(())
 }

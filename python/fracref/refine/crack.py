@@ -195,4 +195,4 @@ def crack_intersections(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         raise InputError(f"vertices must be (n, 3) and faces (m, 3), got {v.shape} and {f.shape}")
     if len(f) and (f.min() < 0 or f.max() >= len(v)):
         raise InputError(f"faces refer to vertices outside 0..{len(v) - 1}")
-    return _core.crack_intersections(v, f)
+    return _core.self_intersections(v, f)

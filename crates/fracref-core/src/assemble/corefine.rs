@@ -28,12 +28,7 @@ pub(crate) struct Degenerate(pub String);
 /// that the normal of the counter-clockwise triangle `a, b, c` points to.
 #[inline]
 pub(crate) fn side(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> f64 {
-    let k = |p: Vec3| robust::Coord3D {
-        x: p[0],
-        y: p[1],
-        z: p[2],
-    };
-    -robust::orient3d(k(a), k(b), k(c), k(d))
+    -crate::mesh::predicates::orient3d(a, b, c, d)
 }
 
 /// An intersection point, keyed by the pair that creates it.

@@ -3,8 +3,11 @@
 
 use std::collections::HashMap;
 
+use rayon::prelude::*;
 use thiserror::Error;
 
+use super::bvh::{Aabb, Bvh};
+use super::predicates::triangles_intersect;
 use super::vec3::{add, cross, dot, norm, scale, sub, triangle_normal2, Vec3};
 
 /// How many offending element ids a problem lists.
@@ -227,162 +230,55 @@ pub fn unit_normal(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
     }
 }
 
-/// Pairs of faces `[f, g]` (f < g, sorted) of `faces` (#F × 3 into `vertices`, #V × 3) that
-/// intersect other than along the edge or vertex they share: the surface intersects itself.
-/// Exact: every decision is an `orient3d`/`orient2d` sign, touching counts as intersecting.
+/// Every pair of faces `[f, g]`, `f < g`, in ascending order, of `faces` (#F × 3 into
+/// `vertices`, #V × 3) that intersect other than along the edge or vertex they share: the
+/// surface (or crack network) intersects itself. Exact
+/// ([`triangles_intersect`]: touching counts), on the pairs whose boxes overlap (a BVH); the
+/// faces must be non-degenerate. Same result as [`self_intersections_all`].
 pub fn self_intersections(vertices: &[Vec3], faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
-    use super::bvh::{Aabb, Bvh};
-    use rayon::prelude::*;
-    let boxes: Vec<Aabb> = faces
-        .iter()
-        .map(|f| Aabb::of(&f.map(|v| vertices[v as usize])))
+    let points = |f: [u32; 3]| f.map(|v| vertices[v as usize]);
+    let boxes: Vec<Aabb> = faces.par_iter().map(|&f| Aabb::of(&points(f))).collect();
+    // Boxes that certainly hold their triangle (no NaN, which `min`/`max` skip): those that
+    // miss each other hold disjoint triangles, which no test can find meeting.
+    let boxed: Vec<bool> = faces
+        .par_iter()
+        .map(|&f| points(f).iter().flatten().all(|x| !x.is_nan()))
         .collect();
     let bvh = Bvh::build(&boxes);
-    let per: Vec<Vec<[u32; 2]>> = (0..faces.len())
+    let (boxes, boxed) = (&boxes, &boxed);
+    let mut pairs: Vec<[u32; 2]> = (0..faces.len())
         .into_par_iter()
-        .map(|f| {
+        .flat_map_iter(|i| {
             let mut cand = Vec::new();
-            bvh.query_exact(&boxes[f], &boxes, &mut cand);
+            bvh.query(&boxes[i], &mut cand);
+            let pi = points(faces[i]);
             cand.into_iter()
-                .filter(|&g| {
-                    g as usize > f && faces_intersect(vertices, faces[f], faces[g as usize])
+                .filter(move |&j| {
+                    let j = j as usize;
+                    j > i
+                        && !(boxed[i] && boxed[j] && !boxes[i].overlaps(&boxes[j]))
+                        && triangles_intersect(faces[i], pi, faces[j], points(faces[j]))
                 })
-                .map(|g| [f as u32, g])
-                .collect()
+                .map(move |j| [i as u32, j])
         })
         .collect();
-    per.into_iter().flatten().collect()
+    pairs.sort_unstable();
+    pairs
 }
 
-fn orient3d(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> f64 {
-    let k = |p: Vec3| robust::Coord3D {
-        x: p[0],
-        y: p[1],
-        z: p[2],
-    };
-    robust::orient3d(k(a), k(b), k(c), k(d))
-}
-
-fn orient2d(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
-    let k = |p: [f64; 2]| robust::Coord { x: p[0], y: p[1] };
-    robust::orient2d(k(a), k(b), k(c))
-}
-
-/// Whether closed segments `pq` and `ab` (in a plane) meet.
-fn segments_meet(p: [f64; 2], q: [f64; 2], a: [f64; 2], b: [f64; 2]) -> bool {
-    let (d1, d2) = (orient2d(a, b, p), orient2d(a, b, q));
-    let (d3, d4) = (orient2d(p, q, a), orient2d(p, q, b));
-    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
-        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
-    {
-        return true;
-    }
-    let within = |x: [f64; 2], y: [f64; 2], z: [f64; 2]| {
-        (0..2).all(|k| z[k] >= x[k].min(y[k]) && z[k] <= x[k].max(y[k]))
-    };
-    (d1 == 0.0 && within(a, b, p))
-        || (d2 == 0.0 && within(a, b, q))
-        || (d3 == 0.0 && within(p, q, a))
-        || (d4 == 0.0 && within(p, q, b))
-}
-
-/// Whether the closed segment `pq` meets the closed triangle `t`.
-fn segment_meets_triangle(p: Vec3, q: Vec3, t: [Vec3; 3]) -> bool {
-    // Disjoint boxes (a conservative, exact comparison) settle most pairs before any predicate.
-    if (0..3).any(|k| {
-        let (slo, shi) = (p[k].min(q[k]), p[k].max(q[k]));
-        let tlo = t[0][k].min(t[1][k]).min(t[2][k]);
-        let thi = t[0][k].max(t[1][k]).max(t[2][k]);
-        shi < tlo || thi < slo
-    }) {
-        return false;
-    }
-    let (sp, sq) = (orient3d(t[0], t[1], t[2], p), orient3d(t[0], t[1], t[2], q));
-    if (sp > 0.0 && sq > 0.0) || (sp < 0.0 && sq < 0.0) {
-        return false;
-    }
-    if sp == 0.0 && sq == 0.0 {
-        // Coplanar: project along the dominant axis of the normal (an affine map of the
-        // plane, so every orient2d sign is that of the plane, up to one global flip).
-        let n = triangle_normal2(t[0], t[1], t[2]);
-        let axis = (0..3)
-            .max_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
-            .unwrap_or(2);
-        let (i, j) = ((axis + 1) % 3, (axis + 2) % 3);
-        let pr = |x: Vec3| [x[i], x[j]];
-        let (p2, q2, t2) = (pr(p), pr(q), t.map(pr));
-        let inside = |x: [f64; 2]| {
-            let o = [0, 1, 2].map(|k| orient2d(t2[k], t2[(k + 1) % 3], x));
-            o.iter().all(|&v| v >= 0.0) || o.iter().all(|&v| v <= 0.0)
-        };
-        return inside(p2)
-            || inside(q2)
-            || (0..3).any(|k| segments_meet(p2, q2, t2[k], t2[(k + 1) % 3]));
-    }
-    let o = [0, 1, 2].map(|k| orient3d(p, q, t[k], t[(k + 1) % 3]));
-    o.iter().all(|&v| v >= 0.0) || o.iter().all(|&v| v <= 0.0)
-}
-
-/// Whether faces `f` and `g` intersect other than along what they share.
-fn faces_intersect(v: &[Vec3], f: [u32; 3], g: [u32; 3]) -> bool {
-    let mut shared = [0u32; 3];
-    let mut n = 0;
-    for &x in &f {
-        if g.contains(&x) {
-            shared[n] = x;
-            n += 1;
-        }
-    }
-    let shared = &shared[..n];
-    let pf = f.map(|i| v[i as usize]);
-    let pg = g.map(|i| v[i as usize]);
-    match n {
-        3 => true,
-        2 => {
-            // Across a shared edge, only a fold onto the same side (coplanar) overlaps.
-            let a = *f
-                .iter()
-                .find(|x| !shared.contains(x))
-                .expect("third vertex of f");
-            let b = *g
-                .iter()
-                .find(|x| !shared.contains(x))
-                .expect("third vertex of g");
-            let (e0, e1) = (v[shared[0] as usize], v[shared[1] as usize]);
-            let (pa, pb) = (v[a as usize], v[b as usize]);
-            if orient3d(e0, e1, pa, pb) != 0.0 {
-                return false;
-            }
-            let n = triangle_normal2(e0, e1, pa);
-            let axis = (0..3)
-                .max_by(|&x, &y| n[x].abs().total_cmp(&n[y].abs()))
-                .unwrap_or(2);
-            let (i, j) = ((axis + 1) % 3, (axis + 2) % 3);
-            let pr = |x: Vec3| [x[i], x[j]];
-            let (sa, sb) = (
-                orient2d(pr(e0), pr(e1), pr(pa)),
-                orient2d(pr(e0), pr(e1), pr(pb)),
-            );
-            (sa > 0.0 && sb > 0.0) || (sa < 0.0 && sb < 0.0)
-        }
-        1 => {
-            // The edge opposite the shared vertex must stay off the other face.
-            let opposite = |t: [u32; 3], p: [Vec3; 3]| {
-                let k = t
-                    .iter()
-                    .position(|&x| x == shared[0])
-                    .expect("shared vertex");
-                (p[(k + 1) % 3], p[(k + 2) % 3])
-            };
-            let (a, b) = opposite(f, pf);
-            let (c, d) = opposite(g, pg);
-            segment_meets_triangle(a, b, pg) || segment_meets_triangle(c, d, pf)
-        }
-        _ => (0..3).any(|k| {
-            segment_meets_triangle(pf[k], pf[(k + 1) % 3], pg)
-                || segment_meets_triangle(pg[k], pg[(k + 1) % 3], pf)
-        }),
-    }
+/// [`self_intersections`] by testing all pairs. O(F²): for small cases and as the reference
+/// the BVH version is tested against.
+pub fn self_intersections_all(vertices: &[Vec3], faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let points = |f: [u32; 3]| f.map(|v| vertices[v as usize]);
+    (0..faces.len())
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            let pi = points(faces[i]);
+            (i + 1..faces.len())
+                .filter(move |&j| triangles_intersect(faces[i], pi, faces[j], points(faces[j])))
+                .map(move |j| [i as u32, j as u32])
+        })
+        .collect()
 }
 
 /// The closest point to `p` on triangle `(a, b, c)` and its barycentric coordinates

@@ -15,6 +15,7 @@ use rayon::prelude::*;
 
 use crate::lowres::LowresAnimation;
 use crate::mesh::bvh::{Aabb, Bvh};
+use crate::mesh::predicates::{orient3d_sign, segment_meets_triangle};
 use crate::mesh::tet::RestFaces;
 use crate::mesh::vec3::{add, dot, scale, sub, Vec3};
 
@@ -146,9 +147,9 @@ impl Surface {
             // Ray–triangle by orientations: the ray's line (p, q) passes inside the triangle
             // and the triangle's plane is ahead of p.
             let s = [
-                super::guard::orient3d(p, q, t[0], t[1]),
-                super::guard::orient3d(p, q, t[1], t[2]),
-                super::guard::orient3d(p, q, t[2], t[0]),
+                orient3d_sign(p, q, t[0], t[1]),
+                orient3d_sign(p, q, t[1], t[2]),
+                orient3d_sign(p, q, t[2], t[0]),
             ];
             if s.iter().all(|&x| x > 0) || s.iter().all(|&x| x < 0) {
                 let n = crate::mesh::vec3::triangle_normal2(t[0], t[1], t[2]);
@@ -168,7 +169,7 @@ impl Surface {
         self.bvh.query(&Aabb::of(&[p, q]), &mut cand);
         cand.into_iter().any(|i| {
             let t = &self.triangles[i as usize];
-            super::guard::segment_meets_triangle(p, q, t[0], t[1], t[2])
+            segment_meets_triangle(p, q, t[0], t[1], t[2])
         })
     }
 

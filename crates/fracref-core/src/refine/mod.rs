@@ -304,8 +304,8 @@ fn mean_crack_edge(crack: &Crack) -> f64 {
 }
 
 fn check_intersections(net: &Network, after: &'static str) -> Result<(), RefineError> {
-    match guard::intersecting_pairs(&net.positions, &net.faces).first() {
-        Some(&(a, b)) => Err(RefineError::Intersection(a, b, after)),
+    match crate::mesh::tri::self_intersections(&net.positions, &net.faces).first() {
+        Some(&[a, b]) => Err(RefineError::Intersection(a, b, after)),
         None => Ok(()),
     }
 }

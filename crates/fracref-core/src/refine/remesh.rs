@@ -14,10 +14,11 @@ use rayon::prelude::*;
 
 use super::constraints::{Constraint, Surface};
 use super::flow::Samples;
-use super::guard::{guard_step, triangles_intersect};
+use super::guard::guard_step;
 use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
 use crate::mesh::bvh::{Aabb, Bvh};
+use crate::mesh::predicates::triangles_intersect;
 use crate::mesh::vec3::{add, distance, dot, norm, scale, sub, triangle_normal2, Vec3};
 
 /// Where the mesh must be fine: inside E or within `near` of its surface (everywhere without E).

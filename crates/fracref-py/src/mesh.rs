@@ -35,8 +35,8 @@ fn surface_volume(
     Ok(py.detach(|| signed_volume(&v, &f)))
 }
 
-/// Whether each of `points` (n × 3) lies inside the closed surface (V, F): ray parity with
-/// exact orientation tests, through a BVH.
+/// Whether each of `points` (n × 3) lies inside the closed surface (V, F): `mesh::inside`'s
+/// ray parity, through the triangle BVH.
 #[pyfunction]
 fn surface_contains<'py>(
     py: Python<'py>,
@@ -50,7 +50,7 @@ fn surface_contains<'py>(
     let (v, f) = triangle_mesh(&vertices, &faces)?;
     let x = points("points", &points_in)?;
     let inside: Vec<bool> = py.detach(|| {
-        let surface = fracref_core::refine::Surface::new(&v, &f);
+        let surface = fracref_core::mesh::bvh::TriangleBvh::build(&v, &f);
         x.par_iter().map(|&p| surface.contains(p)).collect()
     });
     Ok(inside.into_pyarray(py))

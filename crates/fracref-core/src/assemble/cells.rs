@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 use super::corefine::{Corefined, Origin};
 use super::{AssembleError, FaceKind, Fragment, IdMap, PieceLookup};
+use crate::mesh::inside::inside;
 use crate::mesh::tet::signed_volume as tet_volume;
 use crate::mesh::vec3::{cross, dot, norm, scale, sub, triangle_normal2, Vec3};
 use crate::mesh::UnionFind;
@@ -153,19 +154,6 @@ fn edge_pairings(
     }
 }
 
-/// Generalized winding number of `x` with respect to the closed surface (`v`, `f`).
-pub fn winding_number(v: &[Vec3], f: &[[u32; 3]], x: Vec3) -> f64 {
-    let mut total = 0.0;
-    for t in f {
-        let [a, b, c] = t.map(|i| sub(v[i as usize], x));
-        let (la, lb, lc) = (norm(a), norm(b), norm(c));
-        let num = dot(a, cross(b, c));
-        let den = la * lb * lc + dot(a, b) * lc + dot(b, c) * la + dot(c, a) * lb;
-        total += 2.0 * num.atan2(den);
-    }
-    total / (4.0 * std::f64::consts::PI)
-}
-
 /// The fragments of the corefined meshes. `ev`/`ef`: E (#VE × 3, #FE × 3); `cv`: the crack
 /// positions used for the cut (#VC × 3); `crack`: its faces and pieces.
 pub(crate) fn fragments(
@@ -290,7 +278,10 @@ fn shell_piece(
         }
         (Some(_), None) => false,
         (None, Some(_)) => true,
-        (None, None) => winding_number(ev, ef, centroid(core, (shell[0] / 2) as usize)) > 0.5,
+        (None, None) => inside(
+            ef.iter().map(|f| f.map(|v| ev[v as usize])),
+            centroid(core, (shell[0] / 2) as usize),
+        ),
     };
     if !inside {
         return Ok(None);

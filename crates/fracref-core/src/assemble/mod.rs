@@ -8,7 +8,7 @@
 //! 2. **Shells** ([`cells`]): the two sides of every face are glued around each edge by
 //!    angle; the classes are the boundaries of the cells the crack cuts E's inside into. The
 //!    shell holding E's outer side is the outside (crack parts there are dropped); a crack
-//!    component that never reaches E is inside or outside by its winding number.
+//!    component that never reaches E is inside or outside by `mesh::inside` (ray parity).
 //! 3. **Labels**: a shell takes the piece of the crack sides it holds (front side of crack
 //!    face k: `face_pieces[k][1]`, back: `[0]`); disagreeing sides are a
 //!    [`AssembleError::PieceConflict`]; a shell with no crack side takes the piece of the
@@ -40,8 +40,6 @@ use thiserror::Error;
 use crate::mesh::tri::{signed_volume, surface_problems, SurfaceProblem};
 use crate::mesh::vec3::{bounding_box, distance, Vec3};
 use crate::refine::RefinedCrack;
-
-pub use cells::winding_number as surface_winding_number;
 
 /// A fast, deterministic hasher for the integer keys of this module (a multiply–rotate mix in
 /// the style of FxHash). SipHash's flood resistance buys nothing for mesh ids and costs a

@@ -2,7 +2,8 @@
 //! stage — overlap candidates (intersection tests, corefinement), ray crossings (inside
 //! tests), points within a radius (binding) and closest-item search with a caller-supplied
 //! distance (the cage, the crack, containing tets). [`TriangleBvh`] adds the triangles
-//! themselves, for exact closest points on a triangle mesh (the stress proxy, the voxelizer).
+//! themselves, for exact closest points on a triangle mesh and the inside test (the stress
+//! proxy, the voxelizer, refinement's cage and exterior surface).
 //!
 //! Built by a deterministic median split along the widest axis of the box centres (ties by
 //! item id), so the same boxes give the same tree and the same query order on any thread
@@ -17,6 +18,7 @@
 // Index loops over the three coordinates or corners read closest to the formulas.
 #![allow(clippy::needless_range_loop)]
 
+use crate::mesh::inside::inside;
 use crate::mesh::tri::closest_point_triangle;
 use crate::mesh::vec3::{dot, sub, Vec3};
 
@@ -481,7 +483,7 @@ fn split<'a>(
 }
 
 /// A [`Bvh`] over the triangles of a mesh, with their corners copied in (it stands alone):
-/// exact closest points and the triangles near a box.
+/// exact closest points, the triangles near a box, and whether a point is inside.
 #[derive(Debug, Clone)]
 pub struct TriangleBvh {
     bvh: Bvh,
@@ -598,5 +600,21 @@ impl TriangleBvh {
     /// The box of every triangle.
     pub fn bounds(&self) -> Aabb {
         self.bvh.bounds()
+    }
+
+    /// Every triangle whose box may overlap `bb` (as [`Bvh::query`]), appended to `out`.
+    pub fn query(&self, bb: &Aabb, out: &mut Vec<u32>) {
+        self.bvh.query(bb, out);
+    }
+
+    /// Whether `p` is inside the mesh, which must be closed: [`inside`](crate::mesh::inside)
+    /// on the triangles whose boxes may hold the vertical line through `p`.
+    pub fn contains(&self, p: Vec3) -> bool {
+        let mut column = Vec::new();
+        self.bvh.visit(
+            |n| n.lo[0] <= p[0] && p[0] <= n.hi[0] && n.lo[1] <= p[1] && p[1] <= n.hi[1],
+            |items| column.extend_from_slice(items),
+        );
+        inside(column.iter().map(|&f| self.triangles[f as usize]), p)
     }
 }

@@ -4,6 +4,7 @@
 //! the tets and the rest-vertex identification, and then serves every frame of an animation.
 
 pub mod bvh;
+pub mod inside;
 pub mod predicates;
 pub mod tet;
 pub mod tri;

@@ -14,8 +14,8 @@
 use rayon::prelude::*;
 
 use crate::lowres::LowresAnimation;
-use crate::mesh::bvh::{Aabb, Bvh};
-use crate::mesh::predicates::{orient3d_sign, segment_meets_triangle};
+use crate::mesh::bvh::{Aabb, TriangleBvh};
+use crate::mesh::predicates::segment_meets_triangle;
 use crate::mesh::tet::RestFaces;
 use crate::mesh::vec3::{add, dot, scale, sub, Vec3};
 
@@ -33,27 +33,19 @@ pub enum Constraint {
 
 pub use crate::mesh::tri::closest_point_triangle;
 
-/// A closed triangle surface with a BVH: the cage (closest-point projection) or the exterior
-/// surface E (distance and inside tests).
+/// A closed triangle surface in the shared [`TriangleBvh`]: the cage (closest-point
+/// projection) or the exterior surface E (segment and inside tests).
 #[derive(Debug, Clone)]
 pub struct Surface {
-    /// #F triangles, corner positions.
-    pub triangles: Vec<[Vec3; 3]>,
-    bvh: Bvh,
+    tree: TriangleBvh,
 }
 
 impl Surface {
     /// From vertices (#V × 3) and faces (#F × 3, counter-clockwise seen from outside). Indices
     /// must be in range.
     pub fn new(vertices: &[Vec3], faces: &[[u32; 3]]) -> Surface {
-        let triangles: Vec<[Vec3; 3]> = faces
-            .iter()
-            .map(|f| f.map(|v| vertices[v as usize]))
-            .collect();
-        let boxes: Vec<Aabb> = triangles.iter().map(|t| Aabb::of(t)).collect();
         Surface {
-            bvh: Bvh::build(&boxes),
-            triangles,
+            tree: TriangleBvh::build(vertices, faces),
         }
     }
 
@@ -111,17 +103,12 @@ impl Surface {
         Surface::new(&moved, &tris)
     }
 
-    /// The closest point on the surface to `p`, and its squared distance. `None` when empty.
+    /// The closest point on the surface to `p`, and its squared distance (ties to the smaller
+    /// face). `None` when empty or `p` is not finite.
     pub fn closest(&self, p: Vec3) -> Option<(Vec3, f64)> {
-        let point = |i: u32| {
-            let t = &self.triangles[i as usize];
-            closest_point_triangle(p, t[0], t[1], t[2]).0
-        };
-        let (i, d2) = self.bvh.closest(p, |i| {
-            let d = sub(point(i), p);
-            dot(d, d)
-        })?;
-        Some((point(i), d2))
+        self.tree
+            .closest_within(p, f64::INFINITY)
+            .map(|(d2, q, _)| (q, d2))
     }
 
     /// `p` projected onto the surface (`p` itself when the surface is empty).
@@ -129,61 +116,27 @@ impl Surface {
         self.closest(p).map_or(p, |(q, _)| q)
     }
 
-    /// Whether `p` is inside the closed surface: the parity of the crossings of a ray in a
-    /// fixed generic direction (chosen so that rays through edges and vertices of meshes on
-    /// grids are unlikely).
+    /// Whether `p` is inside the closed surface ([`TriangleBvh::contains`]).
     pub fn contains(&self, p: Vec3) -> bool {
-        const DIR: Vec3 = [
-            0.573_576_436_351_046,
-            0.593_892_626_146_236_8,
-            0.564_642_473_395_035_4,
-        ];
-        let mut cand = Vec::new();
-        self.bvh.query_ray(p, DIR, &mut cand);
-        let q = add(p, scale(DIR, 1.0));
-        let mut crossings = 0usize;
-        for i in cand {
-            let t = &self.triangles[i as usize];
-            // Ray–triangle by orientations: the ray's line (p, q) passes inside the triangle
-            // and the triangle's plane is ahead of p.
-            let s = [
-                orient3d_sign(p, q, t[0], t[1]),
-                orient3d_sign(p, q, t[1], t[2]),
-                orient3d_sign(p, q, t[2], t[0]),
-            ];
-            if s.iter().all(|&x| x > 0) || s.iter().all(|&x| x < 0) {
-                let n = crate::mesh::vec3::triangle_normal2(t[0], t[1], t[2]);
-                let tnum = dot(n, sub(t[0], p));
-                let den = dot(n, DIR);
-                if den != 0.0 && tnum / den > 0.0 {
-                    crossings += 1;
-                }
-            }
-        }
-        crossings % 2 == 1
+        self.tree.contains(p)
     }
 
     /// Whether the closed segment `pq` meets the surface (exact predicates).
     pub fn meets_segment(&self, p: Vec3, q: Vec3) -> bool {
         let mut cand = Vec::new();
-        self.bvh.query(&Aabb::of(&[p, q]), &mut cand);
+        self.tree.query(&Aabb::of(&[p, q]), &mut cand);
         cand.into_iter().any(|i| {
-            let t = &self.triangles[i as usize];
+            let t = self.tree.triangle(i);
             segment_meets_triangle(p, q, t[0], t[1], t[2])
         })
     }
 
     /// The diagonal of the surface's bounding box.
     pub fn diagonal(&self) -> f64 {
-        let mut b = Aabb::EMPTY;
-        for t in &self.triangles {
-            for p in t {
-                b.grow(*p);
-            }
-        }
-        if self.triangles.is_empty() {
+        if self.tree.is_empty() {
             0.0
         } else {
+            let b = self.tree.bounds();
             crate::mesh::vec3::distance(b.lo, b.hi)
         }
     }

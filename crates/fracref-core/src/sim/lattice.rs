@@ -16,6 +16,7 @@
 use rayon::prelude::*;
 
 use super::SimError;
+use crate::mesh::inside::{inside, vertical_crossing};
 use crate::mesh::tet::{signed_volume, RestFaces, TET_FACES};
 use crate::mesh::vec3::{bounding_box, cross, dot, sub, Vec3};
 
@@ -290,54 +291,6 @@ impl Bins {
     }
 }
 
-/// 2-D edge function of the directed edge `a → b` at `p`, with ties broken by the symbolic
-/// perturbation `p + (ε, ε²)`, and evaluated on the canonically ordered edge so the two
-/// triangles sharing an edge always see opposite signs: the ray-parity count is exact for a
-/// closed surface whatever the vertex positions.
-fn edge_side(a: Vec3, b: Vec3, p: Vec3) -> bool {
-    let (u, v, flip) = if (a[0], a[1], a[2]) < (b[0], b[1], b[2]) {
-        (a, b, false)
-    } else {
-        (b, a, true)
-    };
-    let e = (v[0] - u[0]) * (p[1] - u[1]) - (v[1] - u[1]) * (p[0] - u[0]);
-    let positive = if e != 0.0 {
-        e > 0.0
-    } else if v[1] != u[1] {
-        u[1] > v[1]
-    } else {
-        v[0] > u[0]
-    };
-    positive != flip
-}
-
-/// Height at which the vertical line through `p` crosses triangle `t`, if it does.
-fn crossing(vertices: &[Vec3], faces: &[[u32; 3]], t: u32, p: Vec3) -> Option<f64> {
-    let [a, b, c] = faces[t as usize].map(|v| vertices[v as usize]);
-    let s0 = edge_side(a, b, p);
-    let s1 = edge_side(b, c, p);
-    let s2 = edge_side(c, a, p);
-    if s0 != s1 || s1 != s2 {
-        return None;
-    }
-    let n = cross(sub(b, a), sub(c, a));
-    if n[2] == 0.0 {
-        return None;
-    }
-    Some(a[2] - (n[0] * (p[0] - a[0]) + n[1] * (p[1] - a[1])) / n[2])
-}
-
-/// Whether `p` is inside the closed surface: parity of the crossings of the ray from `p`
-/// towards +z.
-fn inside(vertices: &[Vec3], faces: &[[u32; 3]], bins: &Bins, p: Vec3) -> bool {
-    let crossings = bins
-        .column(p)
-        .iter()
-        .filter(|&&t| crossing(vertices, faces, t, p).is_some_and(|z| z > p[2]))
-        .count();
-    crossings % 2 == 1
-}
-
 /// Separating-axis test: do tet `t` and triangle `f` intersect (touching counts)?
 fn tet_meets_triangle(t: [Vec3; 4], f: [Vec3; 3]) -> bool {
     let tet_edges = [
@@ -421,6 +374,7 @@ fn build(
         });
     }
     let bins = Bins::new(vertices, faces, origin, h, n);
+    let triangle = |t: u32| faces[t as usize].map(|v| vertices[v as usize]);
     let cell_id = |i: usize, j: usize, k: usize| i + n[0] * (j + n[1] * k);
     let corners = (n[0] + 1) * (n[1] + 1) * (n[2] + 1);
     let corner_id = |i: usize, j: usize, k: usize| i + (n[0] + 1) * (j + (n[1] + 1) * k);
@@ -449,7 +403,7 @@ fn build(
             zs.extend(
                 bins.column(p)
                     .iter()
-                    .filter_map(|&t| crossing(vertices, faces, t, p)),
+                    .filter_map(|&t| vertical_crossing(triangle(t), p)),
             );
             zs.sort_unstable_by(f64::total_cmp);
             for k in 0..n[2] {
@@ -538,7 +492,7 @@ fn build(
                                             + w[2] * pos[2][x]
                                             + w[3] * pos[3][x]
                                     });
-                                    inside(vertices, faces, &bins, p)
+                                    inside(bins.column(p).iter().map(|&t| triangle(t)), p)
                                 })
                                 .count();
                             inside_count as f64 / weights.len() as f64

@@ -65,44 +65,57 @@ pub fn inside(triangles: impl IntoIterator<Item = [Vec3; 3]>, p: Vec3) -> bool {
 mod tests {
     use super::*;
 
-    /// The unit cube's surface, two triangles per side, outward.
-    fn cube() -> Vec<[Vec3; 3]> {
-        let v = |i: usize| [(i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64];
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        quads
-            .iter()
-            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
-            .map(|f: [usize; 3]| f.map(v))
-            .collect()
+    /// The octahedron |x| + |y| + |z| = 1: vertical lines through its apexes, its edges and
+    /// its equator meet several triangles at once.
+    fn octahedron() -> Vec<[Vec3; 3]> {
+        let mut out = Vec::new();
+        for sx in [1.0, -1.0] {
+            for sy in [1.0, -1.0] {
+                for sz in [1.0f64, -1.0] {
+                    let (a, b, c) = ([sx, 0.0, 0.0], [0.0, sy, 0.0], [0.0, 0.0, sz]);
+                    out.push(if sx * sy * sz > 0.0 {
+                        [a, b, c]
+                    } else {
+                        [a, c, b]
+                    });
+                }
+            }
+        }
+        out
     }
 
     #[test]
     fn lines_through_edges_and_vertices_count_once() {
-        let c = cube();
-        // Above the diagonals of the top and bottom squares, and above their corners.
+        let o = octahedron();
+        // Through both apexes, through edges, through an equator vertex and edge.
         for p in [
-            [0.5, 0.5, 0.5],
-            [0.25, 0.25, 0.5],
-            [0.0, 0.0, 0.5],
-            [1.0, 0.3, 0.5],
+            [0.0, 0.0, 0.0],
+            [0.25, 0.0, 0.0],
+            [0.0, -0.5, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.5, 0.5, 0.0],
         ] {
-            let n = c
+            let n = o
                 .iter()
                 .filter(|&&t| vertical_crossing(t, p).is_some())
                 .count();
             assert_eq!(n % 2, 0, "{p:?}: {n} crossings of the whole line");
         }
-        assert!(inside(c.clone(), [0.5, 0.5, 0.5]));
-        assert!(inside(c.clone(), [0.25, 0.25, 0.1]));
-        assert!(!inside(c.clone(), [0.5, 0.5, 1.5]));
-        assert!(!inside(c.clone(), [0.5, 0.5, -0.5]));
-        assert!(!inside(c.clone(), [1.5, 0.5, 0.5]));
+        for p in [
+            [0.0, 0.0, 0.5],
+            [0.0, 0.0, -0.9],
+            [0.25, 0.0, 0.2],
+            [0.2, 0.2, 0.0],
+        ] {
+            assert!(inside(o.clone(), p), "{p:?}");
+        }
+        for p in [
+            [0.0, 0.0, 1.5],
+            [0.0, 0.0, -1.5],
+            [0.25, 0.0, 0.9],
+            [0.6, 0.6, 0.0],
+        ] {
+            assert!(!inside(o.clone(), p), "{p:?}");
+        }
     }
 }

@@ -2,6 +2,8 @@
 //!
 //! - [`lattice`](mod@lattice): a body-centred-cubic lattice clipped to a closed surface, with the fraction of
 //!   each tet inside it (for mass weighting).
+//! - [`Scene`] (the object placed in the world, with its ground, colliders and gripped nodes;
+//!   one constructor per scenario) and [`Material`] (parameters and presets).
 //! - [`solver`]: an XPBD solver (Macklin, Müller, Chentanez 2016; small steps, Macklin et al.
 //!   2019) with corotated constraints (deviatoric `‖F − R‖` and volume `det F − 1`, both zero
 //!   at rest; see the module doc for why not stable Neo-Hookean), multiplicative plasticity,
@@ -21,13 +23,17 @@ pub mod contact;
 pub mod fracture;
 mod heal;
 pub mod lattice;
+mod material;
+mod scene;
 pub mod solver;
 
 use thiserror::Error;
 
 pub use fracture::{MIN_PIECE_TETS, NONLOCAL_RADIUS, NUCLEATE, PROPAGATE};
 pub use lattice::{lattice, tet_components, Lattice, LatticeSize};
-pub use solver::{simulate, Material, Plate, Prescribed, Scene, SimOptions, SimOutcome, Sphere};
+pub use material::Material;
+pub use scene::{Plate, Prescribed, Scene, Sphere};
+pub use solver::{simulate, SimOptions, SimOutcome};
 
 /// Why a simulation or a lattice could not be built. Messages say how to fix the input.
 #[derive(Debug, Clone, PartialEq, Error)]

@@ -252,6 +252,63 @@ struct State {
 }
 
 impl State {
+    /// The state at time 0: the scene's positions and velocities, each tet's rest shape, mass
+    /// and stiffness weight, and its rotation converged on the initial pose.
+    fn start(scene: &Scene, material: &Material) -> State {
+        let m = scene.tets.len();
+        let mut b = Vec::with_capacity(m);
+        let mut tet_mass = Vec::with_capacity(m);
+        let mut tet_weight = Vec::with_capacity(m);
+        let mut rest_edges = Vec::with_capacity(m);
+        for (t, tet) in scene.tets.iter().enumerate() {
+            let p = tet.map(|v| scene.rest[v as usize]);
+            rest_edges.push(EDGES.map(|(a, c)| distance(p[a], p[c])));
+            let (e1, e2, e3) = (sub(p[1], p[0]), sub(p[2], p[0]), sub(p[3], p[0]));
+            let dm = [
+                [e1[0], e2[0], e3[0]],
+                [e1[1], e2[1], e3[1]],
+                [e1[2], e2[2], e3[2]],
+            ];
+            b.push(inverse(&dm).expect("checked non-degenerate"));
+            let w = signed_volume(p[0], p[1], p[2], p[3])
+                * scene.inside_fraction[t].clamp(MIN_WEIGHT, 1.0);
+            tet_weight.push(w);
+            tet_mass.push(material.density * w);
+        }
+        let identity: Vec<u32> = (0..scene.rest.len() as u32).collect();
+        let mut group = vec![u32::MAX; identity.len()];
+        for (gi, grp) in scene.prescribed.iter().enumerate() {
+            for &v in &grp.nodes {
+                group[v as usize] = gi as u32;
+            }
+        }
+        let mut st = State {
+            x: scene.positions.clone(),
+            x_prev: scene.positions.clone(),
+            v: scene.velocities.clone(),
+            inv_mass: vec![],
+            group,
+            anchor: scene.positions.clone(),
+            rest_vertex: identity.clone(),
+            parent: identity,
+            tets: scene.tets.clone(),
+            b0: b.clone(),
+            rest_edges,
+            b,
+            tet_mass,
+            tet_weight,
+            q: vec![[1.0, 0.0, 0.0, 0.0]; m],
+        };
+        // Start every tet's rotation converged on its initial pose, so a rotated start is no
+        // strain.
+        for t in 0..m {
+            let f = st.deformation(t);
+            rotation(&f, &mut st.q[t], 30);
+        }
+        st.update_masses();
+        st
+    }
+
     fn update_masses(&mut self) {
         let mut mass = vec![0.0; self.x.len()];
         for (t, tet) in self.tets.iter().enumerate() {
@@ -503,39 +560,339 @@ pub fn simulate(
     options: &SimOptions,
     progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<SimOutcome, SimError> {
-    material.check()?;
-    check_scene(scene, options)?;
-    let (mu, lambda) = material.lame();
-    let n0 = scene.rest.len();
-    let identity: Vec<u32> = (0..n0 as u32).collect();
-    let faces = RestFaces::build(&scene.tets, &identity);
-    if !faces.overfull.is_empty() {
-        return Err(SimError::BadTet {
-            tet: faces.overfull[0][0].tet as usize,
-            why:
-                "shares a face with two or more other tets; the tet mesh must be a manifold volume",
-        });
-    }
-    let k = faces.interior.len();
-    if let Some(fs) = &scene.face_strength {
-        if fs.len() != k {
-            return Err(SimError::Length {
-                name: "face_strength",
-                actual: fs.len(),
-                expected: k,
-            });
-        }
-        if let Some(&bad) = fs.iter().find(|&&s| !(s > 0.0)) {
-            return Err(SimError::BadParameter {
-                name: "face_strength",
-                value: bad,
-                why: "must be positive everywhere",
-            });
-        }
-    }
+    let mut run = Run::start(scene, material, options)?;
     let frames_total = (options.duration * options.fps).round() as usize;
-    let dt = 1.0 / (options.fps * options.substeps as f64);
-    // Stability: nothing may cross half the smallest edge in one substep.
+    let mut frames: Vec<Vec<Vec3>> = Vec::with_capacity(frames_total + 1);
+    frames.push(run.st.x.clone());
+    for frame in 1..=frames_total {
+        for _ in 0..options.substeps {
+            if crate::cancel::is_requested() {
+                return Err(SimError::Interrupted);
+            }
+            run.substep();
+            run.fracture_step();
+        }
+        frames.push(run.st.x.clone());
+        if !progress(frame, frames_total) {
+            return Err(SimError::Interrupted);
+        }
+    }
+    Ok(run.finish(frames))
+}
+
+/// One simulation in progress: the state, the fracture and contact bookkeeping, and the
+/// constants derived from the scene, the material and the options.
+struct Run<'a> {
+    scene: &'a Scene,
+    material: &'a Material,
+    options: &'a SimOptions,
+    st: State,
+    /// The interior faces at rest, in `face_strength` order.
+    faces: RestFaces,
+    fracture: Fracture,
+    contact: Contact,
+    /// Lamé parameters.
+    mu: f64,
+    lambda: f64,
+    /// Substep length, seconds.
+    dt: f64,
+    /// Fastest any node may move ([`speed_cap`]).
+    speed_cap: f64,
+    /// The material with its plastic rate compounded over [`PLASTIC_EVERY`] substeps, or
+    /// `None` for an elastic one.
+    plastic: Option<Material>,
+    /// Whether any face can separate (finite strength).
+    breakable: bool,
+    /// Most faces separated per substep.
+    max_separations: usize,
+    /// Per interior face: the substep time it was flagged.
+    flag_time: Vec<f64>,
+    flagged_count: usize,
+    /// Substeps taken.
+    step: usize,
+    deepest_contact: f64,
+}
+
+impl<'a> Run<'a> {
+    /// Check the input and set up the state at time 0.
+    fn start(
+        scene: &'a Scene,
+        material: &'a Material,
+        options: &'a SimOptions,
+    ) -> Result<Self, SimError> {
+        material.check()?;
+        check_scene(scene, options)?;
+        let (mu, lambda) = material.lame();
+        let identity: Vec<u32> = (0..scene.rest.len() as u32).collect();
+        let faces = RestFaces::build(&scene.tets, &identity);
+        if !faces.overfull.is_empty() {
+            return Err(SimError::BadTet {
+                tet: faces.overfull[0][0].tet as usize,
+                why:
+                    "shares a face with two or more other tets; the tet mesh must be a manifold volume",
+            });
+        }
+        let k = faces.interior.len();
+        if let Some(fs) = &scene.face_strength {
+            if fs.len() != k {
+                return Err(SimError::Length {
+                    name: "face_strength",
+                    actual: fs.len(),
+                    expected: k,
+                });
+            }
+            if let Some(&bad) = fs.iter().find(|&&s| !(s > 0.0)) {
+                return Err(SimError::BadParameter {
+                    name: "face_strength",
+                    value: bad,
+                    why: "must be positive everywhere",
+                });
+            }
+        }
+        let dt = 1.0 / (options.fps * options.substeps as f64);
+        let speed_cap = speed_cap(scene, options, dt)?;
+        let st = State::start(scene, material);
+        let breakable = material.strength.is_finite();
+        let (face_strength, stretch_limit) = face_limits(scene, material, options.seed, k);
+        let max_separations = if options.max_separations == 0 {
+            (k / 400).max(8)
+        } else {
+            options.max_separations
+        };
+        let fracture = Fracture::new(
+            &scene.rest,
+            &scene.tets,
+            &faces,
+            face_strength,
+            stretch_limit,
+            options.min_piece,
+        );
+        let max_rest_edge = st
+            .rest_edges
+            .iter()
+            .flatten()
+            .fold(0.0f64, |a, &b| a.max(b));
+        let mut contact = Contact::new(max_rest_edge);
+        contact.refresh(&st.tets, st.x.len());
+        // Plastic flow runs every few substeps (it needs an eigen-decomposition per tet), at the
+        // rate that compounds to the material's per-substep rate.
+        let plastic = material.yield_strain.is_finite().then(|| Material {
+            plastic_rate: 1.0 - (1.0 - material.plastic_rate).powi(PLASTIC_EVERY as i32),
+            ..*material
+        });
+        Ok(Run {
+            scene,
+            material,
+            options,
+            st,
+            faces,
+            fracture,
+            contact,
+            mu,
+            lambda,
+            dt,
+            speed_cap,
+            plastic,
+            breakable,
+            max_separations,
+            flag_time: vec![0.0; k],
+            flagged_count: 0,
+            step: 0,
+            deepest_contact: 0.0,
+        })
+    }
+
+    /// The time at the end of the current substep.
+    fn time(&self) -> f64 {
+        self.step as f64 * self.dt
+    }
+
+    /// One substep of integration: predict under gravity and the prescribed motion, project
+    /// the tets' constraints and resolve contact (Gauss–Seidel, `iterations` times), derive the
+    /// velocities, and every [`PLASTIC_EVERY`] substeps flow plastically.
+    fn substep(&mut self) {
+        self.step += 1;
+        let (t, dt) = (self.time(), self.dt);
+        let st = &mut self.st;
+        for i in 0..st.x.len() {
+            st.x_prev[i] = st.x[i];
+            if st.group[i] != u32::MAX {
+                let vel = self.scene.prescribed[st.group[i] as usize].velocity;
+                st.x[i] = add(st.anchor[i], scale(vel, t));
+            } else if st.inv_mass[i] > 0.0 {
+                st.v[i] = add(st.v[i], scale(self.scene.gravity, dt));
+                st.x[i] = add(st.x[i], scale(st.v[i], dt));
+            }
+        }
+        let friction = self.material.friction;
+        for _ in 0..self.options.iterations {
+            self.project_tets();
+            collide(&mut self.st, self.scene, friction, t, dt);
+            if self.contact.pieces() > 1 {
+                let st = &mut self.st;
+                let d =
+                    self.contact
+                        .resolve(&mut st.x, &st.x_prev, &st.inv_mass, &st.tets, friction);
+                self.deepest_contact = self.deepest_contact.max(d);
+            }
+        }
+        let st = &mut self.st;
+        let inv_dt = 1.0 / dt;
+        for i in 0..st.x.len() {
+            let v = scale(sub(st.x[i], st.x_prev[i]), inv_dt);
+            let speed = norm(v);
+            st.v[i] = if speed > self.speed_cap {
+                scale(v, self.speed_cap / speed)
+            } else {
+                v
+            };
+        }
+        if let Some(plastic) = &self.plastic {
+            if self.step % PLASTIC_EVERY == 0 {
+                for t in 0..st.tets.len() {
+                    flow(st, t, plastic);
+                }
+            }
+        }
+    }
+
+    /// One sweep over the tets, in tet order: the deviatoric, then the volume constraint.
+    fn project_tets(&mut self) {
+        let (mu, lambda, damping, dt) = (self.mu, self.lambda, self.material.damping, self.dt);
+        let st = &mut self.st;
+        for t in 0..st.tets.len() {
+            let f = st.deformation(t);
+            let r = rotation(&f, &mut st.q[t], 2);
+            let mut diff = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    diff[i][j] = f[i][j] - r[i][j];
+                }
+            }
+            let cd = diff.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
+            if cd > 1e-12 {
+                let gd = diff.map(|row| row.map(|x| x / cd));
+                st.project(t, cd, &gd, 1.0 / (2.0 * mu * st.tet_weight[t]), damping, dt);
+            }
+            let f = st.deformation(t);
+            let ch = det(&f) - 1.0;
+            let gh = cofactor(&f);
+            st.project(t, ch, &gh, 1.0 / (lambda * st.tet_weight[t]), damping, dt);
+        }
+    }
+
+    /// The fracture step after a substep: every tet's stress (in parallel, rotated back to the
+    /// rest frame) and stretch, the faces the criterion separates ([`Fracture::step`]), and the
+    /// node duplication that splits them.
+    fn fracture_step(&mut self) {
+        if !self.breakable {
+            return;
+        }
+        let (st, mu, lambda) = (&self.st, self.mu, self.lambda);
+        let per_tet: Vec<(M3, M3, f64)> = (0..st.tets.len())
+            .into_par_iter()
+            .map(|t| {
+                let f = st.deformation(t);
+                let mut q = st.q[t];
+                let r = rotation(&f, &mut q, 1);
+                let sigma = cauchy(&f, &r, mu, lambda);
+                let tension = sigma.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
+                // Rotated back to the rest frame, so neighbours average and rest normals apply.
+                let local = mat_mul(&transpose(&r), &mat_mul(&sigma, &r));
+                let ft = mat_mul(&st.shape(t), &st.b0[t]);
+                (local, mat_mul(&transpose(&ft), &ft), tension)
+            })
+            .collect();
+        let stress: Vec<M3> = per_tet.iter().map(|p| p.0).collect();
+        let strain: Vec<M3> = per_tet.iter().map(|p| p.1).collect();
+        let tension: Vec<f64> = per_tet.iter().map(|p| p.2).collect();
+        let taken = self.fracture.step(
+            &self.faces,
+            &stress,
+            &strain,
+            &tension,
+            self.max_separations,
+        );
+        if taken.is_empty() {
+            return;
+        }
+        let t = self.time();
+        for &fi in &taken {
+            self.flag_time[fi] = t;
+        }
+        self.flagged_count += taken.len();
+        let before = self.st.x.len();
+        split(&mut self.st, &self.faces, &self.fracture.flagged);
+        if self.st.x.len() != before {
+            self.contact.refresh(&self.st.tets, self.st.x.len());
+        }
+    }
+
+    /// The output: the animation on the final node set, the slits that never opened closed
+    /// ([`heal_slits`]), the separated faces and their times, and the statistics.
+    fn finish(mut self, frames: Vec<Vec<Vec3>>) -> SimOutcome {
+        let (scene, faces) = (self.scene, &self.faces);
+        let healed = heal_slits(
+            &self.st.tets,
+            &self.st.rest_vertex,
+            &self.st.parent,
+            &frames,
+            faces,
+            &mut self.fracture.flagged,
+            self.options.heal_slits * self.fracture.mean_edge,
+        );
+        let tets = healed.tets;
+        let n = healed.rest_vertex.len();
+        let rest_positions: Vec<Vec3> = healed
+            .rest_vertex
+            .iter()
+            .map(|&r| scene.rest[r as usize])
+            .collect();
+        let mut crack_tets = Vec::new();
+        let mut crack_times = Vec::new();
+        for (fi, pair) in faces.interior.iter().enumerate() {
+            if !self.fracture.flagged[fi] {
+                continue;
+            }
+            let mut a = pair[0].nodes(&tets);
+            let mut b = pair[1].nodes(&tets);
+            a.sort_unstable();
+            b.sort_unstable();
+            if a != b {
+                crack_tets.push([pair[0].tet, pair[1].tet]);
+                crack_times.push(self.flag_time[fi]);
+            }
+        }
+        let times: Vec<f64> = (0..frames.len())
+            .map(|f| f as f64 / self.options.fps)
+            .collect();
+        let (_, pieces) = tet_components(&tets, n);
+        let separated_faces = crack_tets.len();
+        let animation = LowresAnimation {
+            rest_positions,
+            tets,
+            times,
+            frames: healed.frames,
+            crack_tets: Some(crack_tets),
+            crack_times: Some(crack_times),
+            node_origin: Some(healed.rest_vertex),
+        };
+        SimOutcome {
+            animation,
+            pieces,
+            flagged_faces: self.flagged_count,
+            separated_faces,
+            healed_faces: healed.closed,
+            substeps: self.step,
+            deepest_contact: self.deepest_contact,
+        }
+    }
+}
+
+/// The fastest any node may move: 1.5 × the fastest thing in the scene + 1 m/s. A tet crushed
+/// flat can pop back in one substep, and without this cap the energy of that pop throws small
+/// pieces away. Fails when anything crosses half the smallest edge in one substep of `dt`.
+fn speed_cap(scene: &Scene, options: &SimOptions, dt: f64) -> Result<f64, SimError> {
     let min_edge = scene
         .tets
         .iter()
@@ -568,9 +925,7 @@ pub fn simulate(
         })
         .fold(0.0, f64::max);
     fastest.push(("the falling object", fall));
-    // No node may outrun the fastest thing in the scene by much: a tet crushed flat can pop
-    // back in one substep, and without this cap the energy of that pop throws small pieces away.
-    let speed_cap = 1.5 * fastest.iter().map(|f| f.1).fold(0.0, f64::max) + 1.0;
+    let cap = 1.5 * fastest.iter().map(|f| f.1).fold(0.0, f64::max) + 1.0;
     for (what, speed) in fastest {
         if speed * dt > 0.5 * min_edge {
             return Err(SimError::Unstable {
@@ -580,61 +935,16 @@ pub fn simulate(
             });
         }
     }
+    Ok(cap)
+}
 
-    let m = scene.tets.len();
-    let mut b = Vec::with_capacity(m);
-    let mut tet_mass = Vec::with_capacity(m);
-    let mut tet_weight = Vec::with_capacity(m);
-    let mut rest_edges = Vec::with_capacity(m);
-    for (t, tet) in scene.tets.iter().enumerate() {
-        let p = tet.map(|v| scene.rest[v as usize]);
-        rest_edges.push(EDGES.map(|(a, c)| distance(p[a], p[c])));
-        let (e1, e2, e3) = (sub(p[1], p[0]), sub(p[2], p[0]), sub(p[3], p[0]));
-        let dm = [
-            [e1[0], e2[0], e3[0]],
-            [e1[1], e2[1], e3[1]],
-            [e1[2], e2[2], e3[2]],
-        ];
-        b.push(inverse(&dm).expect("checked non-degenerate"));
-        let w =
-            signed_volume(p[0], p[1], p[2], p[3]) * scene.inside_fraction[t].clamp(MIN_WEIGHT, 1.0);
-        tet_weight.push(w);
-        tet_mass.push(material.density * w);
-    }
-    let mut group = vec![u32::MAX; n0];
-    for (gi, grp) in scene.prescribed.iter().enumerate() {
-        for &v in &grp.nodes {
-            group[v as usize] = gi as u32;
-        }
-    }
-    let mut st = State {
-        x: scene.positions.clone(),
-        x_prev: scene.positions.clone(),
-        v: scene.velocities.clone(),
-        inv_mass: vec![],
-        group,
-        anchor: scene.positions.clone(),
-        rest_vertex: identity.clone(),
-        parent: identity,
-        tets: scene.tets.clone(),
-        b0: b.clone(),
-        rest_edges,
-        b,
-        tet_mass,
-        tet_weight,
-        q: vec![[1.0, 0.0, 0.0, 0.0]; m],
-    };
-    // Start every tet's rotation converged on its initial pose, so a rotated start is no strain.
-    for t in 0..m {
-        let f = st.deformation(t);
-        rotation(&f, &mut st.q[t], 30);
-    }
-    st.update_masses();
-
+/// Per interior face: the traction at which it separates and its stretch limit, both scaled by
+/// the scene's multiplier and a jitter drawn from `(seed, face)`.
+fn face_limits(scene: &Scene, material: &Material, seed: u64, k: usize) -> (Vec<f64>, Vec<f64>) {
     let base_strength: Vec<f64> = (0..k)
         .map(|f| {
             let mult = scene.face_strength.as_ref().map_or(1.0, |s| s[f]);
-            let u = unit_hash(options.seed, f as u64);
+            let u = unit_hash(seed, f as u64);
             mult * (1.0 + material.strength_jitter * (2.0 * u - 1.0))
         })
         .collect();
@@ -653,211 +963,7 @@ pub fn simulate(
         .iter()
         .map(|&r| material.strength * r)
         .collect();
-    let max_sep = if options.max_separations == 0 {
-        (k / 400).max(8)
-    } else {
-        options.max_separations
-    };
-    let mut fracture = Fracture::new(
-        &scene.rest,
-        &scene.tets,
-        &faces,
-        face_strength,
-        stretch_limit,
-        options.min_piece,
-    );
-    let max_rest_edge = st
-        .rest_edges
-        .iter()
-        .flatten()
-        .fold(0.0f64, |a, &b| a.max(b));
-    let mut contact = Contact::new(max_rest_edge);
-    contact.refresh(&st.tets, st.x.len());
-    let mut flag_time = vec![0.0; k];
-    let mut flagged_count = 0;
-    let mut frames: Vec<Vec<Vec3>> = Vec::with_capacity(frames_total + 1);
-    frames.push(st.x.clone());
-    let mut step = 0usize;
-    let friction = material.friction;
-    let plastic = material.yield_strain.is_finite();
-    // Plastic flow runs every few substeps (it needs an eigen-decomposition per tet), at the
-    // rate that compounds to the material's per-substep rate.
-    let plastic_rate = Material {
-        plastic_rate: 1.0 - (1.0 - material.plastic_rate).powi(PLASTIC_EVERY as i32),
-        ..*material
-    };
-    let plastic_rate = &plastic_rate;
-    let mut deepest_contact: f64 = 0.0;
-    for frame in 1..=frames_total {
-        for _ in 0..options.substeps {
-            if crate::cancel::is_requested() {
-                return Err(SimError::Interrupted);
-            }
-            step += 1;
-            let t_new = step as f64 * dt;
-            // Predict.
-            for i in 0..st.x.len() {
-                st.x_prev[i] = st.x[i];
-                if st.group[i] != u32::MAX {
-                    let vel = scene.prescribed[st.group[i] as usize].velocity;
-                    st.x[i] = add(st.anchor[i], scale(vel, t_new));
-                } else if st.inv_mass[i] > 0.0 {
-                    st.v[i] = add(st.v[i], scale(scene.gravity, dt));
-                    st.x[i] = add(st.x[i], scale(st.v[i], dt));
-                }
-            }
-            // Constraints, Gauss–Seidel in tet order.
-            for _ in 0..options.iterations {
-                for t in 0..m {
-                    let f = st.deformation(t);
-                    let r = rotation(&f, &mut st.q[t], 2);
-                    let mut diff = [[0.0; 3]; 3];
-                    for i in 0..3 {
-                        for j in 0..3 {
-                            diff[i][j] = f[i][j] - r[i][j];
-                        }
-                    }
-                    let cd = diff.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
-                    if cd > 1e-12 {
-                        let gd = diff.map(|row| row.map(|x| x / cd));
-                        st.project(
-                            t,
-                            cd,
-                            &gd,
-                            1.0 / (2.0 * mu * st.tet_weight[t]),
-                            material.damping,
-                            dt,
-                        );
-                    }
-                    let f = st.deformation(t);
-                    let ch = det(&f) - 1.0;
-                    let gh = cofactor(&f);
-                    st.project(
-                        t,
-                        ch,
-                        &gh,
-                        1.0 / (lambda * st.tet_weight[t]),
-                        material.damping,
-                        dt,
-                    );
-                }
-                collide(&mut st, scene, friction, t_new, dt);
-                if contact.pieces() > 1 {
-                    let d =
-                        contact.resolve(&mut st.x, &st.x_prev, &st.inv_mass, &st.tets, friction);
-                    deepest_contact = deepest_contact.max(d);
-                }
-            }
-            // Velocities.
-            let inv_dt = 1.0 / dt;
-            for i in 0..st.x.len() {
-                let v = scale(sub(st.x[i], st.x_prev[i]), inv_dt);
-                let speed = norm(v);
-                st.v[i] = if speed > speed_cap {
-                    scale(v, speed_cap / speed)
-                } else {
-                    v
-                };
-            }
-            if plastic && step % PLASTIC_EVERY == 0 {
-                for t in 0..m {
-                    flow(&mut st, t, plastic_rate);
-                }
-            }
-            // Fracture.
-            if breakable {
-                let per_tet: Vec<(M3, M3, f64)> = (0..m)
-                    .into_par_iter()
-                    .map(|t| {
-                        let f = st.deformation(t);
-                        let mut q = st.q[t];
-                        let r = rotation(&f, &mut q, 1);
-                        let sigma = cauchy(&f, &r, mu, lambda);
-                        let tension = sigma.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
-                        // Rotated back to the rest frame, so neighbours average and rest
-                        // normals apply.
-                        let local = mat_mul(&transpose(&r), &mat_mul(&sigma, &r));
-                        let ft = mat_mul(&st.shape(t), &st.b0[t]);
-                        (local, mat_mul(&transpose(&ft), &ft), tension)
-                    })
-                    .collect();
-                let stress: Vec<M3> = per_tet.iter().map(|p| p.0).collect();
-                let strain: Vec<M3> = per_tet.iter().map(|p| p.1).collect();
-                let tension: Vec<f64> = per_tet.iter().map(|p| p.2).collect();
-                let taken = fracture.step(&faces, &stress, &strain, &tension, max_sep);
-                if !taken.is_empty() {
-                    for &fi in &taken {
-                        flag_time[fi] = t_new;
-                    }
-                    flagged_count += taken.len();
-                    let before = st.x.len();
-                    split(&mut st, &faces, &fracture.flagged);
-                    if st.x.len() != before {
-                        contact.refresh(&st.tets, st.x.len());
-                    }
-                }
-            }
-        }
-        frames.push(st.x.clone());
-        if !progress(frame, frames_total) {
-            return Err(SimError::Interrupted);
-        }
-    }
-
-    // Assemble the animation on the final node set, the slits that never opened closed.
-    let healed = heal_slits(
-        &st.tets,
-        &st.rest_vertex,
-        &st.parent,
-        &frames,
-        &faces,
-        &mut fracture.flagged,
-        options.heal_slits * fracture.mean_edge,
-    );
-    st.tets = healed.tets;
-    let n = healed.rest_vertex.len();
-    let all = healed.frames;
-    let rest_positions: Vec<Vec3> = healed
-        .rest_vertex
-        .iter()
-        .map(|&r| scene.rest[r as usize])
-        .collect();
-    let mut crack_tets = Vec::new();
-    let mut crack_times = Vec::new();
-    for (fi, pair) in faces.interior.iter().enumerate() {
-        if !fracture.flagged[fi] {
-            continue;
-        }
-        let mut a = pair[0].nodes(&st.tets);
-        let mut bnodes = pair[1].nodes(&st.tets);
-        a.sort_unstable();
-        bnodes.sort_unstable();
-        if a != bnodes {
-            crack_tets.push([pair[0].tet, pair[1].tet]);
-            crack_times.push(flag_time[fi]);
-        }
-    }
-    let times: Vec<f64> = (0..frames.len()).map(|f| f as f64 / options.fps).collect();
-    let (_, pieces) = tet_components(&st.tets, n);
-    let separated = crack_tets.len();
-    let animation = LowresAnimation {
-        rest_positions,
-        tets: st.tets,
-        times,
-        frames: all,
-        crack_tets: Some(crack_tets),
-        crack_times: Some(crack_times),
-        node_origin: Some(healed.rest_vertex),
-    };
-    Ok(SimOutcome {
-        animation,
-        pieces,
-        flagged_faces: flagged_count,
-        separated_faces: separated,
-        healed_faces: healed.closed,
-        substeps: step,
-        deepest_contact,
-    })
+    (face_strength, stretch_limit)
 }
 
 /// Positional contact with friction: push `x` out along `normal` by `depth`, then cancel the

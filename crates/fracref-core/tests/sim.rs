@@ -9,7 +9,8 @@ mod shapes;
 use shapes::icosphere;
 
 use fracref_core::sim::{
-    lattice, simulate, tet_components, Lattice, LatticeSize, Material, Scene, SimError, SimOptions,
+    lattice, simulate, tet_components, Body, Lattice, LatticeSize, Material, Scene, SimError,
+    SimOptions, GRAVITY,
 };
 
 fn ball(tets: usize) -> (Vec<Vec3>, Vec<[u32; 3]>, Lattice) {
@@ -674,4 +675,131 @@ fn slits_that_never_opened_are_closed_and_nothing_else_changes() {
         scale(s, 1.0 / x.len() as f64)
     };
     assert!(norm(sub(centre(last_raw), centre(last_healed))) < tolerance);
+}
+
+fn body_of(l: &Lattice, meters_per_unit: f64) -> Body {
+    Body {
+        rest: l.vertices.clone(),
+        tets: l.tets.clone(),
+        inside_fraction: l.inside_fraction.clone(),
+        face_strength: None,
+        meters_per_unit,
+    }
+}
+
+fn column(points: &[Vec3], k: usize) -> (f64, f64, f64) {
+    let c = points.iter().map(|p| p[k]);
+    let n = points.len() as f64;
+    (
+        c.clone().fold(f64::INFINITY, f64::min),
+        c.clone().fold(f64::NEG_INFINITY, f64::max),
+        c.sum::<f64>() / n,
+    )
+}
+
+#[test]
+fn scenario_scenes_place_the_body_and_its_surroundings_as_documented() {
+    let (_, _, l) = ball(300);
+    let s = 2.0; // the ball is 0.2 units across: 0.4 m
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    let drop = Scene::drop(body_of(&l, s), 0.5, 30.0);
+    assert!(drop
+        .rest
+        .iter()
+        .zip(&l.vertices)
+        .all(|(r, v)| *r == scale(*v, s)));
+    assert_eq!((drop.ground, drop.gravity), (Some(0.0), GRAVITY));
+    let (low, _, _) = column(&drop.positions, 1);
+    assert!(close(low, 0.5) && close(column(&drop.positions, 0).2, 0.0));
+    assert!(close(column(&drop.positions, 2).2, 0.0));
+    simulate(&drop, &Material::brittle(), &quick(0.05), &mut |_, _| true).unwrap();
+
+    // The projectile reaches the body's far side at the impact time, level with its middle.
+    let smash = Scene::smash(body_of(&l, s), 8.0, None, 0.1);
+    let ball_x = column(&smash.positions, 0);
+    let sphere = smash.spheres[0];
+    let box_diag = norm(sub(
+        [0, 1, 2].map(|k| column(&smash.rest, k).1),
+        [0, 1, 2].map(|k| column(&smash.rest, k).0),
+    ));
+    assert!(close(sphere.radius, 0.3 * box_diag));
+    assert!(close(sphere.center[0] - sphere.radius - 0.8, ball_x.1));
+    assert!(sphere.release > 0.1 && close(sphere.velocity[0], -8.0));
+
+    let tear = Scene::tear(body_of(&l, s), 0.5, 0.2).unwrap();
+    let (lo, hi, _) = column(&tear.positions, 0);
+    let [first, last] = [&tear.prescribed[0], &tear.prescribed[1]];
+    assert_eq!(
+        (first.velocity, last.velocity),
+        ([-0.5, 0.0, 0.0], [0.5, 0.0, 0.0])
+    );
+    assert!(first
+        .nodes
+        .iter()
+        .all(|&v| tear.positions[v as usize][0] <= lo + 0.2 * (hi - lo)));
+    assert!(last
+        .nodes
+        .iter()
+        .all(|&v| tear.positions[v as usize][0] >= hi - 0.2 * (hi - lo)));
+    assert!(!first.nodes.is_empty() && !last.nodes.is_empty());
+    assert!(close(column(&tear.positions, 1).0, 0.5 * box_diag));
+
+    let bend = Scene::bend(body_of(&l, s), 0.3, 0.15, 3.0, 2.0).unwrap();
+    let grain = bend.face_strength.as_ref().unwrap();
+    assert!(grain
+        .iter()
+        .all(|&g| (1.0 / 3.0 - 1e-12..=1.0 + 1e-12).contains(&g)));
+    assert!(grain.iter().any(|&g| g < 0.34) && grain.iter().any(|&g| g > 0.5));
+    assert_eq!(bend.prescribed[0].velocity, [0.0; 3]);
+    assert_eq!(bend.prescribed[1].velocity, [0.0, -0.3, 0.0]);
+    let pushed = column(
+        &bend.prescribed[1]
+            .nodes
+            .iter()
+            .map(|&v| bend.positions[v as usize])
+            .collect::<Vec<_>>(),
+        1,
+    );
+    assert!(
+        pushed.0 - 0.3 * 2.0 > 0.0,
+        "the pushed end reaches the ground"
+    );
+
+    let squash = Scene::squash(body_of(&l, s), None, 0.6, None, 2.0);
+    let (_, top, _) = column(&squash.positions, 1);
+    let plate = squash.plates[0];
+    assert_eq!(
+        (plate.point[1], plate.normal, plate.release),
+        (top, [0.0, -1.0, 0.0], 1.4)
+    );
+    assert!(close(plate.velocity[1], -0.6 * top / 1.4));
+}
+
+#[test]
+fn scenario_parameters_out_of_range_are_reported() {
+    let (_, _, l) = ball(300);
+    let name = |r: Result<Scene, SimError>| match r {
+        Err(SimError::BadParameter { name, .. }) => name,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(name(Scene::tear(body_of(&l, 1.0), 0.5, 0.5)), "grip");
+    assert_eq!(
+        name(Scene::bend(body_of(&l, 1.0), 0.3, 0.0, 3.0, 1.0)),
+        "grip"
+    );
+    assert_eq!(
+        name(Scene::bend(body_of(&l, 1.0), 0.3, 0.1, 0.5, 1.0)),
+        "grain"
+    );
+    let short = Body {
+        face_strength: Some(vec![1.0; 3]),
+        ..body_of(&l, 1.0)
+    };
+    assert!(matches!(
+        Scene::bend(short, 0.3, 0.1, 3.0, 1.0),
+        Err(SimError::Length {
+            name: "face_strength",
+            ..
+        })
+    ));
 }

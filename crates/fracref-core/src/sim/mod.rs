@@ -32,7 +32,7 @@ use thiserror::Error;
 pub use fracture::{MIN_PIECE_TETS, NONLOCAL_RADIUS, NUCLEATE, PROPAGATE};
 pub use lattice::{lattice, tet_components, Lattice, LatticeSize};
 pub use material::Material;
-pub use scene::{Plate, Prescribed, Scene, Sphere};
+pub use scene::{Body, Plate, Prescribed, Scene, Sphere, GRAVITY};
 pub use solver::{simulate, SimOptions, SimOutcome};
 
 /// Why a simulation or a lattice could not be built. Messages say how to fix the input.

@@ -1,7 +1,30 @@
 //! What the simulator simulates: the object, where it starts, and the kinematic things around it
-//! (ground, spheres, plates, gripped nodes).
+//! (ground, spheres, plates, gripped nodes), and one constructor per built-in scenario
+//! ([`Scene::drop`], [`Scene::smash`], [`Scene::tear`], [`Scene::bend`], [`Scene::squash`]).
+//!
+//! The scenarios place the object the way `fracref.sim` always has, operation for operation
+//! (the same sums in the same order, the rotation as a fused multiply-add), so a scene built here
+//! is bit for bit the one the Python layer used to build.
 
-use crate::mesh::vec3::Vec3;
+use super::SimError;
+use crate::mesh::tet::RestFaces;
+use crate::mesh::vec3::{add, bounding_box, norm, scale, sub, triangle_normal2, Vec3};
+
+/// The object of a scenario, in its own units.
+#[derive(Debug, Clone, Default)]
+pub struct Body {
+    /// #N × 3 rest positions, in the mesh's units.
+    pub rest: Vec<Vec3>,
+    /// #M × 4 tets, positively oriented at rest.
+    pub tets: Vec<[u32; 4]>,
+    /// #M fraction of each tet inside the surface.
+    pub inside_fraction: Vec<f64>,
+    /// #K strength multiplier per interior face (the order of [`Scene::face_strength`]), or
+    /// `None` for uniform strength.
+    pub face_strength: Option<Vec<f64>>,
+    /// Metres per mesh unit: the scene is the body scaled by this (1: the mesh is in metres).
+    pub meters_per_unit: f64,
+}
 
 /// A kinematic, frictionless sphere moving at constant velocity (a projectile).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -68,4 +91,266 @@ pub struct Scene {
     /// #K strength multiplier per interior face, in the order of
     /// `RestFaces::build(tets, 0..N).interior`, or `None` for uniform strength.
     pub face_strength: Option<Vec<f64>>,
+}
+
+/// Gravity of every scenario, m/s² (y is up).
+pub const GRAVITY: Vec3 = [0.0, -9.81, 0.0];
+
+impl Scene {
+    /// The body in metres, standing on the ground `y = 0`, centred over the origin in x and z,
+    /// at rest under [`GRAVITY`], with nothing else in the scene.
+    pub fn standing(body: Body) -> Scene {
+        let rest: Vec<Vec3> = body
+            .rest
+            .iter()
+            .map(|&p| scale(p, body.meters_per_unit))
+            .collect();
+        let (lo, hi) = bounding_box(&rest).unwrap_or_default();
+        let offset = [0.5 * (lo[0] + hi[0]), lo[1], 0.5 * (lo[2] + hi[2])];
+        let positions: Vec<Vec3> = rest.iter().map(|&p| sub(p, offset)).collect();
+        Scene {
+            velocities: vec![[0.0; 3]; rest.len()],
+            positions,
+            rest,
+            tets: body.tets,
+            inside_fraction: body.inside_fraction,
+            gravity: GRAVITY,
+            ground: Some(0.0),
+            spheres: Vec::new(),
+            plates: Vec::new(),
+            prescribed: Vec::new(),
+            face_strength: body.face_strength,
+        }
+    }
+
+    /// Drop: the body tilted by `tilt` degrees about z (about its centroid), its lowest point
+    /// `height` metres above the ground, its centroid over the origin in x and z.
+    pub fn drop(body: Body, height: f64, tilt: f64) -> Scene {
+        let mut scene = Scene::standing(body);
+        let x = &mut scene.positions;
+        let mean = column_mean(x);
+        let a = tilt.to_radians();
+        let (c, s) = (a.cos(), a.sin());
+        // Row j of the rotation about z; each coordinate accumulated by fused multiply-adds.
+        let rot = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        for p in x.iter_mut() {
+            let d = sub(*p, mean);
+            *p = rot.map(|r| d[2].mul_add(r[2], d[1].mul_add(r[1], d[0].mul_add(r[0], 0.0))));
+        }
+        let lift = height - x.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+        for p in x.iter_mut() {
+            p[1] += lift;
+        }
+        let n = x.len() as f64;
+        let mx = pairwise_sum(&x.iter().map(|p| p[0]).collect::<Vec<_>>()) / n;
+        let mz = pairwise_sum(&x.iter().map(|p| p[2]).collect::<Vec<_>>()) / n;
+        for p in x.iter_mut() {
+            p[0] -= mx;
+            p[2] -= mz;
+        }
+        scene
+    }
+
+    /// Smash: a frictionless sphere of `radius` (default 0.3 × the body's diagonal) flies along
+    /// −x at `speed` m/s and reaches the body standing on the ground at `impact_time` seconds,
+    /// level with its middle; it vanishes once it has passed through, so the pieces fly on.
+    pub fn smash(body: Body, speed: f64, radius: Option<f64>, impact_time: f64) -> Scene {
+        let mut scene = Scene::standing(body);
+        let (lo, hi) = bounding_box(&scene.positions).unwrap_or_default();
+        let radius = radius.unwrap_or_else(|| 0.3 * diagonal(&scene.rest));
+        let start = hi[0] + radius + speed * impact_time;
+        let through = (hi[0] - lo[0] + 2.0 * radius) / speed;
+        scene.spheres = vec![Sphere {
+            center: [start, 0.5 * (lo[1] + hi[1]), 0.0],
+            velocity: [-speed, 0.0, 0.0],
+            radius,
+            release: impact_time + through,
+        }];
+        scene
+    }
+
+    /// Tear: the body held in the air by both ends (a `grip` fraction of its length along its
+    /// longer horizontal axis each), pulled apart at `pull_speed` m/s each.
+    pub fn tear(body: Body, pull_speed: f64, grip: f64) -> Result<Scene, SimError> {
+        let mut scene = Scene::standing(body);
+        let (axis, first, last) = grip_ends(&scene.positions, grip)?;
+        let lift = 0.5 * diagonal(&scene.rest);
+        let (mut v_first, mut v_last) = ([0.0; 3], [0.0; 3]);
+        (v_first[axis], v_last[axis]) = (-pull_speed, pull_speed);
+        scene.hold(lift, first, v_first, last, v_last);
+        Ok(scene)
+    }
+
+    /// Bend: one end of the body held (a `grip` fraction of its length), the other pushed down
+    /// at `push_speed` m/s, high enough that the pushed end stays above the ground for
+    /// `duration` seconds. Wood's fibres run along the held axis: a face along them is `grain`
+    /// times weaker than one across them (in between by the squared cosine of its normal with
+    /// the axis), so a crack that starts across the branch splinters along its fibres.
+    pub fn bend(
+        body: Body,
+        push_speed: f64,
+        grip: f64,
+        grain: f64,
+        duration: f64,
+    ) -> Result<Scene, SimError> {
+        let n = body.rest.len();
+        if let Some(t) = body
+            .tets
+            .iter()
+            .position(|t| t.iter().any(|&v| v as usize >= n))
+        {
+            return Err(SimError::BadTet {
+                tet: t,
+                why: "refers to a node that does not exist",
+            });
+        }
+        // Face normals in the mesh's own units: their direction does not depend on the scale.
+        let identity: Vec<u32> = (0..n as u32).collect();
+        let normals: Vec<Vec3> = RestFaces::build(&body.tets, &identity)
+            .interior
+            .iter()
+            .map(|[a, _]| {
+                let p = a.nodes(&body.tets).map(|v| body.rest[v as usize]);
+                let normal = triangle_normal2(p[0], p[1], p[2]);
+                let length = norm(normal).max(1e-300);
+                normal.map(|c| c / length)
+            })
+            .collect();
+        let mut scene = Scene::standing(body);
+        let (axis, first, last) = grip_ends(&scene.positions, grip)?;
+        if !(grain.is_finite() && grain >= 1.0) {
+            return Err(SimError::BadParameter {
+                name: "grain",
+                value: grain,
+                why: "must be at least 1 (1: the same strength in every direction)",
+            });
+        }
+        let weak = 1.0 / grain;
+        let along = normals
+            .iter()
+            .map(|u| weak + (1.0 - weak) * (u[axis] * u[axis]));
+        scene.face_strength = Some(match scene.face_strength.take() {
+            None => along.collect(),
+            Some(s) if s.len() == normals.len() => along.zip(s).map(|(g, s)| s * g).collect(),
+            Some(s) => {
+                return Err(SimError::Length {
+                    name: "face_strength",
+                    actual: s.len(),
+                    expected: normals.len(),
+                })
+            }
+        });
+        let size = diagonal(&scene.rest);
+        let low = last
+            .iter()
+            .map(|&v| scene.positions[v as usize][1])
+            .fold(f64::INFINITY, f64::min);
+        let lift = 0.5 * size;
+        let needed = push_speed * duration + 0.05 * size - low;
+        let lift = if needed > lift { needed } else { lift };
+        scene.hold(lift, first, [0.0; 3], last, [0.0, -push_speed, 0.0]);
+        Ok(scene)
+    }
+
+    /// Squash: a plate on top of the body standing on the ground presses down at
+    /// `squash_speed` m/s (default: by `squash` × the body's height by `release`) and is gone
+    /// at `release` seconds (default 0.7 × `duration`).
+    pub fn squash(
+        body: Body,
+        squash_speed: Option<f64>,
+        squash: f64,
+        release: Option<f64>,
+        duration: f64,
+    ) -> Scene {
+        let mut scene = Scene::standing(body);
+        let (lo, hi) = bounding_box(&scene.positions).unwrap_or_default();
+        let release = release.unwrap_or(0.7 * duration);
+        let speed = squash_speed.unwrap_or(squash * (hi[1] - lo[1]) / release);
+        scene.plates = vec![Plate {
+            point: [0.0, hi[1], 0.0],
+            normal: [0.0, -1.0, 0.0],
+            velocity: [0.0, -speed, 0.0],
+            release,
+        }];
+        scene
+    }
+
+    /// Lift the body by `lift` and grip two node groups, moving at constant velocities.
+    fn hold(&mut self, lift: f64, first: Vec<u32>, v_first: Vec3, last: Vec<u32>, v_last: Vec3) {
+        for p in &mut self.positions {
+            p[1] += lift;
+        }
+        self.prescribed = vec![
+            Prescribed {
+                nodes: first,
+                velocity: v_first,
+            },
+            Prescribed {
+                nodes: last,
+                velocity: v_last,
+            },
+        ];
+    }
+}
+
+/// The longer horizontal axis of `positions` (x on a tie, else z) and the nodes within `grip`
+/// × the length of its low and its high end.
+fn grip_ends(positions: &[Vec3], grip: f64) -> Result<(usize, Vec<u32>, Vec<u32>), SimError> {
+    let (lo, hi) = bounding_box(positions).unwrap_or_default();
+    let axis = if hi[0] - lo[0] >= hi[2] - lo[2] { 0 } else { 2 };
+    let (lo, hi) = (lo[axis], hi[axis]);
+    if !(grip > 0.0 && grip < 0.5) {
+        return Err(SimError::BadParameter {
+            name: "grip",
+            value: grip,
+            why: "must be between 0 and 0.5 (a fraction of the length)",
+        });
+    }
+    let ends = |keep: &dyn Fn(f64) -> bool| {
+        (0..positions.len() as u32)
+            .filter(|&v| keep(positions[v as usize][axis]))
+            .collect()
+    };
+    let first = ends(&|x| x <= lo + grip * (hi - lo));
+    let last = ends(&|x| x >= hi - grip * (hi - lo));
+    Ok((axis, first, last))
+}
+
+/// The length of the bounding box's diagonal.
+fn diagonal(points: &[Vec3]) -> f64 {
+    let (lo, hi) = bounding_box(points).unwrap_or_default();
+    norm(sub(hi, lo))
+}
+
+/// The mean of each coordinate, summed in order (NumPy's `mean(axis=0)` of a row-major array).
+fn column_mean(points: &[Vec3]) -> Vec3 {
+    let sum = points.iter().fold([0.0; 3], |s, &p| add(s, p));
+    sum.map(|s| s / points.len() as f64)
+}
+
+/// NumPy's pairwise summation (`pairwise_sum` in its `loops_utils`): blocks of up to 128
+/// summed with eight accumulators, halved above that. It is what NumPy sums a contiguous
+/// column with, so the drop scenario's centring matches the Python it replaced bit for bit.
+fn pairwise_sum(a: &[f64]) -> f64 {
+    let n = a.len();
+    if n < 8 {
+        a.iter().fold(0.0, |s, &x| s + x)
+    } else if n <= 128 {
+        let mut r: [f64; 8] = a[..8].try_into().expect("eight");
+        let whole = n - n % 8;
+        for block in a[8..whole].chunks_exact(8) {
+            for (acc, &x) in r.iter_mut().zip(block) {
+                *acc += x;
+            }
+        }
+        let mut res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for &x in &a[whole..] {
+            res += x;
+        }
+        res
+    } else {
+        let half = n / 2;
+        let half = half - half % 8;
+        pairwise_sum(&a[..half]) + pairwise_sum(&a[half..])
+    }
 }

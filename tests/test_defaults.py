@@ -57,6 +57,7 @@ def test_the_stub_states_the_native_defaults():
 
 def test_the_bindings_fall_back_to_the_core():
     assert all(defaults_of(_core.refine_crack)[k] is None for k in CORE["refine"])
+    assert all(defaults_of(_core.simulate)[k] is None for k in CORE["sim"])
     assert defaults_of(_core.Field.preset)["contrast"] is None and defaults_of(_core.Field.preset)["seed"] is None
     assert "s_min=0.9" in repr(_core.Field.preset("glass")) and f"scale={DEFAULTS['glass']['scale']}" in repr(_core.Field.preset("glass"))
 

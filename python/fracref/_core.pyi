@@ -7,6 +7,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from .sim import Material
+
 __version__: str
 
 F64 = npt.NDArray[np.float64]
@@ -39,38 +41,9 @@ def lattice_tetmesh(
 ) -> tuple[F64, I64, F64, float]: ...
 def interior_faces(tets: I64, node_count: int) -> tuple[I64, I64]: ...
 def simulate(
-    rest: F64,
-    tets: I64,
-    inside_fraction: F64,
-    positions: F64,
-    velocities: F64,
-    *,
-    gravity: F64,
-    ground: float | None,
-    spheres: F64,
-    plates: F64,
-    prescribed_nodes: I64,
-    prescribed_velocities: F64,
-    face_strength: F64 | None,
-    density: float,
-    youngs: float,
-    poisson: float,
-    strength: float,
-    strength_jitter: float,
-    damping: float,
-    yield_strain: float,
-    plastic_rate: float,
-    friction: float,
-    crack_stretch: float,
-    max_stretch: float,
-    duration: float,
-    fps: float,
-    substeps: int,
-    iterations: int,
-    seed: int,
-    max_separations: int,
-    min_piece: float,
-    heal_slits: float | None = None,
+    scene: Scene, material: Material, *, duration: float | None = None, fps: float | None = None,
+    substeps: int | None = None, iterations: int | None = None, seed: int | None = None,
+    max_separations: int | None = None, min_piece: float | None = None, heal_slits: float | None = None,
     progress: Callable[[int, int], object] | None = None,
 ) -> dict[str, Any]: ...
 def refine_crack(
@@ -110,6 +83,27 @@ def assemble(
     validate: bool = True,
 ) -> dict[str, Any]: ...
 def validate_fragments(meshes: list[tuple[int, F64, I64]], exterior_volume: float | None = None) -> list[tuple[str, str]]: ...
+
+class Body:
+    """The object of a scenario (fracref_core::sim::Body): a tet mesh in its own units."""
+
+    def __init__(
+        self, rest: F64, tets: I64, inside_fraction: F64, *, face_strength: F64 | None = None, meters_per_unit: float = 1.0
+    ) -> None: ...
+
+class Scene:
+    """A scenario's scene (fracref_core::sim::Scene): the body placed, with its ground, colliders, grips."""
+
+    @staticmethod
+    def drop(body: Body, *, height: float, tilt: float) -> Scene: ...
+    @staticmethod
+    def smash(body: Body, *, speed: float, radius: float | None = None, impact_time: float) -> Scene: ...
+    @staticmethod
+    def tear(body: Body, *, pull_speed: float, grip: float) -> Scene: ...
+    @staticmethod
+    def bend(body: Body, *, push_speed: float, grip: float, grain: float, duration: float) -> Scene: ...
+    @staticmethod
+    def squash(body: Body, *, squash_speed: float | None = None, squash: float, release: float | None = None, duration: float) -> Scene: ...
 
 class Field:
     """A separation field ψ sampled in Rust (see crates/fracref-py/src/field.rs)."""

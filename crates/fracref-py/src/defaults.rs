@@ -27,6 +27,14 @@ macro_rules! or_default {
 }
 pub(crate) use or_default;
 
+/// `Type { field: obj.field, .. }` read from a Python object's attributes of the same names.
+macro_rules! attributes {
+    ($obj:expr, $t:ident: $($f:ident),+) => {
+        $t { $($f: $obj.getattr(stringify!($f))?.extract()?),+ }
+    };
+}
+pub(crate) use attributes;
+
 /// `{"refine": RefineOptions, "sim": SimOptions, "preset": PresetParams' contrast and seed,
 /// "presets": {name: {scale, s_min, feature_scale}}, "stress": {width_edges}}`, each the core's
 /// `Default` (`feature_scale`: the scale `fracref refine` gives a preset, in mean crack edges).

@@ -2,15 +2,14 @@
 
 use fracref_core::mesh::tet::RestFaces;
 use fracref_core::sim::{
-    lattice, simulate as core_simulate, LatticeSize, Material, Plate, Prescribed, Scene, SimError,
-    SimOptions, Sphere,
+    lattice, simulate as core_simulate, Body, LatticeSize, Material, Scene, SimError, SimOptions,
 };
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{float_rows, index_rows, points, rows_to_py, scalars, triangle_mesh};
-use crate::defaults::fields;
+use crate::convert::{index_rows, points, rows_to_py, scalars, triangle_mesh};
+use crate::defaults::{attributes, fields, or_default};
 use crate::errors::{input_error, invalid};
 
 /// The BCC lattice clipped to a surface: `(vertices, tets, inside_fraction, cell)`.
@@ -75,131 +74,121 @@ fn interior_faces<'py>(
     Ok((rows_to_py(py, &pairs), rows_to_py(py, &nodes)))
 }
 
-fn vec3(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<[f64; 3]> {
-    let s = scalars(a);
-    if s.len() != 3 {
-        return Err(invalid(format!(
-            "{name}: expected 3 values, got {}",
-            s.len()
-        )));
+/// The object of a scenario (`fracref_core::sim::Body`): `rest` in the mesh's units, simulated
+/// at `meters_per_unit` metres per unit; `face_strength` per interior face (`interior_faces`).
+#[pyclass(name = "Body", module = "fracref._core", frozen)]
+struct PyBody(Body);
+
+#[pymethods]
+impl PyBody {
+    #[new]
+    #[pyo3(signature = (rest, tets, inside_fraction, *, face_strength=None, meters_per_unit=1.0))]
+    fn new(
+        rest: PyReadonlyArray2<'_, f64>,
+        tets: PyReadonlyArray2<'_, i64>,
+        inside_fraction: PyReadonlyArray1<'_, f64>,
+        face_strength: Option<PyReadonlyArray1<'_, f64>>,
+        meters_per_unit: f64,
+    ) -> PyResult<Self> {
+        Ok(PyBody(Body {
+            rest: points("rest", &rest)?,
+            tets: index_rows::<4>("tets", &tets)?,
+            inside_fraction: scalars(&inside_fraction),
+            face_strength: face_strength.map(|a| scalars(&a)),
+            meters_per_unit,
+        }))
     }
-    Ok([s[0], s[1], s[2]])
 }
 
-/// Run the fracture solver. `spheres` rows: centre, velocity, radius, release time; `plates` rows: point,
-/// normal, velocity, release time; `prescribed_nodes` move at `prescribed_velocities`.
-/// `heal_slits`: None for the core's default. `progress(done, total)` is called after every frame. Returns the animation's arrays and
-/// statistics as a dict. Raises `InputError` for bad parameters, `KeyboardInterrupt` on Ctrl-C.
+/// A scenario's scene (`fracref_core::sim::Scene`): the body placed in the world with its
+/// ground, colliders and gripped nodes. One constructor per scenario, parameters in SI units.
+#[pyclass(name = "Scene", module = "fracref._core", frozen)]
+struct PyScene(Scene);
+
+#[pymethods]
+impl PyScene {
+    #[staticmethod]
+    #[pyo3(signature = (body, *, height, tilt))]
+    fn drop(body: &PyBody, height: f64, tilt: f64) -> Self {
+        PyScene(Scene::drop(body.0.clone(), height, tilt))
+    }
+
+    #[staticmethod]
+    #[pyo3(signature = (body, *, speed, radius=None, impact_time))]
+    fn smash(body: &PyBody, speed: f64, radius: Option<f64>, impact_time: f64) -> Self {
+        PyScene(Scene::smash(body.0.clone(), speed, radius, impact_time))
+    }
+
+    #[staticmethod]
+    #[pyo3(signature = (body, *, pull_speed, grip))]
+    fn tear(body: &PyBody, pull_speed: f64, grip: f64) -> PyResult<Self> {
+        Scene::tear(body.0.clone(), pull_speed, grip)
+            .map(PyScene)
+            .map_err(|e| input_error(&e))
+    }
+
+    #[staticmethod]
+    #[pyo3(signature = (body, *, push_speed, grip, grain, duration))]
+    fn bend(
+        body: &PyBody,
+        push_speed: f64,
+        grip: f64,
+        grain: f64,
+        duration: f64,
+    ) -> PyResult<Self> {
+        Scene::bend(body.0.clone(), push_speed, grip, grain, duration)
+            .map(PyScene)
+            .map_err(|e| input_error(&e))
+    }
+
+    #[staticmethod]
+    #[pyo3(signature = (body, *, squash_speed=None, squash, release=None, duration))]
+    fn squash(
+        body: &PyBody,
+        squash_speed: Option<f64>,
+        squash: f64,
+        release: Option<f64>,
+        duration: f64,
+    ) -> Self {
+        PyScene(Scene::squash(
+            body.0.clone(),
+            squash_speed,
+            squash,
+            release,
+            duration,
+        ))
+    }
+}
+
+/// Run the fracture solver on `scene` with `material` (a `fracref.sim.Material`, read by its
+/// attribute names). Options: None for `SimOptions::default()`'s. `progress(done, total)` is
+/// called after every frame. Returns the animation's arrays and statistics as a dict. Raises
+/// `InputError` for bad parameters, `KeyboardInterrupt` on Ctrl-C.
 #[pyfunction]
 #[pyo3(signature = (
-    rest, tets, inside_fraction, positions, velocities, *, gravity, ground, spheres, plates,
-    prescribed_nodes, prescribed_velocities, face_strength, density, youngs, poisson, strength,
-    strength_jitter, damping, yield_strain, plastic_rate, friction, crack_stretch, max_stretch,
-    duration, fps, substeps, iterations, seed, max_separations, min_piece, heal_slits=None,
-    progress=None
+    scene, material, *, duration=None, fps=None, substeps=None, iterations=None, seed=None,
+    max_separations=None, min_piece=None, heal_slits=None, progress=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
     py: Python<'py>,
-    rest: PyReadonlyArray2<'py, f64>,
-    tets: PyReadonlyArray2<'py, i64>,
-    inside_fraction: PyReadonlyArray1<'py, f64>,
-    positions: PyReadonlyArray2<'py, f64>,
-    velocities: PyReadonlyArray2<'py, f64>,
-    gravity: PyReadonlyArray1<'py, f64>,
-    ground: Option<f64>,
-    spheres: PyReadonlyArray2<'py, f64>,
-    plates: PyReadonlyArray2<'py, f64>,
-    prescribed_nodes: PyReadonlyArray1<'py, i64>,
-    prescribed_velocities: PyReadonlyArray2<'py, f64>,
-    face_strength: Option<PyReadonlyArray1<'py, f64>>,
-    density: f64,
-    youngs: f64,
-    poisson: f64,
-    strength: f64,
-    strength_jitter: f64,
-    damping: f64,
-    yield_strain: f64,
-    plastic_rate: f64,
-    friction: f64,
-    crack_stretch: f64,
-    max_stretch: f64,
-    duration: f64,
-    fps: f64,
-    substeps: usize,
-    iterations: usize,
-    seed: u64,
-    max_separations: usize,
-    min_piece: f64,
+    scene: &PyScene,
+    material: &Bound<'py, PyAny>,
+    duration: Option<f64>,
+    fps: Option<f64>,
+    substeps: Option<usize>,
+    iterations: Option<usize>,
+    seed: Option<u64>,
+    max_separations: Option<usize>,
+    min_piece: Option<f64>,
     heal_slits: Option<f64>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let nodes = crate::convert::indices("prescribed_nodes", &prescribed_nodes)?;
-    let pv = points("prescribed_velocities", &prescribed_velocities)?;
-    if pv.len() != nodes.len() {
-        return Err(invalid(
-            "prescribed_velocities needs one row per prescribed node",
-        ));
-    }
-    let scene = Scene {
-        rest: points("rest", &rest)?,
-        tets: index_rows::<4>("tets", &tets)?,
-        inside_fraction: scalars(&inside_fraction),
-        positions: points("positions", &positions)?,
-        velocities: points("velocities", &velocities)?,
-        gravity: vec3("gravity", &gravity)?,
-        ground,
-        spheres: float_rows::<8>("spheres", &spheres)?
-            .into_iter()
-            .map(|r| Sphere {
-                center: [r[0], r[1], r[2]],
-                velocity: [r[3], r[4], r[5]],
-                radius: r[6],
-                release: r[7],
-            })
-            .collect(),
-        plates: float_rows::<10>("plates", &plates)?
-            .into_iter()
-            .map(|r| Plate {
-                point: [r[0], r[1], r[2]],
-                normal: [r[3], r[4], r[5]],
-                velocity: [r[6], r[7], r[8]],
-                release: r[9],
-            })
-            .collect(),
-        prescribed: nodes
-            .iter()
-            .zip(&pv)
-            .map(|(&n, &v)| Prescribed {
-                nodes: vec![n],
-                velocity: v,
-            })
-            .collect(),
-        face_strength: face_strength.map(|a| scalars(&a)),
-    };
-    let material = Material {
-        density,
-        youngs,
-        poisson,
-        strength,
-        strength_jitter,
-        damping,
-        yield_strain,
-        plastic_rate,
-        friction,
-        crack_stretch,
-        max_stretch,
-    };
-    let options = SimOptions {
-        duration,
-        fps,
-        substeps,
-        iterations,
-        seed,
-        max_separations,
-        min_piece,
-        heal_slits: heal_slits.unwrap_or(SimOptions::default().heal_slits),
-    };
+    let material = attributes!(material, Material: density, youngs, poisson, strength, strength_jitter,
+        damping, yield_strain, plastic_rate, friction, crack_stretch, max_stretch);
+    let options = or_default!(SimOptions: duration, fps, substeps, iterations, seed,
+        max_separations, min_piece, heal_slits);
+    let scene = &scene.0;
     let mut callback_error: Option<PyErr> = None;
     let result = py.detach(|| {
         let mut report = |done: usize, total: usize| -> bool {
@@ -217,7 +206,7 @@ fn simulate<'py>(
                 true
             })
         };
-        core_simulate(&scene, &material, &options, &mut report)
+        core_simulate(scene, &material, &options, &mut report)
     });
     let out = match result {
         Ok(out) => out,
@@ -265,5 +254,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(lattice_tetmesh, m)?)?;
     m.add_function(wrap_pyfunction!(interior_faces, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_class::<PyBody>()?;
+    m.add_class::<PyScene>()?;
     Ok(())
 }

@@ -1,10 +1,10 @@
 """The built-in fracture simulator: materials, scenarios, and :func:`simulate`.
 
-The solver itself is Rust (``fracref_core::sim::solver``, XPBD with corotated constraints,
-fracture along tet faces by node duplication); this module builds the scene of each scenario
-(placement, ground, colliders, gripped nodes) and turns the result into a
-:class:`~fracref.lowres.LowresAnimation`. Units are SI (metres, seconds, kilograms); y is up and
-the ground is the plane ``y = 0`` under the object's cage.
+The solver and the scenarios are Rust (``fracref_core::sim``: XPBD with corotated constraints,
+fracture along tet faces by node duplication; ``Scene::drop`` etc. place the object, its ground,
+colliders and gripped nodes); this module checks the arguments, meshes the source and turns the
+result into a :class:`~fracref.lowres.LowresAnimation`. Units are SI (metres, seconds,
+kilograms); y is up and the ground is the plane ``y = 0`` under the object's cage.
 """
 
 from __future__ import annotations
@@ -133,95 +133,6 @@ def _face_strength(strength: Any, V: np.ndarray, T: np.ndarray) -> np.ndarray | 
     return np.ascontiguousarray(values)
 
 
-def _grain_strength(V: np.ndarray, T: np.ndarray, axis: int, grain: float) -> np.ndarray:
-    """Per-face strength multipliers of wood whose fibres run along ``axis``: 1 for a face across
-    the fibres (normal along the axis), ``1 / grain`` for a face along them, in between by the
-    squared cosine, so a crack that starts across the branch splinters along its fibres."""
-    if not (np.isfinite(grain) and grain >= 1.0):
-        raise InputError(f"grain = {grain} must be at least 1 (1: the same strength in every direction)")
-    _, nodes = interior_faces(T, len(V))
-    p = V[nodes]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    c2 = n[:, axis] ** 2
-    return np.ascontiguousarray(1.0 / grain + (1.0 - 1.0 / grain) * c2)
-
-
-def _rotation_z(degrees: float) -> np.ndarray:
-    a = np.radians(degrees)
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _scene(scenario: str, V: np.ndarray, params: dict[str, Any], duration: float) -> dict[str, Any]:
-    """World positions, velocities and the kinematic objects of one scenario."""
-    n = len(V)
-    center = 0.5 * (V.min(0) + V.max(0))
-    size = float(np.linalg.norm(V.max(0) - V.min(0)))
-    scene: dict[str, Any] = {
-        "positions": V - [center[0], V[:, 1].min(), center[2]],
-        "velocities": np.zeros((n, 3)),
-        "gravity": np.array([0.0, -9.81, 0.0]),
-        "ground": 0.0,
-        "spheres": np.zeros((0, 8)),
-        "plates": np.zeros((0, 10)),
-        "prescribed_nodes": np.zeros(0, dtype=np.int64),
-        "prescribed_velocities": np.zeros((0, 3)),
-    }
-    x = scene["positions"]
-    if scenario == "drop":
-        x = (x - x.mean(0)) @ _rotation_z(float(params["tilt"])).T
-        x[:, 1] += float(params["height"]) - x[:, 1].min()
-        x[:, [0, 2]] -= x[:, [0, 2]].mean(0)
-        scene["positions"] = x
-    elif scenario == "smash":
-        radius = params["radius"] if params["radius"] is not None else 0.3 * size
-        speed, t_hit = float(params["speed"]), float(params["impact_time"])
-        target_y = 0.5 * (x[:, 1].min() + x[:, 1].max())
-        start_x = x[:, 0].max() + float(radius) + speed * t_hit
-        # The sphere vanishes once it has passed through the object, so the pieces fly on.
-        through = (x[:, 0].max() - x[:, 0].min() + 2.0 * float(radius)) / speed
-        release = t_hit + through
-        scene["spheres"] = np.array([[start_x, target_y, 0.0, -speed, 0.0, 0.0, float(radius), release]])
-    elif scenario in ("tear", "bend"):
-        extent = x.max(0) - x.min(0)
-        axis = 0 if extent[0] >= extent[2] else 2
-        lo, hi = x[:, axis].min(), x[:, axis].max()
-        grip = float(params["grip"])
-        if not 0 < grip < 0.5:
-            raise InputError(f"grip = {grip} must be between 0 and 0.5 (a fraction of the length)")
-        first = np.nonzero(x[:, axis] <= lo + grip * (hi - lo))[0]
-        last = np.nonzero(x[:, axis] >= hi - grip * (hi - lo))[0]
-        # Held in the air, above the ground its pieces fall to, and high enough that the pushed
-        # end (which moves whatever is in its way) stays above the ground.
-        lift = 0.5 * size
-        if scenario == "bend":
-            lift = max(lift, float(params["push_speed"]) * duration + 0.05 * size - float(x[last, 1].min()))
-        x[:, 1] += lift
-        if scenario == "tear":
-            speed = float(params["pull_speed"])
-            v_first, v_last = np.zeros(3), np.zeros(3)
-            v_first[axis], v_last[axis] = -speed, speed
-        else:
-            v_first, v_last = np.zeros(3), np.array([0.0, -float(params["push_speed"]), 0.0])
-        scene["axis"] = axis
-        scene["prescribed_nodes"] = np.concatenate([first, last]).astype(np.int64)
-        scene["prescribed_velocities"] = np.concatenate(
-            [np.tile(v_first, (len(first), 1)), np.tile(v_last, (len(last), 1))]
-        )
-    elif scenario == "squash":
-        height = float(x[:, 1].max() - x[:, 1].min())
-        release = params["release"] if params["release"] is not None else 0.7 * duration
-        speed = params["squash_speed"]
-        if speed is None:
-            speed = float(params["squash"]) * height / float(release)
-        top = float(x[:, 1].max())
-        scene["plates"] = np.array([[0.0, top, 0.0, 0.0, -1.0, 0.0, 0.0, -float(speed), 0.0, float(release)]])
-    else:
-        raise InputError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
-    return scene
-
-
 def _source(source: Any, tets: int | None, repair: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, str, tuple[str, ...]]:
     """(V, T, inside_fraction, name, surface notes) from a surface, a path, ``builtin:NAME`` or (V, T)."""
     if isinstance(source, Surface):
@@ -327,45 +238,12 @@ def simulate(
         scale = float(size) / diag
     else:
         scale = 1.0 if 0.05 <= diag <= 3.0 else 0.4 / diag
-    Vm = V * scale
-    scene = _scene(scenario, Vm, merged, float(duration))
-    face_strength = _face_strength(strength, V, T)
-    if scenario == "bend":
-        grain = _grain_strength(V, T, int(scene["axis"]), float(merged["grain"]))
-        face_strength = grain if face_strength is None else np.ascontiguousarray(face_strength * grain)
+    body = _core.Body(V, T, frac, face_strength=_face_strength(strength, V, T), meters_per_unit=scale)
+    timed = {"duration": float(duration)} if scenario in ("bend", "squash") else {}
+    scene = getattr(_core.Scene, scenario)(body, **merged, **timed)  # fracref_core::sim::Scene::drop etc.
     out = _core.simulate(
-        Vm,
-        T,
-        frac,
-        np.ascontiguousarray(scene["positions"], dtype=np.float64),
-        np.ascontiguousarray(scene["velocities"], dtype=np.float64),
-        gravity=scene["gravity"],
-        ground=scene["ground"],
-        spheres=np.ascontiguousarray(scene["spheres"], dtype=np.float64),
-        plates=np.ascontiguousarray(scene["plates"], dtype=np.float64),
-        prescribed_nodes=scene["prescribed_nodes"],
-        prescribed_velocities=np.ascontiguousarray(scene["prescribed_velocities"], dtype=np.float64),
-        face_strength=face_strength,
-        density=mat.density,
-        youngs=mat.youngs,
-        poisson=mat.poisson,
-        strength=mat.strength,
-        strength_jitter=mat.strength_jitter,
-        damping=mat.damping,
-        yield_strain=mat.yield_strain,
-        plastic_rate=mat.plastic_rate,
-        friction=mat.friction,
-        crack_stretch=mat.crack_stretch,
-        max_stretch=mat.max_stretch,
-        duration=float(duration),
-        fps=float(fps),
-        substeps=int(substeps),
-        iterations=int(iterations),
-        seed=int(seed),
-        max_separations=_SIM["max_separations"],
-        min_piece=float(min_piece),
-        heal_slits=None if heal_slits is None else float(heal_slits),
-        progress=progress,
+        scene, mat, duration=float(duration), fps=float(fps), substeps=int(substeps), iterations=int(iterations),
+        seed=int(seed), min_piece=float(min_piece), heal_slits=heal_slits, progress=progress,
     )
     meta = {
         "fps": float(fps),

@@ -2,16 +2,16 @@
 //! (ground, spheres, plates, gripped nodes), and one constructor per built-in scenario
 //! ([`Scene::drop`], [`Scene::smash`], [`Scene::tear`], [`Scene::bend`], [`Scene::squash`]).
 //!
-//! The scenarios place the object the way `fracref.sim` always has, operation for operation
-//! (the same sums in the same order, the rotation as a fused multiply-add), so a scene built here
-//! is bit for bit the one the Python layer used to build.
+//! The scenarios compute operation for operation what NumPy computed when they were Python (the
+//! same sums in the same order, the rotation as BLAS's fused multiply-adds), so a scene is bit
+//! for bit the one `fracref.sim` always simulated.
 
 use super::SimError;
 use crate::mesh::tet::RestFaces;
 use crate::mesh::vec3::{add, bounding_box, norm, scale, sub, triangle_normal2, Vec3};
 
 /// The object of a scenario, in its own units.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct Body {
     /// #N × 3 rest positions, in the mesh's units.
     pub rest: Vec<Vec3>,

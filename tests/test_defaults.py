@@ -96,3 +96,18 @@ def test_refine_s_strength_is_the_core_preset(name, three_pieces):
     s_min, scale = (float(re.search(rf"{k}=([^,)]+)", label).group(1)) for k in ("s_min", "scale"))
     assert s_min == DEFAULTS[name]["s_min"]
     assert scale == pytest.approx(DEFAULTS[name]["feature_scale"] * mean_edge_length(crack))
+
+
+def test_the_readme_states_the_core_s_materials():
+    """The README's material table (strength, crack_stretch, max_stretch) is the core's."""
+    from fracref.sim import MATERIALS
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    rows = {m.group(1): m.group(2, 3, 4) for m in re.finditer(r"^\s*\| (brittle|wood|jello|clay) \| ([0-9.e]+)[^|]*\| ([0-9.]+) \| ([^|]+) \|$", readme, re.M)}
+    assert set(rows) == set(CORE["materials"]) == set(MATERIALS)
+    for name, (strength, crack_stretch, max_stretch) in rows.items():
+        core = CORE["materials"][name]
+        assert float(strength) == core["strength"], name
+        assert float(crack_stretch) == core["crack_stretch"], name
+        stated = float(max_stretch.split()[0]) if max_stretch.strip()[0].isdigit() else float("inf")
+        assert stated == core["max_stretch"], name

@@ -803,3 +803,31 @@ fn scenario_parameters_out_of_range_are_reported() {
         })
     ));
 }
+
+#[test]
+fn a_hard_landing_flattens_or_inverts_no_tet() {
+    // A soft ball dropped from 2 m onto the ground: the bottom layer took the impact and was
+    // squeezed flat against the ground (zero or negative volume) before the volume limit.
+    let (_, _, l) = ball(300);
+    let mut scene = scene_of(&l, 2.0);
+    scene.ground = Some(-0.1);
+    let jello = Material {
+        strength: f64::INFINITY,
+        ..Material::jello()
+    };
+    let anim = simulate(&scene, &jello, &quick(1.0), &mut |_, _| true)
+        .unwrap()
+        .animation;
+    let mut smallest = f64::INFINITY;
+    for k in 0..anim.frame_count() {
+        let x = anim.frame(k);
+        for t in &anim.tets {
+            let p = t.map(|v| x[v as usize]);
+            let r = t.map(|v| anim.rest_positions[v as usize]);
+            let ratio =
+                signed_volume(p[0], p[1], p[2], p[3]) / signed_volume(r[0], r[1], r[2], r[3]);
+            smallest = smallest.min(ratio);
+        }
+    }
+    assert!(smallest > 0.25, "a tet kept {smallest} of its volume");
+}

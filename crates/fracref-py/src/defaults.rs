@@ -3,7 +3,7 @@
 
 use fracref_core::field::{PresetParams, PRESET_DEFAULTS, WIDTH_EDGES};
 use fracref_core::refine::RefineOptions;
-use fracref_core::sim::SimOptions;
+use fracref_core::sim::{Material, SimOptions};
 use pyo3::prelude::*;
 use pyo3::types::{IntoPyDict, PyDict};
 
@@ -35,7 +35,8 @@ macro_rules! attributes {
 }
 pub(crate) use attributes;
 
-/// `{"refine": RefineOptions, "sim": SimOptions, "preset": PresetParams' contrast and seed,
+/// `{"refine": RefineOptions, "sim": SimOptions, "materials": {name: Material::name()},
+/// "preset": PresetParams' contrast and seed,
 /// "presets": {name: {scale, s_min, feature_scale}}, "stress": {width_edges}}`, each the core's
 /// `Default` (`feature_scale`: the scale `fracref refine` gives a preset, in mean crack edges).
 #[pyfunction]
@@ -49,6 +50,19 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         py, SimOptions::default(), duration, fps, substeps, iterations, seed, max_separations,
         min_piece, heal_slits
     };
+    let materials = PyDict::new(py);
+    for (name, m) in [
+        ("brittle", Material::brittle()),
+        ("wood", Material::wood()),
+        ("jello", Material::jello()),
+        ("clay", Material::clay()),
+    ] {
+        let entry = fields! {
+            py, m, density, youngs, poisson, strength, strength_jitter, damping, yield_strain,
+            plastic_rate, friction, crack_stretch, max_stretch
+        };
+        materials.set_item(name, entry)?;
+    }
     let presets = PyDict::new(py);
     for (name, scale, s_min, feature) in PRESET_DEFAULTS {
         let entry = [
@@ -61,6 +75,7 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("refine", refine)?;
     d.set_item("sim", sim)?;
+    d.set_item("materials", materials)?;
     d.set_item(
         "preset",
         fields! { py, PresetParams::default(), contrast, seed },

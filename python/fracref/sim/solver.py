@@ -62,13 +62,8 @@ class Material:
         return dataclasses.replace(self, **changes)
 
 
-MATERIALS: dict[str, Material] = {
-    "brittle": Material(2000.0, 5.0e7, 0.25, 3.0e5, 0.3, 2.0e-3, np.inf, 1.0, 0.6, 1.1, np.inf),
-    "wood": Material(700.0, 1.0e7, 0.3, 4.0e5, 0.3, 1.0e-3, np.inf, 1.0, 0.6, 1.15, np.inf),
-    "jello": Material(1000.0, 2.0e4, 0.4, 3.0e3, 0.2, 2.0e-2, np.inf, 1.0, 0.8, 1.6, np.inf),
-    "clay": Material(1800.0, 2.0e5, 0.35, 1.0e4, 0.3, 2.0e-3, 0.03, 0.5, 0.9, 1.35, 2.5),
-}
-"""The presets (the same values as the Rust ``Material::brittle()`` etc.)."""
+MATERIALS: dict[str, Material] = {name: Material(**m) for name, m in _core.defaults()["materials"].items()}
+"""The presets: Rust's ``Material::brittle()``, ``wood()``, ``jello()``, ``clay()``."""
 
 SCENARIOS = ("drop", "smash", "tear", "bend", "squash")
 """drop: fall onto the ground. smash: a sphere hits the object resting on the ground. tear:

@@ -11,6 +11,7 @@
 
 use crate::mesh::tet::{RestFaces, TET_FACES};
 use crate::mesh::vec3::{add, dot, norm, scale, sub, Vec3};
+use crate::mesh::UnionFind;
 
 use super::fracture::outward_normal;
 
@@ -58,27 +59,17 @@ impl Contact {
 
     /// Recompute pieces and boundaries after the topology changed.
     pub fn refresh(&mut self, tets: &[[u32; 4]], node_count: usize) {
-        let mut parent: Vec<u32> = (0..node_count as u32).collect();
-        fn find(p: &mut [u32], mut x: u32) -> u32 {
-            while p[x as usize] != x {
-                p[x as usize] = p[p[x as usize] as usize];
-                x = p[x as usize];
-            }
-            x
-        }
+        let mut sets = UnionFind::new(node_count);
         for t in tets {
-            let r0 = find(&mut parent, t[0]);
             for &v in &t[1..] {
-                let r = find(&mut parent, v);
-                let (a, b) = (r0.min(r), r0.max(r));
-                parent[b as usize] = a;
+                sets.union(t[0], v);
             }
         }
         let mut id = vec![u32::MAX; node_count];
         let mut count = 0u32;
         self.piece_of_node = vec![u32::MAX; node_count];
         for v in 0..node_count {
-            let r = find(&mut parent, v as u32) as usize;
+            let r = sets.find(v as u32) as usize;
             if id[r] == u32::MAX {
                 id[r] = count;
                 count += 1;
@@ -294,4 +285,24 @@ fn barycentric(p: [Vec3; 4], q: Vec3) -> Option<[f64; 4]> {
     let b2 = dot(e1, crate::mesh::vec3::cross(r, e3)) / d;
     let b3 = dot(e1, crate::mesh::vec3::cross(e2, r)) / d;
     Some([1.0 - b1 - b2 - b3, b1, b2, b3])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Contact;
+
+    #[test]
+    fn the_tets_of_one_piece_are_one_piece_whatever_their_node_order() {
+        // Two tets sharing a face, corners listed from high ids to low: the union-find this
+        // replaced re-pointed the first corner's root at every smaller corner in turn and lost
+        // the earlier links, so one tet counted as several pieces (and contact ran inside it).
+        let tets = [[4, 3, 1, 2], [3, 1, 2, 0]];
+        let mut c = Contact::new(1.0);
+        c.refresh(&tets, 5);
+        assert_eq!(c.pieces(), 1);
+        assert!(c.piece_of_node.iter().all(|&p| p == 0));
+        let apart = [[7, 5, 6, 4], [3, 1, 2, 0]];
+        c.refresh(&apart, 8);
+        assert_eq!(c.pieces(), 2);
+    }
 }

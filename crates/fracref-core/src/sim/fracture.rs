@@ -28,6 +28,7 @@
 use super::solver::M3;
 use crate::mesh::tet::{signed_volume, RestFaces, TET_FACES};
 use crate::mesh::vec3::{cross, distance, dot, norm, scale, sub, Vec3};
+use crate::mesh::UnionFind;
 
 /// Radius of the nonlocal average, in mean rest edge lengths (about two elements across).
 pub const NONLOCAL_RADIUS: f64 = 1.0;
@@ -196,23 +197,14 @@ impl Fracture {
     /// Recompute the components through unseparated faces.
     fn components(&mut self, faces: &RestFaces) {
         let m = self.comp.len();
-        let mut parent: Vec<u32> = (0..m as u32).collect();
-        fn find(p: &mut [u32], mut x: u32) -> u32 {
-            while p[x as usize] != x {
-                p[x as usize] = p[p[x as usize] as usize];
-                x = p[x as usize];
-            }
-            x
-        }
+        let mut sets = UnionFind::new(m);
         for (fi, [a, b]) in faces.interior.iter().enumerate() {
-            if self.flagged[fi] {
-                continue;
+            if !self.flagged[fi] {
+                sets.union(a.tet, b.tet);
             }
-            let (ra, rb) = (find(&mut parent, a.tet), find(&mut parent, b.tet));
-            parent[ra.max(rb) as usize] = ra.min(rb);
         }
         for t in 0..m {
-            self.comp[t] = find(&mut parent, t as u32);
+            self.comp[t] = sets.find(t as u32);
         }
     }
 

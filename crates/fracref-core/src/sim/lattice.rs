@@ -19,6 +19,7 @@ use super::SimError;
 use crate::mesh::inside::{inside, vertical_crossing};
 use crate::mesh::tet::{signed_volume, RestFaces, TET_FACES};
 use crate::mesh::vec3::{bounding_box, cross, dot, sub, Vec3};
+use crate::mesh::UnionFind;
 
 /// How to size the lattice.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -539,26 +540,15 @@ fn build(
 pub fn tet_components(tets: &[[u32; 4]], node_count: usize) -> (Vec<u32>, usize) {
     let identity: Vec<u32> = (0..node_count as u32).collect();
     let faces = RestFaces::build(tets, &identity);
-    let mut parent: Vec<usize> = (0..tets.len()).collect();
-    fn find(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
+    let mut sets = UnionFind::new(tets.len());
     for [a, b] in &faces.interior {
-        let (ra, rb) = (
-            find(&mut parent, a.tet as usize),
-            find(&mut parent, b.tet as usize),
-        );
-        parent[ra.max(rb)] = ra.min(rb);
+        sets.union(a.tet, b.tet);
     }
     let mut id = vec![u32::MAX; tets.len()];
     let mut out = vec![0u32; tets.len()];
     let mut count = 0;
     for t in 0..tets.len() {
-        let r = find(&mut parent, t);
+        let r = sets.find(t as u32) as usize;
         if id[r] == u32::MAX {
             id[r] = count;
             count += 1;

@@ -113,6 +113,12 @@ const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 
 /// Substeps between plastic flow updates.
 const PLASTIC_EVERY: usize = 4;
 
+/// Smallest volume an elastic tet keeps, as a fraction of its rest volume (det F), whatever
+/// hits it: the rig maps the render mesh through every tet, and a flat or inverted one maps it
+/// inside out. Not for plastic materials (clay): their flow keeps the volume, and a hard limit
+/// between a plate and the ground fought the flow and stretched edges past `max_stretch`.
+pub const MIN_VOLUME: f64 = 0.3;
+
 /// Smallest mass and stiffness weight of a tet, however little of it lies inside the surface.
 pub const MIN_WEIGHT: f64 = 0.05;
 
@@ -376,6 +382,33 @@ impl State {
             if w > 0.0 {
                 self.x[n] = add(self.x[n], scale(grads[k], w * dlambda));
             }
+        }
+    }
+}
+
+impl State {
+    /// A tet squeezed below `j_min` of its (plastic) rest volume, or inverted, is pushed back
+    /// to `j_min` at once: a hard constraint on det F, after the ground has pushed its nodes
+    /// up. Nodes resting on the ground stay where they are, so a landing cannot flatten a
+    /// tet against the ground (it did: 47 tets of the dropped pot had zero volume on impact).
+    fn keep_volume(&mut self, t: usize, j_min: f64, ground: Option<f64>, dt: f64) {
+        let f = self.deformation(t);
+        let j = det(&f);
+        if !(j < j_min) {
+            return;
+        }
+        let tet = self.tets[t];
+        let saved = tet.map(|n| self.inv_mass[n as usize]);
+        if let Some(y) = ground {
+            for &n in &tet {
+                if self.x[n as usize][1] <= y {
+                    self.inv_mass[n as usize] = 0.0;
+                }
+            }
+        }
+        self.project(t, j - j_min, &cofactor(&f), 0.0, 0.0, dt);
+        for (k, &n) in tet.iter().enumerate() {
+            self.inv_mass[n as usize] = saved[k];
         }
     }
 }
@@ -728,12 +761,26 @@ impl<'a> Run<'a> {
         for _ in 0..self.options.iterations {
             self.project_tets();
             collide(&mut self.st, self.scene, friction, t, dt);
+            if self.plastic.is_none() {
+                for t in 0..self.st.tets.len() {
+                    self.st.keep_volume(t, MIN_VOLUME, self.scene.ground, dt);
+                }
+            }
             if self.contact.pieces() > 1 {
                 let st = &mut self.st;
                 let d =
                     self.contact
                         .resolve(&mut st.x, &st.x_prev, &st.inv_mass, &st.tets, friction);
                 self.deepest_contact = self.deepest_contact.max(d);
+            }
+            // What the volume and contact pushes moved into the ground comes back onto it (no
+            // friction: that was applied once, above).
+            if let Some(y) = self.scene.ground {
+                for (x, &w) in self.st.x.iter_mut().zip(&self.st.inv_mass) {
+                    if w > 0.0 && x[1] < y {
+                        x[1] = y;
+                    }
+                }
             }
         }
         let st = &mut self.st;

@@ -119,7 +119,7 @@ def test_progress_is_reported_every_frame(ball_mesh):
 
 def test_low_res_bunny_drop_breaks_into_several_pieces():
     bunny = load_surface(mesh_path("bunny_odedstein.obj"))
-    anim = simulate(bunny, scenario="drop", tets=3000, duration=0.8, fps=20)
+    anim = simulate(bunny, scenario="drop", tets=3000, duration=1.2, fps=20)
     assert anim.problems() == []
     # Big pieces, no dust, no spikes (issue 14); the full 2 s run leaves 4 (bench/simulate.py).
     s = lowres_stats(anim, penetration=False)

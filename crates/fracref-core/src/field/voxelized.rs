@@ -1,9 +1,9 @@
 //! Strength from a closed triangle mesh: weak (or strong) inside it, with a smooth transition.
 //!
 //! The mesh is voxelized once into a signed-distance grid φ (negative inside): the sign by ray
-//! parity along x through every grid row (a crossing on a shared edge or vertex is counted
-//! once by a top-left ownership rule on consistently evaluated edge functions, so closed
-//! meshes need not be in general position), the magnitude as the exact distance to the mesh
+//! parity along x through every grid row (the crossings of [`crate::mesh::inside`], whose tie
+//! rule counts a ray through a shared edge or vertex once, so closed meshes need not be in
+//! general position), the magnitude as the exact distance to the mesh
 //! through a [`TriangleBvh`], clamped beyond the transition. s then follows φ through a
 //! smooth step of width `width` centred on the surface, and the gradient is that of the
 //! trilinear interpolant of φ.
@@ -16,6 +16,7 @@ use rayon::prelude::*;
 use super::grid::Grid;
 use super::{check_mesh, check_s_min, positive, smoothstep, FieldError, StrengthField};
 use crate::mesh::bvh::{Aabb, TriangleBvh};
+use crate::mesh::inside::vertical_crossing;
 use crate::mesh::vec3::{bounding_box, Vec3};
 
 /// Largest signed-distance grid built by default (nodes); a finer `voxel` may be asked for.
@@ -63,12 +64,10 @@ pub fn signed_distance_grid(
     let mut crossings: Vec<Vec<f64>> = vec![Vec::new(); ny * nz];
     for f in faces {
         let p = f.map(|v| vertices[v as usize]);
+        // The rays run along +x: in coordinates (y, z, x) they are the vertical lines of the
+        // one inside test, whose tie rule counts a ray through an edge or a vertex once.
+        let t = p.map(|v| [v[1], v[2], v[0]]);
         let q = p.map(|v| [v[1], v[2]]);
-        let area = edge(q[2], q[0], q[1]);
-        if area == 0.0 {
-            continue; // parallel to the rays
-        }
-        let sign = area.signum();
         // Candidate rows: the projected bounding box, one row wider on each side so rounding
         // never drops a row; the edge functions decide.
         let range = |c: usize, a: usize, n: usize| {
@@ -82,25 +81,7 @@ pub fn signed_distance_grid(
         let (lo_k, hi_k) = range(1, 2, nz);
         for j in lo_j..=hi_j {
             for k in lo_k..=hi_k {
-                let r = [row_y(j), row_z(k)];
-                // Edge functions opposite each corner, normalised to a counter-clockwise triangle.
-                let e = [
-                    sign * edge(r, q[1], q[2]),
-                    sign * edge(r, q[2], q[0]),
-                    sign * edge(r, q[0], q[1]),
-                ];
-                let owned = |i: usize| {
-                    let (u, v) = if sign > 0.0 {
-                        (q[(i + 1) % 3], q[(i + 2) % 3])
-                    } else {
-                        (q[(i + 2) % 3], q[(i + 1) % 3])
-                    };
-                    let d = [v[0] - u[0], v[1] - u[1]];
-                    d[1] < 0.0 || (d[1] == 0.0 && d[0] > 0.0)
-                };
-                if (0..3).all(|i| e[i] > 0.0 || (e[i] == 0.0 && owned(i))) {
-                    let total = e[0] + e[1] + e[2];
-                    let x = (e[0] * p[0][0] + e[1] * p[1][0] + e[2] * p[2][0]) / total;
+                if let Some(x) = vertical_crossing(t, [row_y(j), row_z(k), 0.0]) {
                     crossings[j * nz + k].push(x);
                 }
             }
@@ -177,20 +158,6 @@ pub fn signed_distance_grid(
         dims,
         values,
     })
-}
-
-/// The 2-D edge function (v − u) × (r − u), evaluated with the endpoints in a canonical order
-/// so that two triangles sharing an edge get exactly opposite values.
-#[inline]
-fn edge(r: [f64; 2], u: [f64; 2], v: [f64; 2]) -> f64 {
-    let raw = |r: [f64; 2], u: [f64; 2], v: [f64; 2]| {
-        (v[0] - u[0]) * (r[1] - u[1]) - (v[1] - u[1]) * (r[0] - u[0])
-    };
-    if (u[0], u[1]) <= (v[0], v[1]) {
-        raw(r, u, v)
-    } else {
-        -raw(r, v, u)
-    }
 }
 
 /// The default voxel of a mesh grid: a third of the transition width, coarsened so the grid

@@ -7,12 +7,17 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from .export.normals import NormalMotion
+from .rig import Rig as _Rig
 from .sim import Material
 
 __version__: str
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
+# Grouped inputs by key (crates/fracref-py/src/convert.rs): a crack {vertices, faces, face_pieces,
+# face_times}, a low-res mesh {rest_positions, tets, tet_piece}, bind points {positions, piece, crack_face}.
+Arrays = dict[str, F64 | I64]
 
 def defaults() -> dict[str, dict[str, Any]]: ...
 def reference_kernel_seconds(iterations: int | None = None) -> float: ...
@@ -21,18 +26,7 @@ def cancel_reset() -> None: ...
 def cancel_requested() -> bool: ...
 def duplicate_nodes(tets: I64, rest_vertex: I64, separated_pairs: I64) -> tuple[I64, I64]: ...
 def rest_vertices(rest_positions: F64, node_origin: I64 | None = None) -> I64: ...
-def bind(
-    rest_positions: F64,
-    tets: I64,
-    tet_piece: I64,
-    crack_vertices: F64,
-    crack_faces: I64,
-    crack_face_pieces: I64,
-    crack_face_times: F64,
-    point_positions: F64,
-    point_piece: I64,
-    point_crack_face: I64,
-) -> dict[str, Any]: ...
+def bind(lowres: Arrays, crack: Arrays, points: Arrays) -> dict[str, Any]: ...
 def surface_problems(vertices: F64, faces: I64) -> list[str]: ...
 def surface_volume(vertices: F64, faces: I64) -> float: ...
 def surface_contains(vertices: F64, faces: I64, points_in: F64) -> npt.NDArray[np.bool_]: ...
@@ -69,12 +63,8 @@ def refine_crack(
 def assemble(
     vertices: F64,
     faces: I64,
-    crack_vertices: F64,
-    crack_faces: I64,
-    crack_face_pieces: I64,
-    lowres_positions: F64,
-    lowres_tets: I64,
-    tet_piece: I64,
+    crack: Arrays,
+    lowres: Arrays,
     *,
     perturbation: float = 1e-9,
     max_attempts: int = 6,
@@ -179,32 +169,12 @@ class Animation:
 class Rig:
     """A bound rig evaluated in Rust (see crates/fracref-py/src/rig.rs)."""
 
-    def __init__(
-        self,
-        node_count: int,
-        before_tet: I64,
-        before_nodes: I64,
-        before_weights: F64,
-        after_tet: I64,
-        after_nodes: I64,
-        after_weights: F64,
-        switch_time: F64,
-    ) -> None: ...
+    def __init__(self, rig: _Rig) -> None: ...
     def evaluate(self, frame: F64, time: float) -> F64: ...
     def evaluate_f32(self, frame: F64, time: float, out: npt.NDArray[np.float32], offsets: I64) -> npt.NDArray[np.float32]: ...
     def __len__(self) -> int: ...
 
-def move_normals(
-    frame: F64,
-    quads: I64,
-    q_before: I64,
-    q_after: I64,
-    m_before: F64,
-    m_after: F64,
-    switch: F64,
-    time: float,
-    out: npt.NDArray[np.float32],
-) -> None: ...
+def move_normals(frame: F64, motion: NormalMotion, time: float, out: npt.NDArray[np.float32]) -> None: ...
 
 class SequenceWriter:
     """The static parts of an OBJ or PLY frame sequence; writes batches of frames in parallel

@@ -5,11 +5,11 @@ use fracref_core::assemble::{
     FaceKind, Fragment, FragmentProblem, PieceLookup,
 };
 use fracref_core::refine::{RefinedCrack, VertexKind};
-use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::convert::{index_rows, indices, points, rows_to_py};
+use crate::convert::{index_rows, points, rows_to_py, CrackArrays, LowresArrays};
 
 /// A `fracref.assemble.AssembleError` (`DegenerateCrackError` for a degenerate crack) with the
 /// core message.
@@ -48,18 +48,14 @@ fn fragment_dict<'py>(py: Python<'py>, f: &Fragment) -> PyResult<Bound<'py, PyDi
 
 /// Cut E with a crack network and close every piece; see `fracref.assemble.assemble`.
 #[pyfunction]
-#[pyo3(signature = (vertices, faces, crack_vertices, crack_faces, crack_face_pieces, lowres_positions, lowres_tets, tet_piece, *, perturbation = 1e-9, max_attempts = 6, boundary_extension = 1e-7, validate = true))]
+#[pyo3(signature = (vertices, faces, crack, lowres, *, perturbation = 1e-9, max_attempts = 6, boundary_extension = 1e-7, validate = true))]
 #[allow(clippy::too_many_arguments)]
 fn assemble<'py>(
     py: Python<'py>,
     vertices: PyReadonlyArray2<'py, f64>,
     faces: PyReadonlyArray2<'py, i64>,
-    crack_vertices: PyReadonlyArray2<'py, f64>,
-    crack_faces: PyReadonlyArray2<'py, i64>,
-    crack_face_pieces: PyReadonlyArray2<'py, i64>,
-    lowres_positions: PyReadonlyArray2<'py, f64>,
-    lowres_tets: PyReadonlyArray2<'py, i64>,
-    tet_piece: PyReadonlyArray1<'py, i64>,
+    crack: CrackArrays<'py>,
+    lowres: LowresArrays<'py>,
     perturbation: f64,
     max_attempts: usize,
     boundary_extension: f64,
@@ -67,12 +63,8 @@ fn assemble<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let ev = points("vertices", &vertices)?;
     let ef = index_rows::<3>("faces", &faces)?;
-    let cv = points("crack_vertices", &crack_vertices)?;
-    let cf = index_rows::<3>("crack_faces", &crack_faces)?;
-    let cp = index_rows::<2>("crack_face_pieces", &crack_face_pieces)?;
-    let lp = points("lowres_positions", &lowres_positions)?;
-    let lt = index_rows::<4>("lowres_tets", &lowres_tets)?;
-    let tp = indices("tet_piece", &tet_piece)?;
+    let (cv, cf, cp) = crack.rows()?;
+    let (lp, lt, tp) = lowres.rows()?;
     let (nv, nf) = (cv.len(), cf.len());
     let crack = RefinedCrack {
         vertices: cv,

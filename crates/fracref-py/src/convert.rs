@@ -119,6 +119,79 @@ pub fn scalars(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
     a.as_array().iter().copied().collect()
 }
 
+/// A crack network as a dict of arrays: `vertices` (n, 3) float64, `faces` (m, 3) int64,
+/// `face_pieces` (m, 2) int64 (the pieces behind and in front of each face) and, where the
+/// binding needs them, `face_times` (m,) float64. Bad arrays are named `crack["faces"]` etc.
+#[derive(FromPyObject)]
+pub struct CrackArrays<'py> {
+    #[pyo3(item)]
+    vertices: PyReadonlyArray2<'py, f64>,
+    #[pyo3(item)]
+    faces: PyReadonlyArray2<'py, i64>,
+    #[pyo3(item)]
+    face_pieces: PyReadonlyArray2<'py, i64>,
+    #[pyo3(item, default)]
+    face_times: Option<PyReadonlyArray1<'py, f64>>,
+}
+
+/// The checked rows of a [`CrackArrays`]: vertices, faces, face pieces.
+type CrackRows = (Vec<[f64; 3]>, Vec<[u32; 3]>, Vec<[u32; 2]>);
+
+impl CrackArrays<'_> {
+    pub fn rows(&self) -> PyResult<CrackRows> {
+        Ok((
+            points(r#"crack["vertices"]"#, &self.vertices)?,
+            index_rows::<3>(r#"crack["faces"]"#, &self.faces)?,
+            index_rows::<2>(r#"crack["face_pieces"]"#, &self.face_pieces)?,
+        ))
+    }
+
+    /// The face times, which `bind` needs and `assemble` does not.
+    pub fn face_times(&self) -> PyResult<Vec<f64>> {
+        (self.face_times.as_ref().map(scalars))
+            .ok_or_else(|| invalid(r#"crack["face_times"] is missing"#))
+    }
+}
+
+/// The low-res tet mesh as a dict of arrays: `rest_positions` (N, 3) float64, `tets` (T, 4)
+/// int64 and `tet_piece` (T,) int64 (the crack's piece of each tet). Bad arrays are named
+/// `lowres["tets"]` etc.
+#[derive(FromPyObject)]
+pub struct LowresArrays<'py> {
+    #[pyo3(item)]
+    rest_positions: PyReadonlyArray2<'py, f64>,
+    #[pyo3(item)]
+    tets: PyReadonlyArray2<'py, i64>,
+    #[pyo3(item)]
+    tet_piece: PyReadonlyArray1<'py, i64>,
+}
+
+impl LowresArrays<'_> {
+    /// The checked rest positions, tets and tet pieces.
+    pub fn rows(&self) -> PyResult<(Vec<[f64; 3]>, Vec<[u32; 4]>, Vec<u32>)> {
+        Ok((
+            points(r#"lowres["rest_positions"]"#, &self.rest_positions)?,
+            index_rows::<4>(r#"lowres["tets"]"#, &self.tets)?,
+            indices(r#"lowres["tet_piece"]"#, &self.tet_piece)?,
+        ))
+    }
+}
+
+/// A flat slice of length kK viewed as k rows of K (same layout, no copy).
+pub fn as_rows<T, const K: usize>(flat: &[T]) -> &[[T; K]] {
+    assert_eq!(flat.len() % K, 0);
+    // SAFETY: `[T; K]` has the size of K `T`s and the alignment of one, so a slice of kK `T`s
+    // is a valid slice of k rows with the same lifetime.
+    unsafe { std::slice::from_raw_parts(flat.as_ptr().cast::<[T; K]>(), flat.len() / K) }
+}
+
+/// [`as_rows`] for a mutable slice.
+pub fn as_rows_mut<T, const K: usize>(flat: &mut [T]) -> &mut [[T; K]] {
+    assert_eq!(flat.len() % K, 0);
+    // SAFETY: as in `as_rows`; the borrow is exclusive for the same lifetime.
+    unsafe { std::slice::from_raw_parts_mut(flat.as_mut_ptr().cast::<[T; K]>(), flat.len() / K) }
+}
+
 /// Rows of `K` values → a `(n, K)` array.
 pub fn rows_to_py<'py, T: numpy::Element + Copy, const K: usize>(
     py: Python<'py>,

@@ -11,7 +11,7 @@ use numpy::{
 };
 use pyo3::prelude::*;
 
-use crate::convert::{index_rows, shape_error};
+use crate::convert::{as_rows, as_rows_mut, index_rows, shape_error};
 use crate::errors::{input_error, invalid};
 use crate::rig::PyRig;
 
@@ -195,9 +195,7 @@ fn rows<'a, T: numpy::Element, const K: usize>(
     let flat = a
         .as_slice()
         .map_err(|_| invalid(format!("{name}: not C-contiguous")))?;
-    // SAFETY: `[T; K]` has the size of K `T`s and the alignment of one; the slice holds
-    // rows × K elements and lives as long as `a`.
-    Ok(unsafe { std::slice::from_raw_parts(flat.as_ptr().cast::<[T; K]>(), flat.len() / K) })
+    Ok(as_rows(flat))
 }
 
 fn flat<'a, T: numpy::Element>(name: &str, a: &'a PyReadonlyArray1<'_, T>) -> PyResult<&'a [T]> {
@@ -205,33 +203,42 @@ fn flat<'a, T: numpy::Element>(name: &str, a: &'a PyReadonlyArray1<'_, T>) -> Py
         .map_err(|_| invalid(format!("{name}: not contiguous")))
 }
 
+/// The arrays of a `fracref.export.normals.NormalMotion`, read from its attributes: `quads`
+/// (Q, 4) int64 node quadruples; `before`, `after` (k,) int64 the quadruple of each value
+/// before and after its `switch` (k,) float64 time; `m_before`, `m_after` (k, 3) float64 the
+/// rest normals through those quadruples' rest edges.
+#[derive(FromPyObject)]
+struct Motion<'py> {
+    quads: PyReadonlyArray2<'py, i64>,
+    before: PyReadonlyArray1<'py, i64>,
+    after: PyReadonlyArray1<'py, i64>,
+    m_before: PyReadonlyArray2<'py, f64>,
+    m_after: PyReadonlyArray2<'py, f64>,
+    switch: PyReadonlyArray1<'py, f64>,
+}
+
 /// Normals moved by the rig into `out` (k, 3) float32: see `fracref_core::export::move_normals`.
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 fn move_normals(
     py: Python<'_>,
     frame: PyReadonlyArray2<'_, f64>,
-    quads: PyReadonlyArray2<'_, i64>,
-    q_before: PyReadonlyArray1<'_, i64>,
-    q_after: PyReadonlyArray1<'_, i64>,
-    m_before: PyReadonlyArray2<'_, f64>,
-    m_after: PyReadonlyArray2<'_, f64>,
-    switch: PyReadonlyArray1<'_, f64>,
+    motion: Motion<'_>,
     time: f64,
     out: &Bound<'_, numpy::PyArray2<f32>>,
 ) -> PyResult<()> {
+    let m = &motion;
     let (frame, quads) = (
         rows::<f64, 3>("frame", &frame)?,
-        rows::<i64, 4>("quads", &quads)?,
+        rows::<i64, 4>("motion.quads", &m.quads)?,
     );
     let (qb, qa, sw) = (
-        flat("q_before", &q_before)?,
-        flat("q_after", &q_after)?,
-        flat("switch", &switch)?,
+        flat("motion.before", &m.before)?,
+        flat("motion.after", &m.after)?,
+        flat("motion.switch", &m.switch)?,
     );
     let (mb, ma) = (
-        rows::<f64, 3>("m_before", &m_before)?,
-        rows::<f64, 3>("m_after", &m_after)?,
+        rows::<f64, 3>("motion.m_before", &m.m_before)?,
+        rows::<f64, 3>("motion.m_after", &m.m_after)?,
     );
     let mut guard = out.readwrite();
     let o = guard
@@ -240,9 +247,7 @@ fn move_normals(
     if o.len() % 3 != 0 {
         return Err(invalid("out: expected shape (k, 3)"));
     }
-    // SAFETY: as in `rows`, for an exclusive borrow.
-    let o: &mut [[f32; 3]] =
-        unsafe { std::slice::from_raw_parts_mut(o.as_mut_ptr().cast::<[f32; 3]>(), o.len() / 3) };
+    let o = as_rows_mut(o);
     py.detach(|| core_move_normals(frame, quads, qb, qa, mb, ma, sw, time, o))
         .map_err(input_error)
 }

@@ -9,41 +9,48 @@ use numpy::{
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use crate::convert::{as_rows, as_rows_mut, CrackArrays, LowresArrays};
 use crate::convert::{index_rows, indices, points, rows_to_py, scalars};
 use crate::errors::{input_error, invalid};
 
+/// The output vertices to bind, as a dict of arrays: `positions` (n, 3) float64, `piece` (n,)
+/// int64 (the fragment's piece) and `crack_face` (n,) int64 (the low-res crack face vertex `i`
+/// corresponds to, or -1).
+#[derive(FromPyObject)]
+struct PointArrays<'py> {
+    #[pyo3(item)]
+    positions: PyReadonlyArray2<'py, f64>,
+    #[pyo3(item)]
+    piece: PyReadonlyArray1<'py, i64>,
+    #[pyo3(item)]
+    crack_face: PyReadonlyArray1<'py, i64>,
+}
+
+impl PointArrays<'_> {
+    /// The checked positions, pieces and crack faces (`None` for -1).
+    fn rows(&self) -> PyResult<(Vec<[f64; 3]>, Vec<u32>, Vec<Option<u32>>)> {
+        Ok((
+            points(r#"points["positions"]"#, &self.positions)?,
+            indices(r#"points["piece"]"#, &self.piece)?,
+            (self.crack_face.as_array().iter())
+                .map(|&f| u32::try_from(f).ok())
+                .collect(),
+        ))
+    }
+}
+
 /// Stage ⑤: bind output vertices to the low-res tets; returns the rig as a dict of arrays.
-///
-/// `point_crack_face[i]` is the low-res crack face vertex `i` corresponds to, or -1.
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 fn bind<'py>(
     py: Python<'py>,
-    rest_positions: PyReadonlyArray2<'py, f64>,
-    tets: PyReadonlyArray2<'py, i64>,
-    tet_piece: PyReadonlyArray1<'py, i64>,
-    crack_vertices: PyReadonlyArray2<'py, f64>,
-    crack_faces: PyReadonlyArray2<'py, i64>,
-    crack_face_pieces: PyReadonlyArray2<'py, i64>,
-    crack_face_times: PyReadonlyArray1<'py, f64>,
-    point_positions: PyReadonlyArray2<'py, f64>,
-    point_piece: PyReadonlyArray1<'py, i64>,
-    point_crack_face: PyReadonlyArray1<'py, i64>,
+    lowres: LowresArrays<'py>,
+    crack: CrackArrays<'py>,
+    points: PointArrays<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let rest = points("rest_positions", &rest_positions)?;
-    let tets = index_rows::<4>("tets", &tets)?;
-    let tet_piece = indices("tet_piece", &tet_piece)?;
-    let cv = points("crack_vertices", &crack_vertices)?;
-    let cf = index_rows::<3>("crack_faces", &crack_faces)?;
-    let cp = index_rows::<2>("crack_face_pieces", &crack_face_pieces)?;
-    let ct = scalars(&crack_face_times);
-    let x = points("point_positions", &point_positions)?;
-    let piece = indices("point_piece", &point_piece)?;
-    let face: Vec<Option<u32>> = point_crack_face
-        .as_array()
-        .iter()
-        .map(|&f| u32::try_from(f).ok())
-        .collect();
+    let (rest, tets, tet_piece) = lowres.rows()?;
+    let (cv, cf, cp) = crack.rows()?;
+    let ct = crack.face_times()?;
+    let (x, piece, face) = points.rows()?;
     let rig = py
         .detach(|| {
             core_bind(
@@ -77,6 +84,19 @@ fn bind<'py>(
     d.set_item("switch_time", rig.switch_time.into_pyarray(py))?;
     d.set_item("node_count", rig.node_count)?;
     Ok(d)
+}
+
+/// The arrays of a `fracref.rig.Rig`, read from its attributes (see `RIG_KEYS` there).
+#[derive(FromPyObject)]
+struct RigArrays<'py> {
+    node_count: usize,
+    before_tet: PyReadonlyArray1<'py, i64>,
+    before_nodes: PyReadonlyArray2<'py, i64>,
+    before_weights: PyReadonlyArray2<'py, f64>,
+    after_tet: PyReadonlyArray1<'py, i64>,
+    after_nodes: PyReadonlyArray2<'py, i64>,
+    after_weights: PyReadonlyArray2<'py, f64>,
+    switch_time: PyReadonlyArray1<'py, f64>,
 }
 
 fn weights(
@@ -129,24 +149,16 @@ impl PyRig {
 
 #[pymethods]
 impl PyRig {
-    /// Rebuild from the arrays `bind` returns; checks shapes and node ids.
+    /// Rebuild from a `fracref.rig.Rig`'s arrays (those `bind` returns); checks shapes and node
+    /// ids.
     #[new]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        node_count: usize,
-        before_tet: PyReadonlyArray1<'_, i64>,
-        before_nodes: PyReadonlyArray2<'_, i64>,
-        before_weights: PyReadonlyArray2<'_, f64>,
-        after_tet: PyReadonlyArray1<'_, i64>,
-        after_nodes: PyReadonlyArray2<'_, i64>,
-        after_weights: PyReadonlyArray2<'_, f64>,
-        switch_time: PyReadonlyArray1<'_, f64>,
-    ) -> PyResult<Self> {
+    fn new(rig: RigArrays<'_>) -> PyResult<Self> {
+        let r = &rig;
         let inner = Rig {
-            node_count,
-            before: weights(&before_tet, &before_nodes, &before_weights, "before")?,
-            after: weights(&after_tet, &after_nodes, &after_weights, "after")?,
-            switch_time: scalars(&switch_time),
+            node_count: r.node_count,
+            before: weights(&r.before_tet, &r.before_nodes, &r.before_weights, "before")?,
+            after: weights(&r.after_tet, &r.after_nodes, &r.after_weights, "after")?,
+            switch_time: scalars(&r.switch_time),
         };
         inner.validate().map_err(input_error)?;
         Ok(PyRig { inner })
@@ -207,7 +219,7 @@ impl PyRig {
         let slice = guard
             .as_slice_mut()
             .map_err(|_| invalid("out: not C-contiguous"))?;
-        let rows = as_rows_mut_f32(slice);
+        let rows = as_rows_mut(slice);
         let rig = &self.inner;
         let bounds = py
             .detach(|| {
@@ -225,28 +237,6 @@ impl PyRig {
     fn __len__(&self) -> usize {
         self.inner.len()
     }
-}
-
-/// A flat `[f64]` of length 3k viewed as k rows (same layout, no copy).
-fn as_rows(flat: &[f64]) -> &[[f64; 3]] {
-    assert_eq!(flat.len() % 3, 0);
-    // SAFETY: `[f64; 3]` has the size of three `f64` and the alignment of one, so a slice of
-    // 3k `f64` is a valid slice of k rows with the same lifetime.
-    unsafe { std::slice::from_raw_parts(flat.as_ptr().cast::<[f64; 3]>(), flat.len() / 3) }
-}
-
-/// [`as_rows`] for a mutable slice.
-fn as_rows_mut(flat: &mut [f64]) -> &mut [[f64; 3]] {
-    assert_eq!(flat.len() % 3, 0);
-    // SAFETY: as in `as_rows`; the borrow is exclusive for the same lifetime.
-    unsafe { std::slice::from_raw_parts_mut(flat.as_mut_ptr().cast::<[f64; 3]>(), flat.len() / 3) }
-}
-
-/// [`as_rows_mut`] for `f32`.
-fn as_rows_mut_f32(flat: &mut [f32]) -> &mut [[f32; 3]] {
-    assert_eq!(flat.len() % 3, 0);
-    // SAFETY: as in `as_rows`: `[f32; 3]` has the size of three `f32` and the alignment of one.
-    unsafe { std::slice::from_raw_parts_mut(flat.as_mut_ptr().cast::<[f32; 3]>(), flat.len() / 3) }
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -239,10 +239,7 @@ class NormalMotion:
         """(k, 3) float32 unit normals at ``time`` for node positions ``frame`` (N, 3),
         computed in Rust, in parallel."""
         out = np.empty((len(self.switch), 3), dtype=np.float32)
-        _core.move_normals(
-            np.ascontiguousarray(frame, dtype=np.float64), self.quads, self.before, self.after,
-            self.m_before, self.m_after, self.switch, float(time), out,
-        )
+        _core.move_normals(np.ascontiguousarray(frame, dtype=np.float64), self, float(time), out)
         return out
 
     def values_numpy(self, frame: np.ndarray, time: float) -> np.ndarray:

@@ -75,17 +75,7 @@ class Rig:
             raise InputError(f"rig offsets must run from 0 to the vertex count {n}")
         if np.any(np.diff(self.offsets) < 0):
             raise InputError("rig offsets must not decrease")
-        native = _core.Rig(
-            int(self.node_count),
-            self.before_tet,
-            self.before_nodes,
-            self.before_weights,
-            self.after_tet,
-            self.after_nodes,
-            self.after_weights,
-            self.switch_time,
-        )
-        object.__setattr__(self, "_native", native)
+        object.__setattr__(self, "_native", _core.Rig(self))
 
     # ----------------------------------------------------------------- properties
     def __len__(self) -> int:
@@ -261,16 +251,9 @@ def bind(fragments: Fragments, refined: RefinedCrack, crack: Crack, anim: Lowres
     counts = [len(p) for p in positions]
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     d = _core.bind(
-        np.ascontiguousarray(anim.rest_positions),
-        np.ascontiguousarray(anim.tets),
-        np.ascontiguousarray(crack.tet_piece, dtype=np.int64),
-        np.ascontiguousarray(crack.vertices, dtype=np.float64),
-        np.ascontiguousarray(crack.faces, dtype=np.int64),
-        np.ascontiguousarray(crack.face_pieces, dtype=np.int64),
-        np.ascontiguousarray(crack.face_times, dtype=np.float64),
-        _concat(positions, (0, 3), np.float64),
-        _concat(pieces, (0,), np.int64),
-        _concat(faces, (0,), np.int64),
+        {"rest_positions": np.ascontiguousarray(anim.rest_positions), "tets": np.ascontiguousarray(anim.tets), "tet_piece": np.ascontiguousarray(crack.tet_piece, dtype=np.int64)},
+        {k: np.ascontiguousarray(getattr(crack, k), dtype=t) for k, t in [("vertices", np.float64), ("faces", np.int64), ("face_pieces", np.int64), ("face_times", np.float64)]},
+        {"positions": _concat(positions, (0, 3), np.float64), "piece": _concat(pieces, (0,), np.int64), "crack_face": _concat(faces, (0,), np.int64)},
     )
     d["offsets"] = offsets
     return _rig_from_arrays(d)

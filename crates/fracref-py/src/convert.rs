@@ -119,19 +119,27 @@ pub fn scalars(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
     a.as_array().iter().copied().collect()
 }
 
-/// A crack network as a dict of arrays: `vertices` (n, 3) float64, `faces` (m, 3) int64,
-/// `face_pieces` (m, 2) int64 (the pieces behind and in front of each face) and, where the
-/// binding needs them, `face_times` (m,) float64. Bad arrays are named `crack["faces"]` etc.
-#[derive(FromPyObject)]
-pub struct CrackArrays<'py> {
-    #[pyo3(item)]
-    vertices: PyReadonlyArray2<'py, f64>,
-    #[pyo3(item)]
-    faces: PyReadonlyArray2<'py, i64>,
-    #[pyo3(item)]
-    face_pieces: PyReadonlyArray2<'py, i64>,
-    #[pyo3(item, default)]
-    face_times: Option<PyReadonlyArray1<'py, f64>>,
+/// A `#[derive(FromPyObject)]` struct read from a dict: every field is the item of its name.
+macro_rules! from_dict {
+    ($(#[$doc:meta])* $vis:vis struct $name:ident<'py> { $($(#[$a:meta])* $f:ident: $t:ty,)* }) => {
+        $(#[$doc])*
+        #[derive(FromPyObject)]
+        $vis struct $name<'py> { $(#[pyo3(item)] $(#[$a])* $f: $t,)* }
+    };
+}
+pub(crate) use from_dict;
+
+from_dict! {
+    /// A crack network as a dict of arrays: `vertices` (n, 3) float64, `faces` (m, 3) int64,
+    /// `face_pieces` (m, 2) int64 (the pieces behind and in front of each face) and, where the
+    /// binding needs them, `face_times` (m,) float64. Bad arrays are named `crack["faces"]` etc.
+    pub struct CrackArrays<'py> {
+        vertices: PyReadonlyArray2<'py, f64>,
+        faces: PyReadonlyArray2<'py, i64>,
+        face_pieces: PyReadonlyArray2<'py, i64>,
+        #[pyo3(default)]
+        face_times: Option<PyReadonlyArray1<'py, f64>>,
+    }
 }
 
 /// The checked rows of a [`CrackArrays`]: vertices, faces, face pieces.
@@ -153,17 +161,15 @@ impl CrackArrays<'_> {
     }
 }
 
-/// The low-res tet mesh as a dict of arrays: `rest_positions` (N, 3) float64, `tets` (T, 4)
-/// int64 and `tet_piece` (T,) int64 (the crack's piece of each tet). Bad arrays are named
-/// `lowres["tets"]` etc.
-#[derive(FromPyObject)]
-pub struct LowresArrays<'py> {
-    #[pyo3(item)]
-    rest_positions: PyReadonlyArray2<'py, f64>,
-    #[pyo3(item)]
-    tets: PyReadonlyArray2<'py, i64>,
-    #[pyo3(item)]
-    tet_piece: PyReadonlyArray1<'py, i64>,
+from_dict! {
+    /// The low-res tet mesh as a dict of arrays: `rest_positions` (N, 3) float64, `tets` (T, 4)
+    /// int64 and `tet_piece` (T,) int64 (the crack's piece of each tet). Bad arrays are named
+    /// `lowres["tets"]` etc.
+    pub struct LowresArrays<'py> {
+        rest_positions: PyReadonlyArray2<'py, f64>,
+        tets: PyReadonlyArray2<'py, i64>,
+        tet_piece: PyReadonlyArray1<'py, i64>,
+    }
 }
 
 impl LowresArrays<'_> {

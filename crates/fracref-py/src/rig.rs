@@ -9,21 +9,19 @@ use numpy::{
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{as_rows, as_rows_mut, CrackArrays, LowresArrays};
+use crate::convert::{as_rows, as_rows_mut, from_dict, CrackArrays, LowresArrays};
 use crate::convert::{index_rows, indices, points, rows_to_py, scalars};
 use crate::errors::{input_error, invalid};
 
-/// The output vertices to bind, as a dict of arrays: `positions` (n, 3) float64, `piece` (n,)
-/// int64 (the fragment's piece) and `crack_face` (n,) int64 (the low-res crack face vertex `i`
-/// corresponds to, or -1).
-#[derive(FromPyObject)]
-struct PointArrays<'py> {
-    #[pyo3(item)]
-    positions: PyReadonlyArray2<'py, f64>,
-    #[pyo3(item)]
-    piece: PyReadonlyArray1<'py, i64>,
-    #[pyo3(item)]
-    crack_face: PyReadonlyArray1<'py, i64>,
+from_dict! {
+    /// The output vertices to bind, as a dict of arrays: `positions` (n, 3) float64, `piece`
+    /// (n,) int64 (the fragment's piece) and `crack_face` (n,) int64 (the low-res crack face
+    /// vertex `i` corresponds to, or -1).
+    struct PointArrays<'py> {
+        positions: PyReadonlyArray2<'py, f64>,
+        piece: PyReadonlyArray1<'py, i64>,
+        crack_face: PyReadonlyArray1<'py, i64>,
+    }
 }
 
 impl PointArrays<'_> {
@@ -86,35 +84,21 @@ fn bind<'py>(
     Ok(d)
 }
 
-/// The arrays of a `fracref.rig.Rig`, read from its attributes (see `RIG_KEYS` there).
-#[derive(FromPyObject)]
-struct RigArrays<'py> {
-    node_count: usize,
-    before_tet: PyReadonlyArray1<'py, i64>,
-    before_nodes: PyReadonlyArray2<'py, i64>,
-    before_weights: PyReadonlyArray2<'py, f64>,
-    after_tet: PyReadonlyArray1<'py, i64>,
-    after_nodes: PyReadonlyArray2<'py, i64>,
-    after_weights: PyReadonlyArray2<'py, f64>,
-    switch_time: PyReadonlyArray1<'py, f64>,
-}
-
-fn weights(
-    tet: &PyReadonlyArray1<'_, i64>,
-    nodes: &PyReadonlyArray2<'_, i64>,
-    w: &PyReadonlyArray2<'_, f64>,
-    name: &str,
-) -> PyResult<Weights> {
+/// One side (`before` or `after`) of a `fracref.rig.Rig`, from its attributes `{side}_tet` (n,)
+/// int64, `{side}_nodes` (n, 4) int64 and `{side}_weights` (n, 4) float64.
+fn weights(rig: &Bound<'_, PyAny>, side: &str) -> PyResult<Weights> {
+    let get = |key: &str| rig.getattr(format!("{side}_{key}"));
+    let w: PyReadonlyArray2<'_, f64> = get("weights")?.extract()?;
     let wa = w.as_array();
     if wa.ncols() != 4 {
         return Err(invalid(format!(
-            "{name}_weights: expected shape (n, 4), got {:?}",
+            "{side}_weights: expected shape (n, 4), got {:?}",
             wa.shape()
         )));
     }
     Ok(Weights {
-        tet: indices(&format!("{name}_tet"), tet)?,
-        nodes: index_rows::<4>(&format!("{name}_nodes"), nodes)?,
+        tet: indices(&format!("{side}_tet"), &get("tet")?.extract()?)?,
+        nodes: index_rows::<4>(&format!("{side}_nodes"), &get("nodes")?.extract()?)?,
         weights: wa
             .rows()
             .into_iter()
@@ -149,16 +133,15 @@ impl PyRig {
 
 #[pymethods]
 impl PyRig {
-    /// Rebuild from a `fracref.rig.Rig`'s arrays (those `bind` returns); checks shapes and node
-    /// ids.
+    /// Rebuild from a `fracref.rig.Rig` (the arrays `bind` returns); checks shapes and node ids.
     #[new]
-    fn new(rig: RigArrays<'_>) -> PyResult<Self> {
-        let r = &rig;
+    fn new(rig: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let switch_time: PyReadonlyArray1<'_, f64> = rig.getattr("switch_time")?.extract()?;
         let inner = Rig {
-            node_count: r.node_count,
-            before: weights(&r.before_tet, &r.before_nodes, &r.before_weights, "before")?,
-            after: weights(&r.after_tet, &r.after_nodes, &r.after_weights, "after")?,
-            switch_time: scalars(&r.switch_time),
+            node_count: rig.getattr("node_count")?.extract()?,
+            before: weights(rig, "before")?,
+            after: weights(rig, "after")?,
+            switch_time: scalars(&switch_time),
         };
         inner.validate().map_err(input_error)?;
         Ok(PyRig { inner })

@@ -37,6 +37,7 @@ mod corefine;
 
 use thiserror::Error;
 
+use crate::check::length_mismatch;
 use crate::mesh::tri::{signed_volume, surface_problems, SurfaceProblem};
 use crate::mesh::vec3::{bounding_box, distance, Vec3};
 use crate::refine::RefinedCrack;
@@ -316,17 +317,15 @@ fn check_inputs(
         return Err(AssembleError::Surface(problems));
     }
     let nf = crack.faces.len();
-    for (name, len) in [
-        ("face_pieces", crack.face_pieces.len()),
-        ("face_tets", crack.face_tets.len()),
-        ("face_times", crack.face_times.len()),
-        ("face_source", crack.face_source.len()),
-    ] {
-        if len != nf {
-            return Err(AssembleError::Crack(format!(
-                "{name} has {len} rows for {nf} faces"
-            )));
-        }
+    if let Some((name, len, nf)) = length_mismatch([
+        ("face_pieces", crack.face_pieces.len(), nf),
+        ("face_tets", crack.face_tets.len(), nf),
+        ("face_times", crack.face_times.len(), nf),
+        ("face_source", crack.face_source.len(), nf),
+    ]) {
+        return Err(AssembleError::Crack(format!(
+            "{name} has {len} rows for {nf} faces"
+        )));
     }
     let nv = crack.vertices.len();
     if let Some(i) = crack

@@ -6,6 +6,7 @@ use thiserror::Error;
 
 use super::animation::LowresAnimation;
 use super::problem::LowresProblem;
+use crate::check::length_mismatch;
 use crate::mesh::tet::{RestFaces, TetFace};
 use crate::mesh::vec3::{distance, norm, triangle_normal2, Vec3};
 use crate::mesh::UnionFind;
@@ -267,21 +268,18 @@ impl Crack {
     /// Check every invariant; `Ok` means the crack is usable by later stages.
     pub fn validate(&self) -> Result<(), CrackInvariant> {
         let (nv, nf) = (self.vertices.len(), self.faces.len());
-        let lengths = [
+        if let Some((what, actual, expected)) = length_mismatch([
             ("vertex_node", self.vertex_node.len(), nv),
             ("face_tets", self.face_tets.len(), nf),
             ("face_pieces", self.face_pieces.len(), nf),
             ("face_times", self.face_times.len(), nf),
             ("face_row", self.face_row.len(), nf),
-        ];
-        for (what, actual, expected) in lengths {
-            if actual != expected {
-                return Err(CrackInvariant::Length {
-                    what,
-                    actual,
-                    expected,
-                });
-            }
+        ]) {
+            return Err(CrackInvariant::Length {
+                what,
+                actual,
+                expected,
+            });
         }
         let mut used = vec![false; nv];
         let mut seen: HashMap<[u32; 3], usize> = HashMap::with_capacity(nf);

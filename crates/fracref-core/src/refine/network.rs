@@ -19,6 +19,7 @@ use thiserror::Error;
 
 use super::constraints::{closest_point_triangle, Constraint};
 use super::{RefinedCrack, VertexKind};
+use crate::check::length_mismatch;
 use crate::lowres::{Crack, CrackEdgeKind};
 use crate::mesh::vec3::{add, norm, scale, sub, triangle_normal2, Vec3};
 
@@ -612,7 +613,7 @@ impl Network {
     /// Check every invariant; `Ok` means the network is a valid refined crack.
     pub fn validate(&self) -> Result<(), NetworkInvariant> {
         let (nv, nf) = (self.vertex_count(), self.face_count());
-        let lengths = [
+        if let Some((what, actual, expected)) = length_mismatch([
             ("kind", self.kind.len(), nv),
             ("constraint", self.constraint.len(), nv),
             ("source_face", self.source_face.len(), nv),
@@ -622,15 +623,12 @@ impl Network {
             ("face_tets", self.face_tets.len(), nf),
             ("face_times", self.face_times.len(), nf),
             ("face_source", self.face_source.len(), nf),
-        ];
-        for (what, actual, expected) in lengths {
-            if actual != expected {
-                return Err(NetworkInvariant::Length {
-                    what,
-                    actual,
-                    expected,
-                });
-            }
+        ]) {
+            return Err(NetworkInvariant::Length {
+                what,
+                actual,
+                expected,
+            });
         }
         let mut seen = std::collections::HashMap::with_capacity(nf);
         let mut expected_lists = vec![Vec::new(); nv];

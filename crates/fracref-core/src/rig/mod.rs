@@ -33,6 +33,7 @@ pub use geometry::{barycentric, tet_distance, triangle_distance, INSIDE_TOLERANC
 use rayon::prelude::*;
 use thiserror::Error;
 
+use crate::check::length_mismatch;
 use crate::lowres::LowresAnimation;
 use crate::mesh::bvh::{Aabb, Bvh, CLOSEST_LEAF};
 use crate::mesh::Vec3;
@@ -440,7 +441,7 @@ pub fn bind(
     if m == 0 {
         return Err(RigError::NoTets);
     }
-    for (what, got, expected) in [
+    if let Some((what, got, expected)) = length_mismatch([
         ("tet_piece", mesh.tet_piece.len(), m),
         ("piece", points.piece.len(), n),
         ("crack_face", points.crack_face.len(), n),
@@ -454,14 +455,12 @@ pub fn bind(
             crack.face_times.len(),
             crack.faces.len(),
         ),
-    ] {
-        if got != expected {
-            return Err(RigError::Length {
-                what,
-                got,
-                expected,
-            });
-        }
+    ]) {
+        return Err(RigError::Length {
+            what,
+            got,
+            expected,
+        });
     }
     let nodes = mesh.rest_positions.len();
     let mut corners = Vec::with_capacity(m);

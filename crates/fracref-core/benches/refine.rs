@@ -30,7 +30,7 @@ use fracref_core::mesh::vec3::{add, dot, norm, scale, sub, triangle_normal2, Vec
 use fracref_core::refine::flow::{flow, gradient_of, vertex_areas, FlowOptions, Samples};
 use fracref_core::refine::guard::{guard_step, Guard};
 use fracref_core::refine::remesh::{
-    flip_edges, insert_candidates, split_long_edges, Lengths, Sizing,
+    flip_edges, insert_candidates, split_long_edges, Insertion, Lengths, Sizing,
 };
 use fracref_core::refine::{refine_crack, Constraint, Network, RefineOptions, Surface};
 
@@ -417,11 +417,13 @@ fn ladder(c: &mut Criterion) {
                         &mut samples,
                         &sizing(r.edge),
                         &lengths(r.edge),
-                        4,
-                        1e-3,
-                        0,
-                        0,
-                        quota,
+                        &Insertion {
+                            candidates: 4,
+                            tolerance: 1e-3,
+                            seed: 0,
+                            round: 0,
+                            quota,
+                        },
                         false,
                     )
                     .unwrap()

@@ -868,11 +868,13 @@ fn remesh_once(anim: &LowresAnimation, field: &dyn SeparationField) -> (Network,
         &mut samples,
         &sizing,
         &lengths,
-        4,
-        1e-4,
-        3,
-        0,
-        300,
+        &remesh::Insertion {
+            candidates: 4,
+            tolerance: 1e-4,
+            seed: 3,
+            round: 0,
+            quota: 300,
+        },
         true,
     )
     .unwrap();

@@ -448,11 +448,13 @@ pub fn refine_crack(
             &mut samples,
             &sizing,
             &lengths,
-            options.candidates,
-            options.resolve_tolerance,
-            options.seed,
-            round as u64,
-            quota,
+            &remesh::Insertion {
+                candidates: options.candidates,
+                tolerance: options.resolve_tolerance,
+                seed: options.seed,
+                round: round as u64,
+                quota,
+            },
             checks,
         )?;
         let insert = t.elapsed().as_secs_f64();

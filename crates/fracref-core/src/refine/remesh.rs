@@ -210,25 +210,42 @@ fn unit(rng: &mut Pcg64) -> f64 {
 /// The smallest barycentric coordinate of an inserted point.
 const MIN_BARY: f64 = 0.15;
 
+/// What one round of [`insert_candidates`] samples and inserts.
+#[derive(Debug, Clone, Copy)]
+pub struct Insertion {
+    /// Random candidate points per face.
+    pub candidates: usize,
+    /// A face is split only where its score exceeds this.
+    pub tolerance: f64,
+    /// Seed of the candidates; with `round`, the same seed gives the same points.
+    pub seed: u64,
+    /// The refinement round (a second seed component).
+    pub round: u64,
+    /// Most insertions this round.
+    pub quota: usize,
+}
+
 /// Insert up to `quota` vertices where the mesh resolves ψ worst: `candidates` seeded random
 /// points per face, scored by |ψ(c) − ψ interpolated at c| × A / min_edge²; the best point of
 /// each face is kept when its score exceeds `tolerance`, it is at least the minimum edge length
 /// from the face's corners, and [`MIN_BARY`] of the face's heights and a quarter of the minimum
 /// from its edges; the best faces are split there. Returns the insertions.
-#[allow(clippy::too_many_arguments)]
 pub fn insert_candidates(
     net: &mut Network,
     field: &dyn SeparationField,
     samples: &mut Samples,
     sizing: &Sizing,
     lengths: &Lengths,
-    candidates: usize,
-    tolerance: f64,
-    seed: u64,
-    round: u64,
-    quota: usize,
+    how: &Insertion,
     checks: bool,
 ) -> Result<usize, NetworkInvariant> {
+    let Insertion {
+        candidates,
+        tolerance,
+        seed,
+        round,
+        quota,
+    } = *how;
     if quota == 0 || candidates == 0 {
         return Ok(0);
     }

@@ -9,7 +9,7 @@ pub struct Material {
     pub density: f64,
     /// Young's modulus, Pa.
     pub youngs: f64,
-    /// Poisson's ratio, in `[0, 0.5)`.
+    /// Poisson's ratio, in `[0, 0.49)` (0.5 is incompressible, which the solver cannot take).
     pub poisson: f64,
     /// Tensile strength, Pa: the normal traction at which a face separates (`INFINITY`: never).
     pub strength: f64,

@@ -27,7 +27,7 @@
 
 pub mod assemble;
 pub mod cancel;
-pub mod check;
+pub(crate) mod check;
 pub mod export;
 pub mod field;
 pub mod lowres;

@@ -455,21 +455,10 @@ fn bad_parameters_are_reported() {
 /// Volume fraction of every piece (tets joined through shared nodes) of the final topology.
 fn piece_fractions(anim: &fracref_core::lowres::LowresAnimation) -> Vec<f64> {
     let n = anim.node_count();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn find(p: &mut [usize], mut x: usize) -> usize {
-        while p[x] != x {
-            p[x] = p[p[x]];
-            x = p[x];
-        }
-        x
-    }
+    let mut sets = fracref_core::mesh::UnionFind::new(n);
     for t in &anim.tets {
         for &v in &t[1..] {
-            let (a, b) = (
-                find(&mut parent, t[0] as usize),
-                find(&mut parent, v as usize),
-            );
-            parent[a.max(b)] = a.min(b);
+            sets.union(t[0], v);
         }
     }
     let mut vol = vec![0.0; n];
@@ -477,7 +466,7 @@ fn piece_fractions(anim: &fracref_core::lowres::LowresAnimation) -> Vec<f64> {
     for t in &anim.tets {
         let p = t.map(|i| anim.rest_positions[i as usize]);
         let v = signed_volume(p[0], p[1], p[2], p[3]).abs();
-        let r = find(&mut parent, t[0] as usize);
+        let r = sets.find(t[0]) as usize;
         vol[r] += v;
         total += v;
     }

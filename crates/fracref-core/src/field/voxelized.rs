@@ -17,7 +17,7 @@ use super::grid::Grid;
 use super::{check_mesh, check_s_min, positive, smoothstep, FieldError, StrengthField};
 use crate::mesh::bvh::{Aabb, TriangleBvh};
 use crate::mesh::inside::vertical_crossing;
-use crate::mesh::vec3::{bounding_box, Vec3};
+use crate::mesh::vec3::{bounding_box, cross, sub, Vec3};
 
 /// Largest signed-distance grid built by default (nodes); a finer `voxel` may be asked for.
 pub const DEFAULT_MAX_NODES: f64 = 2_097_152.0; // 128³
@@ -67,6 +67,9 @@ pub fn signed_distance_grid(
         // The rays run along +x: in coordinates (y, z, x) they are the vertical lines of the
         // one inside test, whose tie rule counts a ray through an edge or a vertex once.
         let t = p.map(|v| [v[1], v[2], v[0]]);
+        if cross(sub(t[1], t[0]), sub(t[2], t[0]))[2] == 0.0 {
+            continue; // edge-on to the rays: crosses none of them
+        }
         let q = p.map(|v| [v[1], v[2]]);
         // Candidate rows: the projected bounding box, one row wider on each side so rounding
         // never drops a row; the edge functions decide.

@@ -6,8 +6,10 @@
 //! of `F` by the robust quaternion iteration of Müller et al. 2016; volume `C_H = det F − 1`
 //! with compliance `1/λ`, which also pulls inverted tets back; both with stiffness-proportional
 //! XPBD damping), resolves contact with the ground, spheres and plates (with Coulomb friction
-//! on the positional correction) and between separated pieces, derives velocities, flows
-//! plastically (bounded by `max_stretch`), and finally separates faces (see below).
+//! on the positional correction), pushes any elastic tet squeezed below [`MIN_VOLUME`] back to
+//! it, resolves contact between separated pieces and puts back on the ground what that pushed
+//! into it, derives velocities, flows plastically (bounded by `max_stretch`), and finally
+//! separates faces (see below).
 //!
 //! Why corotated rather than the stable Neo-Hookean constraints of Macklin & Müller (2021):
 //! their deviatoric constraint `√tr(FᵀF)` is not zero at rest and only balances the volume
@@ -113,9 +115,9 @@ const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 
 /// Substeps between plastic flow updates.
 const PLASTIC_EVERY: usize = 4;
 
-/// Smallest volume an elastic tet keeps, as a fraction of its rest volume (det F), whatever
-/// hits it: the rig maps the render mesh through every tet, and a flat or inverted one maps it
-/// inside out. Not for plastic materials (clay): their flow keeps the volume, and a hard limit
+/// Smallest volume an elastic tet keeps, as a fraction of its rest volume (det F), after the
+/// ground (see `State::keep_volume`): the rig maps the render mesh through every tet, and a
+/// flat or inverted one maps it inside out. Not for plastic materials (clay): their flow keeps the volume, and a hard limit
 /// between a plate and the ground fought the flow and stretched edges past `max_stretch`.
 pub const MIN_VOLUME: f64 = 0.3;
 
@@ -389,9 +391,13 @@ impl State {
 impl State {
     /// A tet squeezed below `j_min` of its (plastic) rest volume, or inverted, is pushed back
     /// to `j_min` at once: a hard constraint on det F, after the ground has pushed its nodes
-    /// up. Nodes resting on the ground stay where they are, so a landing cannot flatten a
-    /// tet against the ground (it did: 47 tets of the dropped pot had zero volume on impact).
-    fn keep_volume(&mut self, t: usize, j_min: f64, ground: Option<f64>, dt: f64) {
+    /// up and before contact between pieces (which can still squeeze a tet again: 0–3 tets
+    /// per scenario in `bench/simulate.py`; run last instead, it fought the ground and left
+    /// nodes 12 % of the object's size below it on the bunny smash). Nodes resting on the
+    /// ground stay where they are, so a landing cannot flatten a tet against the ground (it
+    /// did: 47 tets of the dropped pot had zero volume on impact); a tet lying with all four
+    /// nodes on the ground is left as it is.
+    fn keep_volume(&mut self, t: usize, j_min: f64, ground: Option<f64>) {
         let f = self.deformation(t);
         let j = det(&f);
         if !(j < j_min) {
@@ -406,7 +412,8 @@ impl State {
                 }
             }
         }
-        self.project(t, j - j_min, &cofactor(&f), 0.0, 0.0, dt);
+        // Hard (no compliance, no damping): the time step does not enter.
+        self.project(t, j - j_min, &cofactor(&f), 0.0, 0.0, 1.0);
         for (k, &n) in tet.iter().enumerate() {
             self.inv_mass[n as usize] = saved[k];
         }
@@ -763,7 +770,7 @@ impl<'a> Run<'a> {
             collide(&mut self.st, self.scene, friction, t, dt);
             if self.plastic.is_none() {
                 for t in 0..self.st.tets.len() {
-                    self.st.keep_volume(t, MIN_VOLUME, self.scene.ground, dt);
+                    self.st.keep_volume(t, MIN_VOLUME, self.scene.ground);
                 }
             }
             if self.contact.pieces() > 1 {

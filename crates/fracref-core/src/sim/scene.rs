@@ -1,10 +1,6 @@
 //! What the simulator simulates: the object, where it starts, and the kinematic things around it
 //! (ground, spheres, plates, gripped nodes), and one constructor per built-in scenario
 //! ([`Scene::drop`], [`Scene::smash`], [`Scene::tear`], [`Scene::bend`], [`Scene::squash`]).
-//!
-//! The scenarios compute operation for operation what NumPy computed when they were Python (the
-//! same sums in the same order, the rotation as BLAS's fused multiply-adds), so a scene is bit
-//! for bit the one `fracref.sim` always simulated.
 
 use super::SimError;
 use crate::mesh::tet::RestFaces;
@@ -131,22 +127,14 @@ impl Scene {
         let mean = column_mean(x);
         let a = tilt.to_radians();
         let (c, s) = (a.cos(), a.sin());
-        // Row j of the rotation about z; each coordinate accumulated by fused multiply-adds.
-        let rot = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
         for p in x.iter_mut() {
             let d = sub(*p, mean);
-            *p = rot.map(|r| d[2].mul_add(r[2], d[1].mul_add(r[1], d[0].mul_add(r[0], 0.0))));
+            *p = [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]];
         }
         let lift = height - x.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+        let centre = column_mean(x);
         for p in x.iter_mut() {
-            p[1] += lift;
-        }
-        let n = x.len() as f64;
-        let mx = pairwise_sum(&x.iter().map(|p| p[0]).collect::<Vec<_>>()) / n;
-        let mz = pairwise_sum(&x.iter().map(|p| p[2]).collect::<Vec<_>>()) / n;
-        for p in x.iter_mut() {
-            p[0] -= mx;
-            p[2] -= mz;
+            *p = [p[0] - centre[0], p[1] + lift, p[2] - centre[2]];
         }
         scene
     }
@@ -322,35 +310,8 @@ fn diagonal(points: &[Vec3]) -> f64 {
     norm(sub(hi, lo))
 }
 
-/// The mean of each coordinate, summed in order (NumPy's `mean(axis=0)` of a row-major array).
+/// The mean of each coordinate.
 fn column_mean(points: &[Vec3]) -> Vec3 {
     let sum = points.iter().fold([0.0; 3], |s, &p| add(s, p));
     sum.map(|s| s / points.len() as f64)
-}
-
-/// NumPy's pairwise summation (`pairwise_sum` in its `loops_utils`): blocks of up to 128
-/// summed with eight accumulators, halved above that. It is what NumPy sums a contiguous
-/// column with, so the drop scenario's centring matches the Python it replaced bit for bit.
-fn pairwise_sum(a: &[f64]) -> f64 {
-    let n = a.len();
-    if n < 8 {
-        a.iter().fold(0.0, |s, &x| s + x)
-    } else if n <= 128 {
-        let mut r: [f64; 8] = a[..8].try_into().expect("eight");
-        let whole = n - n % 8;
-        for block in a[8..whole].chunks_exact(8) {
-            for (acc, &x) in r.iter_mut().zip(block) {
-                *acc += x;
-            }
-        }
-        let mut res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
-        for &x in &a[whole..] {
-            res += x;
-        }
-        res
-    } else {
-        let half = n / 2;
-        let half = half - half % 8;
-        pairwise_sum(&a[..half]) + pairwise_sum(&a[half..])
-    }
 }

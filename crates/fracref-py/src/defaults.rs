@@ -57,11 +57,35 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         ("jello", Material::jello()),
         ("clay", Material::clay()),
     ] {
-        let entry = fields! {
-            py, m, density, youngs, poisson, strength, strength_jitter, damping, yield_strain,
-            plastic_rate, friction, crack_stretch, max_stretch
-        };
-        materials.set_item(name, entry)?;
+        // Every field, or this does not compile: a new one cannot go missing from the dict
+        // (the binding's `attributes!` struct literal and Python's `Material(**m)` are as strict).
+        let Material {
+            density,
+            youngs,
+            poisson,
+            strength,
+            strength_jitter,
+            damping,
+            yield_strain,
+            plastic_rate,
+            friction,
+            crack_stretch,
+            max_stretch,
+        } = m;
+        let entry = [
+            ("density", density),
+            ("youngs", youngs),
+            ("poisson", poisson),
+            ("strength", strength),
+            ("strength_jitter", strength_jitter),
+            ("damping", damping),
+            ("yield_strain", yield_strain),
+            ("plastic_rate", plastic_rate),
+            ("friction", friction),
+            ("crack_stretch", crack_stretch),
+            ("max_stretch", max_stretch),
+        ];
+        materials.set_item(name, entry.into_py_dict(py)?)?;
     }
     let presets = PyDict::new(py);
     for (name, scale, s_min, feature) in PRESET_DEFAULTS {

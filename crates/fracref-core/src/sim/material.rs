@@ -111,62 +111,86 @@ impl Material {
         )
     }
 
+    /// Whether faces can separate at all (a finite strength).
+    pub fn breakable(&self) -> bool {
+        self.strength.is_finite()
+    }
+
     /// Every parameter in range, or the first that is not.
     pub(super) fn check(&self) -> Result<(), SimError> {
-        let bad = |name, value, why| Err(SimError::BadParameter { name, value, why });
-        if !(self.density > 0.0) || !self.density.is_finite() {
-            return bad("density", self.density, "must be positive");
-        }
-        if !(self.youngs > 0.0) || !self.youngs.is_finite() {
-            return bad("youngs", self.youngs, "must be positive");
-        }
-        if !(self.poisson >= 0.0 && self.poisson < 0.49) {
-            return bad(
+        let finite = |x: f64| x.is_finite();
+        // (name, value, valid, why), checked in this order.
+        let rules = [
+            (
+                "density",
+                self.density,
+                self.density > 0.0 && finite(self.density),
+                "must be positive",
+            ),
+            (
+                "youngs",
+                self.youngs,
+                self.youngs > 0.0 && finite(self.youngs),
+                "must be positive",
+            ),
+            (
                 "poisson",
                 self.poisson,
+                self.poisson >= 0.0 && self.poisson < 0.49,
                 "must be in [0, 0.49); nearer 0.5 the volume constraint locks",
-            );
-        }
-        if !(self.strength > 0.0) {
-            return bad(
+            ),
+            (
                 "strength",
                 self.strength,
+                self.strength > 0.0,
                 "must be positive (inf: unbreakable)",
-            );
-        }
-        if !(self.strength_jitter >= 0.0 && self.strength_jitter < 1.0) {
-            return bad("strength_jitter", self.strength_jitter, "must be in [0, 1)");
-        }
-        if !(self.damping >= 0.0) || !self.damping.is_finite() {
-            return bad("damping", self.damping, "must be ≥ 0 seconds");
-        }
-        if !(self.yield_strain > 0.0) {
-            return bad(
+            ),
+            (
+                "strength_jitter",
+                self.strength_jitter,
+                self.strength_jitter >= 0.0 && self.strength_jitter < 1.0,
+                "must be in [0, 1)",
+            ),
+            (
+                "damping",
+                self.damping,
+                self.damping >= 0.0 && finite(self.damping),
+                "must be ≥ 0 seconds",
+            ),
+            (
                 "yield_strain",
                 self.yield_strain,
+                self.yield_strain > 0.0,
                 "must be positive (inf: elastic)",
-            );
-        }
-        if !(self.plastic_rate > 0.0 && self.plastic_rate <= 1.0) {
-            return bad("plastic_rate", self.plastic_rate, "must be in (0, 1]");
-        }
-        if !(self.friction >= 0.0) || !self.friction.is_finite() {
-            return bad("friction", self.friction, "must be ≥ 0");
-        }
-        if !(self.crack_stretch > 1.0) {
-            return bad(
+            ),
+            (
+                "plastic_rate",
+                self.plastic_rate,
+                self.plastic_rate > 0.0 && self.plastic_rate <= 1.0,
+                "must be in (0, 1]",
+            ),
+            (
+                "friction",
+                self.friction,
+                self.friction >= 0.0 && finite(self.friction),
+                "must be ≥ 0",
+            ),
+            (
                 "crack_stretch",
                 self.crack_stretch,
+                self.crack_stretch > 1.0,
                 "must be above 1 (inf: never by stretch)",
-            );
-        }
-        if !(self.max_stretch > 1.0) {
-            return bad(
+            ),
+            (
                 "max_stretch",
                 self.max_stretch,
+                self.max_stretch > 1.0,
                 "must be above 1 (inf: unbounded flow)",
-            );
+            ),
+        ];
+        match rules.into_iter().find(|r| !r.2) {
+            Some((name, value, _, why)) => Err(SimError::BadParameter { name, value, why }),
+            None => Ok(()),
         }
-        Ok(())
     }
 }

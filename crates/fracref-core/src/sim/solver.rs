@@ -692,7 +692,7 @@ impl<'a> Run<'a> {
         let dt = 1.0 / (options.fps * options.substeps as f64);
         let speed_cap = speed_cap(scene, options, dt)?;
         let st = State::start(scene, material);
-        let breakable = material.strength.is_finite();
+        let breakable = material.breakable();
         let (face_strength, stretch_limit) = face_limits(scene, material, options.seed, k);
         let max_separations = if options.max_separations == 0 {
             (k / 400).max(8)
@@ -952,7 +952,7 @@ fn speed_cap(scene: &Scene, options: &SimOptions, dt: f64) -> Result<f64, SimErr
         .iter()
         .flat_map(|t| {
             let p = t.map(|v| scene.rest[v as usize]);
-            [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)].map(|(a, b)| distance(p[a], p[b]))
+            EDGES.map(|(a, b)| distance(p[a], p[b]))
         })
         .fold(f64::INFINITY, f64::min);
     let g = norm(scene.gravity);
@@ -1002,7 +1002,7 @@ fn face_limits(scene: &Scene, material: &Material, seed: u64, k: usize) -> (Vec<
             mult * (1.0 + material.strength_jitter * (2.0 * u - 1.0))
         })
         .collect();
-    let breakable = material.strength.is_finite();
+    let breakable = material.breakable();
     let stretch_limit: Vec<f64> = base_strength
         .iter()
         .map(|&r| {

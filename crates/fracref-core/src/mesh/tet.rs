@@ -225,6 +225,23 @@ pub fn duplicate_nodes(
 }
 
 /// The unit corner tet (positively oriented), for the tests of the modules that use tets.
+/// Barycentric coordinates `λ` of `p` in the tet `t = [a, b, c, d]` (`p = Σ λ_i t_i`,
+/// `Σ λ_i = 1`), extrapolated when `p` is outside. `None` for a degenerate tet.
+///
+/// Each `λ_i` is the signed volume of the tet with corner `i` replaced by `p`, over the tet's
+/// volume (Cramer's rule); it depends only on `p` and `t`, so equal points get equal weights.
+pub fn barycentric(t: [Vec3; 4], p: Vec3) -> Option<[f64; 4]> {
+    let vol = |a: Vec3, b: Vec3, c: Vec3, d: Vec3| dot(sub(b, a), cross(sub(c, a), sub(d, a)));
+    let v = vol(t[0], t[1], t[2], t[3]);
+    if !(v.abs() > 0.0) || !v.is_finite() {
+        return None;
+    }
+    let l1 = vol(t[0], p, t[2], t[3]) / v;
+    let l2 = vol(t[0], t[1], p, t[3]) / v;
+    let l3 = vol(t[0], t[1], t[2], p) / v;
+    Some([1.0 - l1 - l2 - l3, l1, l2, l3])
+}
+
 #[cfg(test)]
 pub(crate) const UNIT: [Vec3; 4] = [
     [0.0, 0.0, 0.0],

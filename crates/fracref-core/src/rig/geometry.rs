@@ -2,28 +2,13 @@
 //! outside the tet) and exact Euclidean distances.
 
 use crate::mesh::tri::closest_point_triangle;
-use crate::mesh::vec3::{cross, dot, sub, Vec3};
+use crate::mesh::vec3::{dot, sub, Vec3};
 
 /// Barycentric coordinates at or above `-INSIDE_TOLERANCE` count as inside: a point on a face
 /// shared by two tets is inside both, and the tie is broken by tet index.
 pub const INSIDE_TOLERANCE: f64 = 1e-10;
 
-/// Barycentric coordinates `λ` of `p` in the tet `t = [a, b, c, d]` (`p = Σ λ_i t_i`,
-/// `Σ λ_i = 1`), extrapolated when `p` is outside. `None` for a degenerate tet.
-///
-/// Each `λ_i` is the signed volume of the tet with corner `i` replaced by `p`, over the tet's
-/// volume (Cramer's rule); it depends only on `p` and `t`, so equal points get equal weights.
-pub fn barycentric(t: [Vec3; 4], p: Vec3) -> Option<[f64; 4]> {
-    let vol = |a: Vec3, b: Vec3, c: Vec3, d: Vec3| dot(sub(b, a), cross(sub(c, a), sub(d, a)));
-    let v = vol(t[0], t[1], t[2], t[3]);
-    if !(v.abs() > 0.0) || !v.is_finite() {
-        return None;
-    }
-    let l1 = vol(t[0], p, t[2], t[3]) / v;
-    let l2 = vol(t[0], t[1], p, t[3]) / v;
-    let l3 = vol(t[0], t[1], t[2], p) / v;
-    Some([1.0 - l1 - l2 - l3, l1, l2, l3])
-}
+pub use crate::mesh::tet::barycentric;
 
 /// Distance from `p` to the triangle `(a, b, c)`.
 pub fn triangle_distance(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> f64 {

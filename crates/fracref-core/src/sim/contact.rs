@@ -2,16 +2,20 @@
 //!
 //! Pieces are the groups of tets joined through shared nodes (what a reader of the animation
 //! sees as one piece). Every substep, each node on the boundary of a piece is tested against
-//! the boundary tets of the other pieces (the boundary nodes are binned on a uniform grid at their
-//! current positions, and each boundary tet looks up the cells its box covers). A node found inside such a tet is pushed out
-//! through the nearest of the tet's boundary faces, and the face's three nodes are pushed back
+//! the tets of the other pieces (the boundary nodes are binned on a uniform grid at their
+//! current positions, and each tet looks up the cells its box covers). A node found inside
+//! such a tet is pushed out through the nearest of the tet's boundary faces (for a tet with none,
+//! deeper than the surface layer: straight to the piece's nearest boundary face), and the face's
+//! three nodes are pushed back
 //! by the opposite amount, in proportion to their inverse masses and barycentric weights (a
 //! positional point–triangle constraint, as for the ground), with Coulomb friction on the
 //! tangential slip.
 
-use crate::mesh::tet::{RestFaces, TET_FACES};
+use crate::mesh::tet::{barycentric, RestFaces, TET_FACES};
+use crate::mesh::tri::closest_point_triangle;
 use crate::mesh::vec3::{add, dot, norm, scale, sub, Vec3};
 use crate::mesh::UnionFind;
+use rayon::prelude::*;
 
 use super::fracture::outward_normal;
 
@@ -22,15 +26,25 @@ pub(crate) struct Contact {
     pieces: usize,
     /// Local boundary faces of each tet, as a bit mask.
     boundary: Vec<u8>,
-    /// For a tet without boundary faces: the local face towards the nearest boundary tet (a
-    /// node found inside is walked out through it, one tet per pass).
-    exit: Vec<u8>,
+    /// For a tet without boundary faces: its neighbour one hop closer to the nearest boundary
+    /// tet (`u32::MAX` for a boundary tet). A node found inside a tet with no boundary face is
+    /// pushed out through the nearest boundary face of the boundary tet this path leads to.
+    exit: Vec<u32>,
     /// Tets tested against (all of them: a node that got past the surface layer is walked out).
     surface_tets: Vec<u32>,
+    /// The boundary faces binned on the grid (for nodes deeper than the surface layer), and
+    /// the calls of [`Contact::resolve`] since they were: rebuilt when needed and at least
+    /// [`FACE_GRID_AGE`] calls old (faces move a small fraction of a cell per substep, and the
+    /// distances are taken at the current positions).
+    face_grid: Vec<(u64, u32, u8)>,
+    face_grid_age: usize,
     surface_nodes: Vec<u32>,
     /// Grid cell size (about the largest rest edge).
     cell: f64,
 }
+
+/// See [`Contact::face_grid`].
+const FACE_GRID_AGE: usize = 8;
 
 fn key(c: [i64; 3]) -> u64 {
     let f = |x: i64| ((x + (1 << 20)) as u64) & ((1 << 21) - 1);
@@ -47,18 +61,27 @@ impl Contact {
             boundary: vec![],
             exit: vec![],
             surface_tets: vec![],
+            face_grid: vec![],
+            face_grid_age: usize::MAX,
             surface_nodes: vec![],
             cell,
         }
     }
 
     /// Pieces (node-connected components) of the current topology.
+    #[cfg(test)]
     pub fn pieces(&self) -> usize {
         self.pieces
     }
 
+    /// Whether [`Contact::resolve`] has anything to do: several pieces.
+    pub fn active(&self) -> bool {
+        self.pieces > 1
+    }
+
     /// Recompute pieces and boundaries after the topology changed.
     pub fn refresh(&mut self, tets: &[[u32; 4]], node_count: usize) {
+        self.face_grid_age = usize::MAX;
         let mut sets = UnionFind::new(node_count);
         for t in tets {
             for &v in &t[1..] {
@@ -111,20 +134,15 @@ impl Contact {
         for &t in &queue {
             hops[t as usize] = 0;
         }
-        self.exit = vec![0u8; m];
+        self.exit = vec![u32::MAX; m];
         let mut head = 0;
         while head < queue.len() {
             let t = queue[head] as usize;
             head += 1;
-            for l in 0..4 {
-                let o = nbr[t][l];
+            for o in nbr[t] {
                 if o != u32::MAX && hops[o as usize] == u32::MAX {
                     hops[o as usize] = hops[t] + 1;
-                    // The face of `o` shared with `t`.
-                    let back = (0..4)
-                        .find(|&k| nbr[o as usize][k] == t as u32)
-                        .unwrap_or(0);
-                    self.exit[o as usize] = back as u8;
+                    self.exit[o as usize] = t as u32;
                     queue.push(o);
                 }
             }
@@ -136,14 +154,14 @@ impl Contact {
 
     /// Push nodes out of the other pieces' tets. Returns the deepest penetration resolved.
     pub fn resolve(
-        &self,
+        &mut self,
         x: &mut [Vec3],
         x_prev: &[Vec3],
         inv_mass: &[f64],
         tets: &[[u32; 4]],
         mu: f64,
     ) -> f64 {
-        if self.pieces < 2 {
+        if !self.active() {
             return 0.0;
         }
         let h = self.cell;
@@ -154,46 +172,59 @@ impl Contact {
             .map(|&i| (key(x[i as usize].map(|v| (v / h).floor() as i64)), i))
             .collect();
         grid.sort_unstable();
-        let mut deepest: f64 = 0.0;
-        let mut near: Vec<u32> = Vec::new();
-        for &t in &self.surface_tets {
-            let t = t as usize;
-            let tet = tets[t];
-            let pt = self.piece_of_tet[t];
-            let p0 = tet.map(|v| x[v as usize]);
-            let mut lo = [f64::INFINITY; 3];
-            let mut hi = [f64::NEG_INFINITY; 3];
-            for q in p0 {
-                for c in 0..3 {
-                    lo[c] = lo[c].min(q[c]);
-                    hi[c] = hi[c].max(q[c]);
+        // Which boundary nodes lie inside which tets of other pieces, found for all tets at
+        // once (in parallel, at the positions the pass starts from), in tet order.
+        let this = &*self;
+        let xs = &*x;
+        let pairs: Vec<(u32, u32)> = this
+            .surface_tets
+            .par_iter()
+            .flat_map_iter(|&t| {
+                let tet = tets[t as usize];
+                let pt = this.piece_of_tet[t as usize];
+                let p = tet.map(|v| xs[v as usize]);
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
+                for q in p {
+                    for c in 0..3 {
+                        lo[c] = lo[c].min(q[c]);
+                        hi[c] = hi[c].max(q[c]);
+                    }
                 }
-            }
-            let a = lo.map(|v| (v / h).floor() as i64);
-            let b = hi.map(|v| (v / h).floor() as i64);
-            if (0..3).any(|c| b[c] - a[c] > 4) {
-                continue; // a tet torn far out of shape: no contact through it
-            }
-            near.clear();
-            for k in a[2]..=b[2] {
-                for j in a[1]..=b[1] {
-                    for i in a[0]..=b[0] {
-                        let kq = key([i, j, k]);
-                        let mut g = grid.partition_point(|e| e.0 < kq);
-                        while g < grid.len() && grid[g].0 == kq {
-                            let v = grid[g].1;
-                            g += 1;
-                            let q = x[v as usize];
-                            if self.piece_of_node[v as usize] != pt
-                                && (0..3).all(|c| q[c] >= lo[c] && q[c] <= hi[c])
-                            {
-                                near.push(v);
+                let a = lo.map(|v| (v / h).floor() as i64);
+                let b = hi.map(|v| (v / h).floor() as i64);
+                let mut near: Vec<(u32, u32)> = Vec::new();
+                if (0..3).any(|c| b[c] - a[c] > 4) {
+                    return near; // a tet torn far out of shape: no contact through it
+                }
+                for k in a[2]..=b[2] {
+                    for j in a[1]..=b[1] {
+                        for i in a[0]..=b[0] {
+                            let kq = key([i, j, k]);
+                            let from = grid.partition_point(|e| e.0 < kq);
+                            for &(_, v) in grid[from..].iter().take_while(|e| e.0 == kq) {
+                                let q = xs[v as usize];
+                                if this.piece_of_node[v as usize] != pt
+                                    && (0..3).all(|c| q[c] >= lo[c] && q[c] <= hi[c])
+                                    && barycentric(p, q).is_some_and(|l| l.iter().all(|&l| l > 0.0))
+                                {
+                                    near.push((t, v));
+                                }
                             }
                         }
                     }
                 }
-            }
-            for &i in &near {
+                near
+            })
+            .collect();
+        let mut deepest: f64 = 0.0;
+        self.face_grid_age = self.face_grid_age.saturating_add(1);
+        let mut face_grid = std::mem::take(&mut self.face_grid);
+        for &(t, i) in &pairs {
+            let t = t as usize;
+            let tet = tets[t];
+            let pt = self.piece_of_tet[t];
+            {
                 let i = i as usize;
                 let p = tet.map(|v| x[v as usize]);
                 let Some(bary) = barycentric(p, x[i]) else {
@@ -203,17 +234,14 @@ impl Contact {
                     continue;
                 }
                 // The nearest boundary face of the tet; in a tet with none (a node that went
-                // deeper than the surface layer), the face towards the nearest boundary tet, a
-                // little beyond it, which walks the node a tet closer to the surface each pass.
+                // deeper than the surface layer: pushing it one tet at a time lost to its own
+                // piece's elasticity, which pulled it back every substep), the nearest boundary
+                // face of the boundary tet its path to the surface leads to.
                 let mut best: Option<(f64, usize, Vec3)> = None;
-                let deep = self.boundary[t] == 0;
-                let mask = if deep {
-                    1u8 << self.exit[t]
-                } else {
-                    self.boundary[t]
-                };
+                let mut owner = t;
+                let exits = self.boundary[t];
                 for l in 0..4 {
-                    if mask & (1 << l) == 0 {
+                    if exits & (1 << l) == 0 {
                         continue;
                     }
                     let n = outward_normal(p, l);
@@ -223,19 +251,62 @@ impl Contact {
                         best = Some((depth, l, n));
                     }
                 }
-                let Some((mut depth, l, n)) = best else {
+                if self.boundary[t] == 0 {
+                    if self.face_grid_age >= FACE_GRID_AGE {
+                        face_grid = self.boundary_face_grid(x, tets);
+                        self.face_grid_age = 0;
+                    }
+                    if let Some((d, o, l, n)) =
+                        nearest_boundary_face(&face_grid, x, tets, x[i], pt, &self.piece_of_tet, h)
+                    {
+                        best = Some((d, l, n));
+                        owner = o;
+                    }
+                }
+                if best.is_none() {
+                    // No boundary face of the piece within a cell: the boundary tet the path to
+                    // the surface leads to.
+                    for _ in 0..64 {
+                        if self.boundary[owner] != 0 || self.exit[owner] == u32::MAX {
+                            break;
+                        }
+                        owner = self.exit[owner] as usize;
+                    }
+                    if self.boundary[owner] == 0 {
+                        continue;
+                    }
+                    let q = tets[owner].map(|v| x[v as usize]);
+                    for l in 0..4 {
+                        if self.boundary[owner] & (1 << l) == 0 {
+                            continue;
+                        }
+                        let n = outward_normal(q, l);
+                        let f0 = q[TET_FACES[l][0]];
+                        let depth = -dot(sub(x[i], f0), n);
+                        if depth >= 0.0 && best.map_or(true, |b| depth < b.0) {
+                            best = Some((depth, l, n));
+                        }
+                    }
+                }
+                let otet = tets[owner];
+                let Some((depth, l, n)) = best else {
                     continue;
                 };
-                if deep {
-                    depth += 1e-3 * h;
-                }
-                let fv = TET_FACES[l].map(|c| tet[c] as usize);
-                let mut fb = TET_FACES[l].map(|c| bary[c]);
-                let s: f64 = fb.iter().sum();
-                if !(s > 1e-12) {
-                    continue;
-                }
-                fb = fb.map(|b| b / s);
+                let fv = TET_FACES[l].map(|c| otet[c] as usize);
+                let fb = if owner == t {
+                    let fb = TET_FACES[l].map(|c| bary[c]);
+                    let s: f64 = fb.iter().sum();
+                    if !(s > 1e-12) {
+                        continue;
+                    }
+                    fb.map(|b| b / s)
+                } else {
+                    let proj = add(x[i], scale(n, depth));
+                    let Some(w) = triangle_weights(fv.map(|v| x[v]), proj) else {
+                        continue;
+                    };
+                    w
+                };
                 let wp = inv_mass[i];
                 let wsum = wp + (0..3).map(|k| inv_mass[fv[k]] * fb[k] * fb[k]).sum::<f64>();
                 if !(wsum > 0.0) {
@@ -269,27 +340,199 @@ impl Contact {
                 }
             }
         }
+        self.face_grid = face_grid;
         deepest
     }
 }
 
-/// Barycentric coordinates of `q` in tet `p`, or `None` when the tet is flat.
-fn barycentric(p: [Vec3; 4], q: Vec3) -> Option<[f64; 4]> {
-    let (e1, e2, e3) = (sub(p[1], p[0]), sub(p[2], p[0]), sub(p[3], p[0]));
-    let d = dot(e1, crate::mesh::vec3::cross(e2, e3));
-    if !(d.abs() > 1e-30) {
+impl Contact {
+    /// Every boundary face (tet, local face) binned, at the current positions, in the grid
+    /// cells its box covers, sorted by cell.
+    fn boundary_face_grid(&self, x: &[Vec3], tets: &[[u32; 4]]) -> Vec<(u64, u32, u8)> {
+        let h = self.cell;
+        let mut out = Vec::new();
+        for (t, &mask) in self.boundary.iter().enumerate() {
+            for l in 0..4u8 {
+                if mask & (1 << l) == 0 {
+                    continue;
+                }
+                let f = TET_FACES[l as usize].map(|c| x[tets[t][c] as usize]);
+                let lo = [0, 1, 2].map(|c| (f[0][c].min(f[1][c]).min(f[2][c]) / h).floor() as i64);
+                let hi = [0, 1, 2].map(|c| (f[0][c].max(f[1][c]).max(f[2][c]) / h).floor() as i64);
+                if (0..3).any(|c| hi[c] - lo[c] > 4) {
+                    continue;
+                }
+                for k in lo[2]..=hi[2] {
+                    for j in lo[1]..=hi[1] {
+                        for i in lo[0]..=hi[0] {
+                            out.push((key([i, j, k]), t as u32, l));
+                        }
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+}
+
+/// The boundary face of piece `piece` nearest to `q` among those binned in the 3 × 3 × 3 cells
+/// around it, when `q` is behind it: (distance, tet, local face, unit direction from `q` to the
+/// face's nearest point).
+fn nearest_boundary_face(
+    faces: &[(u64, u32, u8)],
+    x: &[Vec3],
+    tets: &[[u32; 4]],
+    q: Vec3,
+    piece: u32,
+    piece_of_tet: &[u32],
+    h: f64,
+) -> Option<(f64, usize, usize, Vec3)> {
+    let c = q.map(|v| (v / h).floor() as i64);
+    let mut best: Option<(f64, usize, usize, Vec3)> = None;
+    for dk in -1..=1 {
+        for dj in -1..=1 {
+            for di in -1..=1 {
+                let kq = key([c[0] + di, c[1] + dj, c[2] + dk]);
+                let mut g = faces.partition_point(|e| e.0 < kq);
+                while g < faces.len() && faces[g].0 == kq {
+                    let (t, l) = (faces[g].1 as usize, faces[g].2 as usize);
+                    g += 1;
+                    if piece_of_tet[t] != piece {
+                        continue;
+                    }
+                    let p = tets[t].map(|v| x[v as usize]);
+                    let f = TET_FACES[l].map(|k| p[k]);
+                    let (cp, _) = closest_point_triangle(q, f[0], f[1], f[2]);
+                    let d = norm(sub(cp, q));
+                    if best.is_some_and(|b| d >= b.0) {
+                        continue;
+                    }
+                    // Behind the face's plane, pushed straight to its nearest point.
+                    let n = outward_normal(p, l);
+                    if -dot(sub(q, f[0]), n) >= 0.0 && d > 0.0 {
+                        best = Some((d, t, l, scale(sub(cp, q), 1.0 / d)));
+                    }
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Barycentric weights of the point of triangle `p` nearest to `q` (a point on its plane):
+/// clamped to the triangle and summing to 1, or `None` for a degenerate triangle.
+fn triangle_weights(p: [Vec3; 3], q: Vec3) -> Option<[f64; 3]> {
+    let n = crate::mesh::vec3::cross(sub(p[1], p[0]), sub(p[2], p[0]));
+    let nn = dot(n, n);
+    if !(nn > 1e-300) {
         return None;
     }
-    let r = sub(q, p[0]);
-    let b1 = dot(r, crate::mesh::vec3::cross(e2, e3)) / d;
-    let b2 = dot(e1, crate::mesh::vec3::cross(r, e3)) / d;
-    let b3 = dot(e1, crate::mesh::vec3::cross(e2, r)) / d;
-    Some([1.0 - b1 - b2 - b3, b1, b2, b3])
+    let w = [1, 2, 0].map(|k| {
+        let (a, b) = (p[k], p[(k + 1) % 3]);
+        dot(crate::mesh::vec3::cross(sub(b, a), sub(q, a)), n) / nn
+    });
+    let w = w.map(|v| v.max(0.0));
+    let s: f64 = w.iter().sum();
+    if !(s > 0.0) {
+        return None;
+    }
+    Some(w.map(|v| v / s))
 }
 
 #[cfg(test)]
 mod tests {
     use super::Contact;
+    use crate::mesh::tet::barycentric;
+    use crate::mesh::vec3::Vec3;
+    use crate::sim::lattice::{lattice, LatticeSize};
+
+    /// A closed, outward cube [0, 1]³.
+    fn cube() -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let v: Vec<Vec3> = (0..8)
+            .map(|i| [(i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64])
+            .collect();
+        let f = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        (v, f)
+    }
+
+    #[test]
+    fn a_node_deeper_than_the_surface_layer_is_pushed_straight_out() {
+        // Piece B: a lattice block with tets that have no boundary face. Piece A: one loose tet
+        // with a corner at the centroid of such a tet. Walking it out one tet per call (as
+        // before) left it a tet deep for calls on end while its piece pulled it back; now one
+        // call takes it to B's boundary (up to the quarter-cell cap per call).
+        let (v, f) = cube();
+        let block = lattice(&v, &f, LatticeSize::Cell(0.2)).unwrap();
+        let mut x = block.vertices.clone();
+        let mut tets = block.tets.clone();
+        let mut contact = Contact::new(0.2);
+        contact.refresh(&tets, x.len());
+        let deep = (0..tets.len())
+            .filter(|&t| contact.boundary[t] == 0)
+            .min_by(|&a, &b| {
+                let c = |t: usize| {
+                    let p = tets[t].map(|k| x[k as usize]);
+                    let m = [0, 1, 2].map(|c| p.iter().map(|q| q[c]).sum::<f64>() / 4.0);
+                    (m[0] - 0.5).abs() + (m[1] - 0.5).abs() + (m[2] - 0.5).abs()
+                };
+                c(a).total_cmp(&c(b))
+            })
+            .expect("a block 5 cells across has interior tets");
+        let p = tets[deep].map(|k| x[k as usize]);
+        let centre = [0, 1, 2].map(|c| p.iter().map(|q| q[c]).sum::<f64>() / 4.0);
+        let n = x.len() as u32;
+        x.extend([
+            centre,
+            [centre[0] + 0.1, centre[1], centre[2]],
+            [centre[0], centre[1] + 0.1, centre[2]],
+            [centre[0], centre[1], centre[2] + 0.1],
+        ]);
+        tets.push([n, n + 1, n + 2, n + 3]);
+        contact.refresh(&tets, x.len());
+        assert!(contact.active());
+        // Only the intruding node moves (B and the rest of A are fixed), so what is left of
+        // the overlap after a call is the node's distance to B's surface.
+        let mut inv_mass = vec![0.0; x.len()];
+        inv_mass[n as usize] = 1.0;
+        let depth_to_surface = |q: Vec3| {
+            q.iter()
+                .map(|&c| c.min(1.0 - c))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let start = depth_to_surface(x[n as usize]);
+        assert!(start > 0.35);
+        let x_prev = x.clone();
+        contact.resolve(&mut x, &x_prev, &inv_mass, &tets, 0.0);
+        let moved = start - depth_to_surface(x[n as usize]);
+        assert!(
+            moved > 0.03,
+            "moved {moved} towards the surface in one call (cap 0.05)"
+        );
+        for _ in 0..12 {
+            let x_prev = x.clone();
+            contact.resolve(&mut x, &x_prev, &inv_mass, &tets, 0.0);
+        }
+        let q = x[n as usize];
+        let inside_b = (0..block.tets.len()).any(|t| {
+            barycentric(tets[t].map(|k| x[k as usize]), q)
+                .is_some_and(|l| l.iter().all(|&l| l > 1e-9))
+        });
+        assert!(!inside_b, "the node is still inside the block at {q:?}");
+    }
 
     #[test]
     fn the_tets_of_one_piece_are_one_piece_whatever_their_node_order() {

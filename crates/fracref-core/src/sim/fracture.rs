@@ -26,6 +26,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::solver::M3;
+use rayon::prelude::*;
+
 use crate::mesh::tet::{signed_volume, RestFaces, TET_FACES};
 use crate::mesh::vec3::{cross, distance, dot, norm, scale, sub, Vec3};
 use crate::mesh::UnionFind;
@@ -258,71 +260,74 @@ impl Fracture {
         max_sep: usize,
     ) -> Vec<usize> {
         let m = stress.len();
-        // Nonlocal stress where some neighbour could reach a threshold (an upper bound test).
-        let mut avg: Vec<Option<M3>> = vec![None; m];
-        for t in 0..m {
-            let range = self.nl_start[t] as usize..self.nl_start[t + 1] as usize;
-            let peak = self.nl[range.clone()]
-                .iter()
-                .map(|&s| tension[s as usize])
-                .fold(0.0, f64::max);
-            if !(peak >= self.min_threshold) {
-                continue;
-            }
-            let mut sum = [[0.0; 3]; 3];
-            let mut wsum = 0.0;
-            for i in range {
-                let s = self.nl[i] as usize;
-                if self.comp[s] != self.comp[t] {
-                    continue;
+        // Nonlocal stress where some neighbour could reach a threshold (an upper bound test);
+        // per tet and per face in parallel (each reads the others only), in order.
+        let avg: Vec<Option<M3>> = (0..m)
+            .into_par_iter()
+            .map(|t| {
+                let range = self.nl_start[t] as usize..self.nl_start[t + 1] as usize;
+                let peak = self.nl[range.clone()]
+                    .iter()
+                    .map(|&s| tension[s as usize])
+                    .fold(0.0, f64::max);
+                if !(peak >= self.min_threshold) {
+                    return None;
                 }
-                let w = self.nl_w[i];
-                wsum += w;
-                for r in 0..3 {
-                    for c in 0..3 {
-                        sum[r][c] += w * stress[s][r][c];
+                let mut sum = [[0.0; 3]; 3];
+                let mut wsum = 0.0;
+                for i in range {
+                    let s = self.nl[i] as usize;
+                    if self.comp[s] != self.comp[t] {
+                        continue;
+                    }
+                    let w = self.nl_w[i];
+                    wsum += w;
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            sum[r][c] += w * stress[s][r][c];
+                        }
                     }
                 }
-            }
-            if wsum > 0.0 {
-                avg[t] = Some(sum.map(|row| row.map(|x| x / wsum)));
-            }
-        }
-        let mut candidates: Vec<(f64, bool, usize)> = Vec::new();
-        for (fi, [a, b]) in faces.interior.iter().enumerate() {
-            if self.flagged[fi] {
-                continue;
-            }
-            let (ta, tb) = (a.tet as usize, b.tet as usize);
-            let nv = self.normal[fi];
-            let mut ratio: f64 = 0.0;
-            if let (Some(sa), Some(sb)) = (&avg[ta], &avg[tb]) {
-                let mut tn = 0.0;
-                for r in 0..3 {
-                    for c in 0..3 {
-                        tn += nv[r] * 0.5 * (sa[r][c] + sb[r][c]) * nv[c];
-                    }
+                (wsum > 0.0).then(|| sum.map(|row| row.map(|x| x / wsum)))
+            })
+            .collect();
+        let mut candidates: Vec<(f64, bool, usize)> = faces
+            .interior
+            .par_iter()
+            .enumerate()
+            .filter_map(|(fi, [a, b])| {
+                if self.flagged[fi] {
+                    return None;
                 }
-                ratio = tn / self.strength[fi];
-            }
-            let limit = self.stretch_limit[fi];
-            if limit.is_finite() {
-                let (ca, cb) = (&strain[ta], &strain[tb]);
-                let mut s2 = 0.0;
-                for r in 0..3 {
-                    for c in 0..3 {
-                        s2 += nv[r] * 0.5 * (ca[r][c] + cb[r][c]) * nv[c];
+                let (ta, tb) = (a.tet as usize, b.tet as usize);
+                let nv = self.normal[fi];
+                let mut ratio: f64 = 0.0;
+                if let (Some(sa), Some(sb)) = (&avg[ta], &avg[tb]) {
+                    let mut tn = 0.0;
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            tn += nv[r] * 0.5 * (sa[r][c] + sb[r][c]) * nv[c];
+                        }
                     }
+                    ratio = tn / self.strength[fi];
                 }
-                let stretch = s2.max(0.0).sqrt();
-                ratio = ratio.max((stretch - 1.0) / (limit - 1.0));
-            }
-            let front = self.front[fi];
-            let need = if front { PROPAGATE } else { 1.0 };
-            if ratio > need {
-                candidates.push((ratio / need, front, fi));
-            }
-        }
+                let limit = self.stretch_limit[fi];
+                if limit.is_finite() {
+                    let (ca, cb) = (&strain[ta], &strain[tb]);
+                    let mut s2 = 0.0;
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            s2 += nv[r] * 0.5 * (ca[r][c] + cb[r][c]) * nv[c];
+                        }
+                    }
+                    let stretch = s2.max(0.0).sqrt();
+                    ratio = ratio.max((stretch - 1.0) / (limit - 1.0));
+                }
+                let front = self.front[fi];
+                let need = if front { PROPAGATE } else { 1.0 };
+                (ratio > need).then_some((ratio / need, front, fi))
+            })
+            .collect();
         if candidates.is_empty() {
             return Vec::new();
         }

@@ -773,7 +773,7 @@ impl<'a> Run<'a> {
                     self.st.keep_volume(t, MIN_VOLUME, self.scene.ground);
                 }
             }
-            if self.contact.pieces() > 1 {
+            if self.contact.active() {
                 let st = &mut self.st;
                 let d =
                     self.contact

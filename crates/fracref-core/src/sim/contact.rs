@@ -224,119 +224,118 @@ impl Contact {
             let t = t as usize;
             let tet = tets[t];
             let pt = self.piece_of_tet[t];
-            {
-                let i = i as usize;
-                let p = tet.map(|v| x[v as usize]);
-                let Some(bary) = barycentric(p, x[i]) else {
-                    continue;
-                };
-                if bary.iter().any(|&b| !(b > 0.0)) {
+            let i = i as usize;
+            let p = tet.map(|v| x[v as usize]);
+            let Some(bary) = barycentric(p, x[i]) else {
+                continue;
+            };
+            if bary.iter().any(|&b| !(b > 0.0)) {
+                continue;
+            }
+            // The nearest boundary face of the tet; in a tet with none (a node that went
+            // deeper than the surface layer: pushing it one tet at a time lost to its own
+            // piece's elasticity, which pulled it back every substep), the piece's nearest
+            // boundary face within a cell, else the nearest boundary face of the boundary tet
+            // its path to the surface leads to.
+            let mut best: Option<(f64, usize, Vec3)> = None;
+            let mut owner = t;
+            let exits = self.boundary[t];
+            for l in 0..4 {
+                if exits & (1 << l) == 0 {
                     continue;
                 }
-                // The nearest boundary face of the tet; in a tet with none (a node that went
-                // deeper than the surface layer: pushing it one tet at a time lost to its own
-                // piece's elasticity, which pulled it back every substep), the nearest boundary
-                // face of the boundary tet its path to the surface leads to.
-                let mut best: Option<(f64, usize, Vec3)> = None;
-                let mut owner = t;
-                let exits = self.boundary[t];
+                let n = outward_normal(p, l);
+                let f0 = p[TET_FACES[l][0]];
+                let depth = -dot(sub(x[i], f0), n);
+                if depth >= 0.0 && best.map_or(true, |b| depth < b.0) {
+                    best = Some((depth, l, n));
+                }
+            }
+            if self.boundary[t] == 0 {
+                if self.face_grid_age >= FACE_GRID_AGE {
+                    face_grid = self.boundary_face_grid(x, tets);
+                    self.face_grid_age = 0;
+                }
+                if let Some((d, o, l, n)) =
+                    nearest_boundary_face(&face_grid, x, tets, x[i], pt, &self.piece_of_tet, h)
+                {
+                    best = Some((d, l, n));
+                    owner = o;
+                }
+            }
+            if best.is_none() {
+                // No boundary face of the piece within a cell: the boundary tet the path to
+                // the surface leads to.
+                for _ in 0..64 {
+                    if self.boundary[owner] != 0 || self.exit[owner] == u32::MAX {
+                        break;
+                    }
+                    owner = self.exit[owner] as usize;
+                }
+                if self.boundary[owner] == 0 {
+                    continue;
+                }
+                let q = tets[owner].map(|v| x[v as usize]);
                 for l in 0..4 {
-                    if exits & (1 << l) == 0 {
+                    if self.boundary[owner] & (1 << l) == 0 {
                         continue;
                     }
-                    let n = outward_normal(p, l);
-                    let f0 = p[TET_FACES[l][0]];
+                    let n = outward_normal(q, l);
+                    let f0 = q[TET_FACES[l][0]];
                     let depth = -dot(sub(x[i], f0), n);
                     if depth >= 0.0 && best.map_or(true, |b| depth < b.0) {
                         best = Some((depth, l, n));
                     }
                 }
-                if self.boundary[t] == 0 {
-                    if self.face_grid_age >= FACE_GRID_AGE {
-                        face_grid = self.boundary_face_grid(x, tets);
-                        self.face_grid_age = 0;
-                    }
-                    if let Some((d, o, l, n)) =
-                        nearest_boundary_face(&face_grid, x, tets, x[i], pt, &self.piece_of_tet, h)
-                    {
-                        best = Some((d, l, n));
-                        owner = o;
-                    }
-                }
-                if best.is_none() {
-                    // No boundary face of the piece within a cell: the boundary tet the path to
-                    // the surface leads to.
-                    for _ in 0..64 {
-                        if self.boundary[owner] != 0 || self.exit[owner] == u32::MAX {
-                            break;
-                        }
-                        owner = self.exit[owner] as usize;
-                    }
-                    if self.boundary[owner] == 0 {
-                        continue;
-                    }
-                    let q = tets[owner].map(|v| x[v as usize]);
-                    for l in 0..4 {
-                        if self.boundary[owner] & (1 << l) == 0 {
-                            continue;
-                        }
-                        let n = outward_normal(q, l);
-                        let f0 = q[TET_FACES[l][0]];
-                        let depth = -dot(sub(x[i], f0), n);
-                        if depth >= 0.0 && best.map_or(true, |b| depth < b.0) {
-                            best = Some((depth, l, n));
-                        }
-                    }
-                }
-                let otet = tets[owner];
-                let Some((depth, l, n)) = best else {
-                    continue;
-                };
-                let fv = TET_FACES[l].map(|c| otet[c] as usize);
-                let fb = if owner == t {
-                    let fb = TET_FACES[l].map(|c| bary[c]);
-                    let s: f64 = fb.iter().sum();
-                    if !(s > 1e-12) {
-                        continue;
-                    }
-                    fb.map(|b| b / s)
-                } else {
-                    let proj = add(x[i], scale(n, depth));
-                    let Some(w) = triangle_weights(fv.map(|v| x[v]), proj) else {
-                        continue;
-                    };
-                    w
-                };
-                let wp = inv_mass[i];
-                let wsum = wp + (0..3).map(|k| inv_mass[fv[k]] * fb[k] * fb[k]).sum::<f64>();
-                if !(wsum > 0.0) {
+            }
+            let otet = tets[owner];
+            let Some((depth, l, n)) = best else {
+                continue;
+            };
+            let fv = TET_FACES[l].map(|c| otet[c] as usize);
+            let fb = if owner == t {
+                let fb = TET_FACES[l].map(|c| bary[c]);
+                let s: f64 = fb.iter().sum();
+                if !(s > 1e-12) {
                     continue;
                 }
-                deepest = deepest.max(depth);
-                // At most a quarter cell per pass, on both sides alike (momentum is kept): a
-                // deep overlap is resolved over a few substeps instead of by a kick that the
-                // speed cap would have to clip.
-                let lam = depth.min(0.25 * h) / wsum;
-                x[i] = add(x[i], scale(n, wp * lam));
+                fb.map(|b| b / s)
+            } else {
+                let proj = add(x[i], scale(n, depth));
+                let Some(w) = triangle_weights(fv.map(|v| x[v]), proj) else {
+                    continue;
+                };
+                w
+            };
+            let wp = inv_mass[i];
+            let wsum = wp + (0..3).map(|k| inv_mass[fv[k]] * fb[k] * fb[k]).sum::<f64>();
+            if !(wsum > 0.0) {
+                continue;
+            }
+            deepest = deepest.max(depth);
+            // At most a quarter cell per pass, on both sides alike (momentum is kept): a
+            // deep overlap is resolved over a few substeps instead of by a kick that the
+            // speed cap would have to clip.
+            let lam = depth.min(0.25 * h) / wsum;
+            x[i] = add(x[i], scale(n, wp * lam));
+            for k in 0..3 {
+                let w = inv_mass[fv[k]] * fb[k];
+                x[fv[k]] = sub(x[fv[k]], scale(n, w * lam));
+            }
+            // Friction: cancel the relative tangential slip of this substep, up to μ·depth.
+            let mut face_move = [0.0; 3];
+            for k in 0..3 {
+                face_move = add(face_move, scale(sub(x[fv[k]], x_prev[fv[k]]), fb[k]));
+            }
+            let rel = sub(sub(x[i], x_prev[i]), face_move);
+            let tang = sub(rel, scale(n, dot(rel, n)));
+            let slip = norm(tang);
+            if slip > 0.0 && mu > 0.0 {
+                let cancel = (mu * depth / slip).min(1.0) / wsum;
+                x[i] = sub(x[i], scale(tang, wp * cancel));
                 for k in 0..3 {
                     let w = inv_mass[fv[k]] * fb[k];
-                    x[fv[k]] = sub(x[fv[k]], scale(n, w * lam));
-                }
-                // Friction: cancel the relative tangential slip of this substep, up to μ·depth.
-                let mut face_move = [0.0; 3];
-                for k in 0..3 {
-                    face_move = add(face_move, scale(sub(x[fv[k]], x_prev[fv[k]]), fb[k]));
-                }
-                let rel = sub(sub(x[i], x_prev[i]), face_move);
-                let tang = sub(rel, scale(n, dot(rel, n)));
-                let slip = norm(tang);
-                if slip > 0.0 && mu > 0.0 {
-                    let cancel = (mu * depth / slip).min(1.0) / wsum;
-                    x[i] = sub(x[i], scale(tang, wp * cancel));
-                    for k in 0..3 {
-                        let w = inv_mass[fv[k]] * fb[k];
-                        x[fv[k]] = add(x[fv[k]], scale(tang, w * cancel));
-                    }
+                    x[fv[k]] = add(x[fv[k]], scale(tang, w * cancel));
                 }
             }
         }

@@ -35,24 +35,6 @@ fn boxes(seed: u64, n: usize, size: f64) -> Vec<Aabb> {
     out
 }
 
-/// Whether the ray `o + t·dir`, `t ≥ 0`, meets the box: clip the parameter interval slab by
-/// slab (a zero direction component: the origin must lie within that slab).
-fn ray_meets(b: &Aabb, o: Vec3, dir: Vec3) -> bool {
-    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-    for k in 0..3 {
-        if dir[k] == 0.0 {
-            if o[k] < b.lo[k] || o[k] > b.hi[k] {
-                return false;
-            }
-            continue;
-        }
-        let (a, c) = ((b.lo[k] - o[k]) / dir[k], (b.hi[k] - o[k]) / dir[k]);
-        t0 = t0.max(a.min(c));
-        t1 = t1.min(a.max(c));
-    }
-    t0 <= t1
-}
-
 fn sorted(mut v: Vec<u32>) -> Vec<u32> {
     v.sort_unstable();
     v
@@ -99,36 +81,23 @@ fn box_queries_match_brute_force() {
 }
 
 #[test]
-fn ray_and_radius_queries_match_brute_force() {
+fn radius_queries_match_brute_force() {
     let b = boxes(6, 2000, 0.15);
     let bvh = Bvh::build(&b);
     let mut rng = Pcg64::seed_from_u64(7);
     let mut hits = 0;
-    for k in 0..300 {
+    for _ in 0..300 {
         let o = point(&mut rng, 1.5);
-        let mut dir = point(&mut rng, 1.0);
-        // Some axis-parallel rays (zero components: infinite inverse directions).
-        if k % 5 == 0 {
-            dir[k % 3] = 0.0;
-            dir[(k + 1) % 3] = 0.0;
-        }
-        let exact: Vec<u32> = (0..b.len() as u32)
-            .filter(|&i| ray_meets(&b[i as usize], o, dir))
-            .collect();
-        hits += exact.len();
-        let mut cand = Vec::new();
-        bvh.query_ray(o, dir, &mut cand);
-        assert_superset(&cand, &exact, "ray query");
-
         let r = uniform(&mut rng, 0.0, 0.4);
         let exact: Vec<u32> = (0..b.len() as u32)
             .filter(|&i| b[i as usize].distance2(o) <= r * r)
             .collect();
+        hits += exact.len();
         let mut cand = Vec::new();
         bvh.query_near(o, r, &mut cand);
         assert_superset(&cand, &exact, "radius query");
     }
-    assert!(hits > 200, "{hits} ray hits: the test should exercise hits");
+    assert!(hits > 200, "{hits} hits: the test should exercise hits");
 }
 
 #[test]

@@ -349,34 +349,6 @@ pub fn push_usize(out: &mut Vec<u8>, mut v: usize) {
     out.extend_from_slice(&digits[i..]);
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn floats_read_back_exactly() {
-        for x in [
-            1.0f32,
-            -0.5,
-            0.1,
-            1.0 / 3.0,
-            123456.78,
-            1e-7,
-            -3.5e12,
-            f32::MIN_POSITIVE,
-        ] {
-            let mut s = Vec::new();
-            push_f32(&mut s, x);
-            let text = std::str::from_utf8(&s).unwrap();
-            assert_eq!(text.parse::<f32>().unwrap(), x, "{text}");
-        }
-        let mut s = Vec::new();
-        push_usize(&mut s, 0);
-        push_usize(&mut s, 907);
-        assert_eq!(s, b"0907");
-    }
-}
-
 /// Normals moved by the rig (see `fracref.export.normals`): value `i` follows tet
 /// `quads[q_before[i]]` before `switch[i]` and `quads[q_after[i]]` from then on; its normal is
 /// `cof(Ds) m` normalised, with `Ds` the tet's edge matrix at `frame` (the sign of its
@@ -459,4 +431,32 @@ pub fn move_normals(
         *o = n.map(|x| (x * s) as f32);
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floats_read_back_exactly() {
+        for x in [
+            1.0f32,
+            -0.5,
+            0.1,
+            1.0 / 3.0,
+            123456.78,
+            1e-7,
+            -3.5e12,
+            f32::MIN_POSITIVE,
+        ] {
+            let mut s = Vec::new();
+            push_f32(&mut s, x);
+            let text = std::str::from_utf8(&s).unwrap();
+            assert_eq!(text.parse::<f32>().unwrap(), x, "{text}");
+        }
+        let mut s = Vec::new();
+        push_usize(&mut s, 0);
+        push_usize(&mut s, 907);
+        assert_eq!(s, b"0907");
+    }
 }

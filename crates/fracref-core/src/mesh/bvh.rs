@@ -104,19 +104,6 @@ impl Aabb {
         d
     }
 
-    /// Whether the ray `o + t·dir`, `t ≥ 0`, meets the box (slab test; `inv` = 1/dir).
-    #[inline]
-    fn hit_by_ray(&self, o: Vec3, inv: Vec3) -> bool {
-        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-        for k in 0..3 {
-            let a = (self.lo[k] - o[k]) * inv[k];
-            let b = (self.hi[k] - o[k]) * inv[k];
-            t0 = t0.max(a.min(b));
-            t1 = t1.min(a.max(b));
-        }
-        t0 <= t1
-    }
-
     #[inline]
     fn centre(&self, k: usize) -> f64 {
         0.5 * (self.lo[k] + self.hi[k])
@@ -306,16 +293,6 @@ impl Bvh {
             },
         );
         out[first..].sort_unstable();
-    }
-
-    /// Every item whose box a ray `o + t·dir` (t ≥ 0) may meet (as [`query`](Self::query)),
-    /// appended to `out`.
-    pub fn query_ray(&self, o: Vec3, dir: Vec3, out: &mut Vec<u32>) {
-        let inv = dir.map(|d| 1.0 / d);
-        self.visit(
-            |n| n.hit_by_ray(o, inv),
-            |items| out.extend_from_slice(items),
-        );
     }
 
     /// Every item whose box may be within `radius` of `p` (as [`query`](Self::query)),

@@ -442,8 +442,9 @@ fn triangle_weights(p: [Vec3; 3], q: Vec3) -> Option<[f64; 3]> {
 #[cfg(test)]
 mod tests {
     use super::Contact;
-    use crate::mesh::tet::barycentric;
-    use crate::mesh::vec3::Vec3;
+    use crate::mesh::tet::{barycentric, TET_FACES};
+    use crate::mesh::tri::closest_point_triangle;
+    use crate::mesh::vec3::{add, dot, norm, sub, Vec3};
     use crate::sim::lattice::{lattice, LatticeSize};
 
     /// A closed, outward cube [0, 1]³.
@@ -470,56 +471,67 @@ mod tests {
 
     #[test]
     fn a_node_deeper_than_the_surface_layer_is_pushed_straight_out() {
-        // Piece B: a lattice block with tets that have no boundary face. Piece A: one loose tet
-        // with a corner at the centroid of such a tet. Walking it out one tet per call (as
-        // before) left it a tet deep for calls on end while its piece pulled it back; now one
-        // call takes it to B's boundary (up to the quarter-cell cap per call).
+        // Piece B: a lattice block. Piece A: one loose tet with a corner at the centroid of a
+        // tet of B that has no boundary face, as near B's surface as such a tet gets. It used
+        // to be walked out through one face of that tet (a lattice direction) per call, while
+        // its own piece pulled it back; now it goes straight to B's nearest boundary point.
         let (v, f) = cube();
         let block = lattice(&v, &f, LatticeSize::Cell(0.2)).unwrap();
         let mut x = block.vertices.clone();
         let mut tets = block.tets.clone();
         let mut contact = Contact::new(0.2);
         contact.refresh(&tets, x.len());
+        let b_faces: Vec<[Vec3; 3]> = (0..tets.len())
+            .flat_map(|t| (0..4).map(move |l| (t, l)))
+            .filter(|&(t, l)| contact.boundary[t] & (1 << l) != 0)
+            .map(|(t, l)| TET_FACES[l].map(|c| x[tets[t][c] as usize]))
+            .collect();
+        // B's nearest boundary point to `q`, by brute force.
+        let nearest = |q: Vec3| {
+            b_faces
+                .iter()
+                .map(|f| closest_point_triangle(q, f[0], f[1], f[2]).0)
+                .min_by(|a, b| norm(sub(*a, q)).total_cmp(&norm(sub(*b, q))))
+                .unwrap()
+        };
+        let centre = |t: usize| {
+            let p = tets[t].map(|k| x[k as usize]);
+            [0, 1, 2].map(|c| p.iter().map(|q| q[c]).sum::<f64>() / 4.0)
+        };
         let deep = (0..tets.len())
             .filter(|&t| contact.boundary[t] == 0)
             .min_by(|&a, &b| {
-                let c = |t: usize| {
-                    let p = tets[t].map(|k| x[k as usize]);
-                    let m = [0, 1, 2].map(|c| p.iter().map(|q| q[c]).sum::<f64>() / 4.0);
-                    (m[0] - 0.5).abs() + (m[1] - 0.5).abs() + (m[2] - 0.5).abs()
-                };
-                c(a).total_cmp(&c(b))
+                let d = |t: usize| norm(sub(nearest(centre(t)), centre(t)));
+                d(a).total_cmp(&d(b))
             })
             .expect("a block 5 cells across has interior tets");
-        let p = tets[deep].map(|k| x[k as usize]);
-        let centre = [0, 1, 2].map(|c| p.iter().map(|q| q[c]).sum::<f64>() / 4.0);
+        let start = centre(deep);
+        let target = nearest(start);
         let n = x.len() as u32;
         x.extend([
-            centre,
-            [centre[0] + 0.1, centre[1], centre[2]],
-            [centre[0], centre[1] + 0.1, centre[2]],
-            [centre[0], centre[1], centre[2] + 0.1],
+            start,
+            add(start, [0.1, 0.0, 0.0]),
+            add(start, [0.0, 0.1, 0.0]),
+            add(start, [0.0, 0.0, 0.1]),
         ]);
         tets.push([n, n + 1, n + 2, n + 3]);
         contact.refresh(&tets, x.len());
         assert!(contact.active());
-        // Only the intruding node moves (B and the rest of A are fixed), so what is left of
-        // the overlap after a call is the node's distance to B's surface.
+        // Only the intruding node moves (B and the rest of A are fixed).
         let mut inv_mass = vec![0.0; x.len()];
         inv_mass[n as usize] = 1.0;
-        let depth_to_surface = |q: Vec3| {
-            q.iter()
-                .map(|&c| c.min(1.0 - c))
-                .fold(f64::INFINITY, f64::min)
-        };
-        let start = depth_to_surface(x[n as usize]);
-        assert!(start > 0.35);
         let x_prev = x.clone();
         contact.resolve(&mut x, &x_prev, &inv_mass, &tets, 0.0);
-        let moved = start - depth_to_surface(x[n as usize]);
+        let moved = sub(x[n as usize], start);
+        let wanted = sub(target, start);
+        let cos = dot(moved, wanted) / (norm(moved) * norm(wanted));
         assert!(
-            moved > 0.03,
-            "moved {moved} towards the surface in one call (cap 0.05)"
+            cos > 0.999,
+            "moved {moved:?}, towards B's nearest boundary point {wanted:?}"
+        );
+        assert!(
+            norm(moved) >= norm(wanted).min(0.05) * (1.0 - 1e-9),
+            "at most the cap short"
         );
         for _ in 0..12 {
             let x_prev = x.clone();

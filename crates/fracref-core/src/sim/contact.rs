@@ -237,20 +237,8 @@ impl Contact {
             // piece's elasticity, which pulled it back every substep), the piece's nearest
             // boundary face within a cell, else the nearest boundary face of the boundary tet
             // its path to the surface leads to.
-            let mut best: Option<(f64, usize, Vec3)> = None;
+            let mut best = nearest_face_behind(p, self.boundary[t], x[i]);
             let mut owner = t;
-            let exits = self.boundary[t];
-            for l in 0..4 {
-                if exits & (1 << l) == 0 {
-                    continue;
-                }
-                let n = outward_normal(p, l);
-                let f0 = p[TET_FACES[l][0]];
-                let depth = -dot(sub(x[i], f0), n);
-                if depth >= 0.0 && best.map_or(true, |b| depth < b.0) {
-                    best = Some((depth, l, n));
-                }
-            }
             if self.boundary[t] == 0 {
                 if self.face_grid_age >= FACE_GRID_AGE {
                     face_grid = self.boundary_face_grid(x, tets);
@@ -276,17 +264,7 @@ impl Contact {
                     continue;
                 }
                 let q = tets[owner].map(|v| x[v as usize]);
-                for l in 0..4 {
-                    if self.boundary[owner] & (1 << l) == 0 {
-                        continue;
-                    }
-                    let n = outward_normal(q, l);
-                    let f0 = q[TET_FACES[l][0]];
-                    let depth = -dot(sub(x[i], f0), n);
-                    if depth >= 0.0 && best.map_or(true, |b| depth < b.0) {
-                        best = Some((depth, l, n));
-                    }
-                }
+                best = nearest_face_behind(q, self.boundary[owner], x[i]);
             }
             let otet = tets[owner];
             let Some((depth, l, n)) = best else {
@@ -373,6 +351,23 @@ impl Contact {
         out.sort_unstable();
         out
     }
+}
+
+/// Among the faces of tet `p` in `mask`, the nearest one whose plane `q` is behind: (depth,
+/// local face, outward normal).
+fn nearest_face_behind(p: [Vec3; 4], mask: u8, q: Vec3) -> Option<(f64, usize, Vec3)> {
+    let mut best: Option<(f64, usize, Vec3)> = None;
+    for l in 0..4 {
+        if mask & (1 << l) == 0 {
+            continue;
+        }
+        let n = outward_normal(p, l);
+        let depth = -dot(sub(q, p[TET_FACES[l][0]]), n);
+        if depth >= 0.0 && best.map_or(true, |b| depth < b.0) {
+            best = Some((depth, l, n));
+        }
+    }
+    best
 }
 
 /// The boundary face of piece `piece` nearest to `q` among those binned in the 3 × 3 × 3 cells

@@ -224,7 +224,6 @@ pub fn duplicate_nodes(
     (out, origin)
 }
 
-/// The unit corner tet (positively oriented), for the tests of the modules that use tets.
 /// Barycentric coordinates `λ` of `p` in the tet `t = [a, b, c, d]` (`p = Σ λ_i t_i`,
 /// `Σ λ_i = 1`), extrapolated when `p` is outside. `None` for a degenerate tet.
 ///
@@ -242,6 +241,7 @@ pub fn barycentric(t: [Vec3; 4], p: Vec3) -> Option<[f64; 4]> {
     Some([1.0 - l1 - l2 - l3, l1, l2, l3])
 }
 
+/// The unit corner tet (positively oriented), for the tests of the modules that use tets.
 #[cfg(test)]
 pub(crate) const UNIT: [Vec3; 4] = [
     [0.0, 0.0, 0.0],

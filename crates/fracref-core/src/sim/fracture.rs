@@ -25,9 +25,9 @@
 // Index loops over 3 × 3 matrices and parallel per-tet arrays read as the math they implement.
 #![allow(clippy::needless_range_loop)]
 
-use super::solver::M3;
 use rayon::prelude::*;
 
+use super::solver::M3;
 use crate::mesh::tet::{signed_volume, RestFaces, TET_FACES};
 use crate::mesh::vec3::{cross, distance, dot, norm, scale, sub, Vec3};
 use crate::mesh::UnionFind;

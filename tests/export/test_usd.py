@@ -72,6 +72,32 @@ def test_usd_round_trip(tmp_path, scene, ext):
         assert ok, why
 
 
+def test_saving_as_it_goes_writes_the_same_samples(tmp_path, scene, monkeypatch):
+    """The crate file is saved every few frames (memory holds a few frames, not the clip):
+    saved after every frame, every time sample reads back as from one save at the end."""
+    import fracref.export.usd as usd
+
+    anim, frags, rig = scene.anim, scene.fragments, scene.rig
+    once = Usd.Stage.Open(str(write_usd(tmp_path / "once.usdc", frags, rig, anim, velocities=True)))
+    monkeypatch.setattr(usd, "SAVE_BYTES", 1)
+    each = Usd.Stage.Open(str(write_usd(tmp_path / "each.usdc", frags, rig, anim, velocities=True)))
+    compared = 0
+    for prim in once.Traverse():
+        other = each.GetPrimAtPath(prim.GetPath())
+        assert other, prim.GetPath()
+        for attr in prim.GetAttributes():
+            times = attr.GetTimeSamples()
+            assert other.GetAttribute(attr.GetName()).GetTimeSamples() == times
+            for t in times or [Usd.TimeCode.Default()]:
+                a, b = attr.Get(t), other.GetAttribute(attr.GetName()).Get(t)
+                if hasattr(a, "__len__") and not isinstance(a, str):
+                    assert np.array_equal(np.asarray(a), np.asarray(b)), (attr.GetPath(), t)
+                else:
+                    assert a == b, (attr.GetPath(), t)
+                compared += len(times) > 0
+    assert compared >= 4 * len(frags) * anim.frame_count  # points, extent, velocities, normals
+
+
 def test_velocities_are_central_differences(tmp_path, scene):
     anim, frags, rig = scene.anim, scene.fragments, scene.rig
     path = write_usd(tmp_path / "v.usdc", frags, rig, anim, velocities=True)

@@ -37,12 +37,19 @@ _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    c = V[F]
-    return np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
+    """(m, 3) face normals, twice the area long (the cross product written out: np.cross on
+    a million rows is several times slower)."""
+    p = V[F[:, 0]]
+    u, w = V[F[:, 1]] - p, V[F[:, 2]] - p
+    n = np.empty_like(u)
+    n[:, 0] = u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]
+    n[:, 1] = u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2]
+    n[:, 2] = u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+    return n
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
-    n = np.sqrt(np.einsum("...i,...i->...", x, x))[..., None]
+    n = np.sqrt((x * x).sum(axis=-1))[..., None]
     return x / np.where(n > 0, n, 1.0)
 
 
@@ -104,13 +111,19 @@ class CornerNormals:
     value_vertex: np.ndarray
     """(k,) the (global) vertex each value belongs to."""
     fragment_values: list[np.ndarray]
-    """Per fragment: the global value ids it uses, in the order of its local values."""
+    """Per fragment: the global value ids it uses, in the order of its local values (one
+    contiguous run, :attr:`fragment_slices`)."""
     fragment_indices: list[np.ndarray]
     """Per fragment: (3m,) int32 index of each corner into its local values."""
 
     @property
     def value_count(self) -> int:
         return len(self.rest)
+
+    @property
+    def fragment_slices(self) -> list[slice]:
+        """Per fragment: its values as a slice of the global ones."""
+        return [slice(int(v[0]), int(v[-1]) + 1) if len(v) else slice(0, 0) for v in self.fragment_values]
 
     @classmethod
     def build(cls, fragments: Fragments, offsets: np.ndarray, *, crease_degrees: float = DEFAULT_CREASE_DEGREES) -> CornerNormals:
@@ -124,78 +137,100 @@ class CornerNormals:
 
     @classmethod
     def _build(cls, fragments: Fragments, offsets: np.ndarray, crease_degrees: float) -> CornerNormals:
+        # Memory: the bunny case has a million corners, so every corner array is 4-8 MB;
+        # temporaries are dropped as soon as they are used and corner ids are int32 (this
+        # grouping's transient peak was 280 MB, most of the export's peak RSS).
         V = np.concatenate([np.asarray(f.vertices, dtype=np.float64) for f in fragments]) if len(fragments) else np.zeros((0, 3))
-        Fs, kinds, given, counts = [], [], [], []
-        for i, f in enumerate(fragments):
-            Fs.append(np.asarray(f.faces, dtype=np.int64) + int(offsets[i]))
-            kinds.append(np.asarray(f.face_kind, dtype=np.int64))
-            cn = f.corner_normals
-            given.append(np.full((len(f.faces), 3, 3), np.nan) if cn is None else np.asarray(cn, dtype=np.float64))
-            counts.append(len(f.faces))
-        F = np.concatenate(Fs) if Fs else np.zeros((0, 3), dtype=np.int64)
-        kind = np.concatenate(kinds) if kinds else np.zeros(0, dtype=np.int64)
-        G = np.concatenate(given) if given else np.zeros((0, 3, 3))
+        counts = [len(f.faces) for f in fragments]
+        F = np.concatenate([np.asarray(f.faces, dtype=np.int64) + int(offsets[i]) for i, f in enumerate(fragments)]) if len(fragments) else np.zeros((0, 3), dtype=np.int64)
+        kind = np.concatenate([np.asarray(f.face_kind, dtype=np.int8) for f in fragments]) if len(fragments) else np.zeros(0, dtype=np.int8)
         m = len(F)
         fn_area = _face_normals(V, F)
         fn = _unit(fn_area)
-        has_given = (kind[:, None] == 0) & np.all(np.isfinite(G), axis=2) & (np.linalg.norm(np.nan_to_num(G), axis=2) > 0)
+        # E's normals, on exterior corners only: (corner ids, unit normals).
+        gi_parts, gn_parts, c0 = [], [], 0
+        for f, n in zip(fragments, counts):
+            cn = f.corner_normals
+            if cn is not None:
+                G = np.asarray(cn, dtype=np.float64).reshape(-1, 3)
+                ok = (np.repeat(np.asarray(f.face_kind) == 0, 3)) & np.all(np.isfinite(G), axis=1)
+                ok &= np.einsum("ij,ij->i", np.nan_to_num(G), np.nan_to_num(G)) > 0
+                gi_parts.append(np.flatnonzero(ok) + 3 * c0)
+                gn_parts.append(_unit(G[ok]))
+            c0 += n
+        gi = np.concatenate(gi_parts) if gi_parts else np.zeros(0, dtype=np.int64)
+        Gn = np.concatenate(gn_parts) if gn_parts else np.zeros((0, 3))
+        del gi_parts, gn_parts
 
         # Smooth edges: the two faces of an edge, same kind, angle below the crease.
         a = F.reshape(-1)
         b = F[:, [1, 2, 0]].reshape(-1)
-        face_of = np.repeat(np.arange(m), 3)
-        corner_a = np.arange(3 * m)  # corner of vertex a in its face
-        corner_b = (np.arange(3 * m).reshape(-1, 3)[:, [1, 2, 0]]).reshape(-1)
+        del F
         key = np.minimum(a, b) * (len(V) + 1) + np.maximum(a, b)
-        order = np.argsort(key, kind="stable")
+        order = np.argsort(key, kind="stable").astype(np.int32)
         ks = key[order]
+        del key
         pair = np.flatnonzero(ks[1:] == ks[:-1])
+        del ks
         h1, h2 = order[pair], order[pair + 1]  # the two half-edges of an edge
-        f1, f2 = face_of[h1], face_of[h2]
+        del order, pair
+        f1, f2 = h1 // 3, h2 // 3
         cos = np.einsum("ij,ij->i", fn[f1], fn[f2])
         smooth = (kind[f1] == kind[f2]) & (cos >= np.cos(np.radians(crease_degrees)))
+        del f1, f2, cos, fn
         h1, h2 = h1[smooth], h2[smooth]
+        del smooth
         # Join the corners of each of the edge's two vertices in its two faces (matched by
-        # vertex, so this holds whatever the faces' orientation).
+        # vertex, so this holds whatever the faces' orientation). The corner of a half-edge's
+        # start vertex is the half-edge itself; that of its end vertex is the next one.
+        nxt = lambda h: h - h % 3 + (h % 3 + 1) % 3  # noqa: E731
         x, y = a[h1], b[h1]
-        ua = np.concatenate([corner_a[h1], corner_b[h1]])
-        ub = np.concatenate([np.where(a[h2] == x, corner_a[h2], corner_b[h2]), np.where(a[h2] == y, corner_a[h2], corner_b[h2])])
+        ua = np.concatenate([h1, nxt(h1)])
+        ub = np.concatenate([np.where(a[h2] == x, h2, nxt(h2)), np.where(a[h2] == y, h2, nxt(h2))])
+        del x, y, h1, h2, b
         fan = _components(3 * m, ua, ub) if m else np.zeros(0, dtype=np.int64)
+        del ua, ub
 
         # Corners with E's normal get one value per (vertex, normal), apart from the fans.
-        flat_given = has_given.reshape(-1)
-        gi = np.flatnonzero(flat_given)
-        Gn = _unit(G.reshape(-1, 3)[gi])
+        flat_given = np.zeros(3 * m, dtype=bool)
+        flat_given[gi] = True
         if len(gi):
             gkey = np.column_stack([a[gi].astype(np.float64), np.round(Gn, 6)])
             _, first, inv = np.unique(gkey, axis=0, return_index=True, return_inverse=True)
-            fan = fan.copy()
+            del gkey
             fan[gi] = fan.max() + 1 + inv.reshape(-1)
-        # Dense value ids, and rest normals: fans average their faces (by area); E's as given.
-        _, fan = np.unique(fan, return_inverse=True)
-        fan = fan.reshape(-1)
+        # Value ids numbered by their first corner (as the fans already are): corners run
+        # fragment by fragment and a value never spans two, so each fragment's values are
+        # one contiguous run (a slice per frame, no gather).
+        if len(gi):
+            _, first, inverse = np.unique(fan, return_index=True, return_inverse=True)
+            rank = np.empty(len(first), dtype=np.int64)
+            rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+            fan = rank[inverse.reshape(-1)]
+            del first, inverse, rank
+        # Rest normals: fans average their faces (by area); E's as given.
         k = int(fan.max()) + 1 if m else 0
         rest = np.zeros((k, 3))
-        smooth_c = ~flat_given
+        smooth_c = np.flatnonzero(~flat_given)
+        del flat_given
         for c in range(3):
-            rest[:, c] = np.bincount(fan[smooth_c], weights=fn_area[face_of[smooth_c], c], minlength=k)
+            rest[:, c] = np.bincount(fan[smooth_c], weights=fn_area[smooth_c // 3, c], minlength=k)
+        del smooth_c, fn_area
         if len(gi):
             rest[fan[gi]] = Gn
         rest = _unit(rest)
         value_vertex = np.zeros(k, dtype=np.int64)
         value_vertex[fan] = a
 
-        # Per fragment: its values in increasing order and each corner's index among them.
-        frag_of_corner = np.repeat(np.arange(len(counts)), 3 * np.asarray(counts, dtype=np.int64))
-        combo = frag_of_corner * max(k, 1) + fan
-        uniq, local = np.unique(combo, return_inverse=True)
-        local = local.reshape(-1)
-        uniq_frag = uniq // max(k, 1)
-        starts = np.searchsorted(uniq_frag, np.arange(len(counts) + 1))
+        # Per fragment: its run of values and each corner's index in it.
+        frag_of_value = np.zeros(k, dtype=np.int64)
+        frag_of_value[fan] = np.repeat(np.arange(len(counts)), 3 * np.asarray(counts, dtype=np.int64))
+        starts = np.searchsorted(frag_of_value, np.arange(len(counts) + 1))
+        starts[-1] = k
         frag_vals, frag_idx, c0 = [], [], 0
         for i, n in enumerate(counts):
-            frag_vals.append(uniq[starts[i] : starts[i + 1]] % max(k, 1))
-            frag_idx.append((local[c0 : c0 + 3 * n] - starts[i]).astype(np.int32))
+            frag_vals.append(np.arange(starts[i], starts[i + 1]))
+            frag_idx.append((fan[c0 : c0 + 3 * n] - starts[i]).astype(np.int32))
             c0 += 3 * n
         return cls(rest, fan, value_vertex, frag_vals, frag_idx)
 

@@ -349,6 +349,8 @@ def write_usd(
             # evaluation buffer is safe.
             paths = [(a.GetPath(), e.GetPath(), v.GetPath() if v is not None else None) for a, e, v in zip(points_attrs, extent_attrs, vel_attrs)]
             n_paths = [a.GetPath() for a in normal_attrs]
+            n_slices = corner_normals.fragment_slices if corner_normals is not None else []
+            pending = 0
             for k, _t, x32, extents, v32 in stream:
                 tc = codes[k]
                 nvals = motion.values(anim.frames[k], anim.times[k]) if motion is not None else None
@@ -360,7 +362,14 @@ def write_usd(
                         if v32 is not None:
                             layer.SetTimeSample(v_path, tc, Vt.Vec3fArray.FromNumpy(v32[sl]))
                         if nvals is not None:
-                            layer.SetTimeSample(n_paths[i], tc, Vt.Vec3fArray.FromNumpy(nvals[corner_normals.fragment_values[i]]))
+                            layer.SetTimeSample(n_paths[i], tc, Vt.Vec3fArray.FromNumpy(nvals[n_slices[i]]))
+                # Saving a crate layer appends the new samples to the file and leaves them
+                # there, read back lazily: memory holds a few frames, not the whole clip.
+                pending += x32.nbytes * (2 if v32 is not None else 1) + (nvals.nbytes if nvals is not None else 0)
+                if pending >= SAVE_BYTES:
+                    if not layer.Save():
+                        raise InputError(f"{target}: USD could not write the file")
+                    pending = 0
                 if progress is not None:
                     progress(k + 1, anim.frame_count)
             if not layer.Save():
@@ -369,6 +378,12 @@ def write_usd(
             stage = None
             layer = None
     return target
+
+
+SAVE_BYTES = 32 << 20
+"""Samples held in memory before they are saved (appended) to the crate file. The bunny case
+(61 frames, 266 MiB of samples): peak RSS 671 → 437 MiB, at the speed of one save at the end
+(saving every frame: 20 % slower)."""
 
 
 def _face_subset(frag, mo: MaterialOptions) -> np.ndarray:  # noqa: ANN001

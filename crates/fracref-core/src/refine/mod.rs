@@ -441,6 +441,9 @@ pub fn refine_crack(
         stats.splits +=
             remesh::split_long_edges(&mut net, &cage, &sizing, &round_lengths, budget, checks)?;
         let split = t.elapsed().as_secs_f64();
+        if checks {
+            check_intersections(&net, "splitting")?;
+        }
         let quota = (budget - net.vertex_count()) / (options.iterations - round);
         stats.insertions += remesh::insert_candidates(
             &mut net,
@@ -458,6 +461,9 @@ pub fn refine_crack(
             checks,
         )?;
         let insert = t.elapsed().as_secs_f64();
+        if checks {
+            check_intersections(&net, "inserting candidates")?;
+        }
         crate::cancel::check()?;
         stats.flips += remesh::flip_edges(&mut net, field, &mut samples, &lengths, checks)?;
         let remesh = t.elapsed().as_secs_f64();
@@ -466,7 +472,7 @@ pub fn refine_crack(
         stats.flip_seconds += remesh - insert;
         stats.remesh_seconds += remesh;
         if checks {
-            check_intersections(&net, "remeshing")?;
+            check_intersections(&net, "flipping")?;
         }
         let t = Instant::now();
         let travelled = travel::travel(

@@ -10,10 +10,12 @@ pipeline; ``--cache DIR`` keeps it between runs, so re-measuring the writers is 
 from __future__ import annotations
 
 import argparse
+import os
 import pickle
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -53,16 +55,35 @@ def size(path: Path) -> int:
     return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
 
+def rss_mib() -> float:
+    """Resident memory of this process now, in MiB (Linux)."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
 def timed(fn, path: Path) -> dict:  # noqa: ANN001
-    """Seconds, MiB and MB/s of ``fn()`` writing ``path``, from scratch (no cached normals)."""
+    """Seconds, MiB and MB/s of ``fn()`` writing ``path``, from scratch (no cached normals), and
+    how far the resident memory rose above its level before the call (sampled every 5 ms)."""
     from fracref.export import normals
 
     normals._CACHE.clear()
+    before = rss_mib()
+    peak = [before]
+    done = threading.Event()
+
+    def sample() -> None:
+        while not done.wait(0.005):
+            peak[0] = max(peak[0], rss_mib())
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
     t = time.perf_counter()
     fn()
     s = time.perf_counter() - t
+    done.set()
+    sampler.join()
     b = size(path)
-    return {"seconds": s, "mib": b / 2**20, "mb_per_s": b / 1e6 / s}
+    return {"seconds": s, "mib": b / 2**20, "mb_per_s": b / 1e6 / s, "rss_rise_mib": max(peak[0], rss_mib()) - before}
 
 
 def main() -> None:
@@ -104,7 +125,7 @@ def main() -> None:
         shutil.rmtree(tmp, ignore_errors=True)
     for k, v in out.items():
         if isinstance(v, dict) and "seconds" in v:
-            print(f"{k:28s} {v['seconds']:7.2f} s {v['mib']:9.1f} MiB {v['mb_per_s']:8.1f} MB/s")
+            print(f"{k:28s} {v['seconds']:7.2f} s {v['mib']:9.1f} MiB {v['mb_per_s']:8.1f} MB/s  RSS +{v['rss_rise_mib']:.0f} MiB")
         elif k.endswith("speedup") or k.endswith("seconds"):
             print(f"{k:28s} {v:7.2f}")
     print(write_json("export", out))

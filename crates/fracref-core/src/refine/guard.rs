@@ -115,6 +115,38 @@ fn pair_bad(
     !(s0 == s1 && s0 != 0)
 }
 
+/// Two faces sharing an edge and opening by less than this angle (cosine) are folded nearly
+/// onto each other: intersection-free exactly, but two sheets a rounding error apart, which a
+/// later split turns into coincident vertices and assembly cannot cut (Voronoi armadillo with a
+/// 3 ℓ stress band: a flip laid a face of the sheet of pieces 2|17 over two faces of the sheet
+/// 2|1 at their junction, and the next round's splits gave 80 intersecting pairs). Flips do not
+/// create such folds ([`super::remesh::flip_edges`]). Refusing them in the guard as well, for
+/// every move, left cracks assembly could not cut (Voronoi bunny: no travel after the retries,
+/// RMS departure 0.26 → 0.14 ℓ), so moves are not held to it. 1°.
+pub(crate) const MIN_OPENING_COS: f64 = 0.999_847_695_156_391_2;
+
+/// Whether triangles `(a, b, c)` and `(a, b, d)`, sharing the edge `(a, b)`, open by less than
+/// the angle of [`MIN_OPENING_COS`] about it (the angle between the half-planes through `c` and
+/// `d`; 0 when folded flat onto each other). Degenerate faces count as folded.
+pub(crate) fn nearly_folded(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> bool {
+    let e = sub(b, a);
+    let ee = dot(e, e);
+    if !(ee > 0.0) {
+        return true;
+    }
+    let perp = |p: Vec3| {
+        let q = sub(p, a);
+        sub(q, scale(e, dot(q, e) / ee))
+    };
+    let (pc, pd) = (perp(c), perp(d));
+    let (lc, ld) = (dot(pc, pc), dot(pd, pd));
+    if !(lc > 0.0 && ld > 0.0) {
+        return true;
+    }
+    let cos = dot(pc, pd);
+    cos > 0.0 && cos * cos > MIN_OPENING_COS * MIN_OPENING_COS * lc * ld
+}
+
 /// What [`guard_step`] did.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct GuardReport {
@@ -419,4 +451,28 @@ fn revert(
     }
     report.refused += reverted.len();
     reverted
+}
+
+#[cfg(test)]
+mod tests {
+    use super::nearly_folded;
+
+    #[test]
+    fn a_face_a_rounding_error_above_its_neighbour_is_folded_onto_it() {
+        let deg = std::f64::consts::PI / 180.0;
+        let (a, b) = ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]);
+        let at = |t: f64| [0.3, t.cos(), t.sin()];
+        // The armadillo's case: the other face's apex over this one, off its plane by far less
+        // than the exact predicates need to call them disjoint (shared edge, not coplanar).
+        assert!(nearly_folded(a, b, at(0.0), [0.7, 0.5, 1e-13]));
+        assert!(nearly_folded(a, b, at(0.0), at(0.5 * deg)));
+        assert!(nearly_folded(a, b, at(10.0 * deg), at(10.9 * deg)));
+        // Open by more than a degree, either way round, or on opposite sides of the edge.
+        assert!(!nearly_folded(a, b, at(0.0), at(1.5 * deg)));
+        assert!(!nearly_folded(a, b, at(0.0), at(-20.0 * deg)));
+        assert!(!nearly_folded(a, b, at(0.0), at(180.0 * deg)));
+        assert!(!nearly_folded(a, b, at(0.0), at(179.5 * deg)));
+        // Degenerate faces (apex on the edge's line) count as folded.
+        assert!(nearly_folded(a, b, [0.5, 0.0, 0.0], at(90.0 * deg)));
+    }
 }

@@ -14,11 +14,11 @@ use rayon::prelude::*;
 
 use super::constraints::{Constraint, Surface};
 use super::flow::Samples;
-use super::guard::guard_step;
+use super::guard::{guard_step, nearly_folded};
 use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
 use crate::mesh::bvh::{Aabb, Bvh};
-use crate::mesh::predicates::triangles_intersect;
+use crate::mesh::predicates::{shared_corners, triangles_intersect};
 use crate::mesh::vec3::{add, distance, dot, norm, scale, sub, triangle_normal2, Vec3};
 
 /// Where the mesh must be fine: inside E or within `near` of its surface (everywhere without E).
@@ -435,9 +435,28 @@ fn flip_hits(net: &Network, flip: &Flip, cand: &[u32], boxes: &[Aabb]) -> bool {
         }
         let hf = net.faces[h as usize];
         let hp = hf.map(|v| net.positions[v as usize]);
-        (near[0] && triangles_intersect(flip.ids[0], flip.tris[0], hf, hp))
-            || (near[1] && triangles_intersect(flip.ids[1], flip.tris[1], hf, hp))
+        (0..2).any(|k| {
+            near[k]
+                && (triangles_intersect(flip.ids[k], flip.tris[k], hf, hp)
+                    || folds_onto(flip.ids[k], flip.tris[k], hf, hp))
+        })
     })
+}
+
+/// Whether new face `t` shares an edge with face `u` and nearly folds onto it
+/// ([`nearly_folded`]).
+fn folds_onto(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3]) -> bool {
+    let (shared, ns) = shared_corners(ti, ui);
+    if ns != 2 {
+        return false;
+    }
+    let (i, j) = (shared[0].0, shared[1].0);
+    nearly_folded(
+        pt[i],
+        pt[j],
+        pt[3 - i - j],
+        pu[3 - shared[0].1 - shared[1].1],
+    )
 }
 
 /// Passes of [`flip_edges`]: the first over every edge, the others over the edges of the faces
@@ -448,7 +467,8 @@ const FLIP_PASSES: usize = 2;
 /// worsening the smallest angle, or when it restores the Delaunay condition (opposite angles
 /// summing to more than π) at almost no energy cost, and in both cases only if the new diagonal
 /// is at least the minimum edge length, the two new triangles keep the sheet's orientation, and
-/// they intersect nothing (exact test against the faces a BVH finds). Junction, boundary and tip
+/// they intersect nothing (exact test against the faces a BVH finds) nor fold nearly onto a face
+/// they share an edge with (another sheet's, at a junction: [`super::guard::MIN_OPENING_COS`]). Junction, boundary and tip
 /// edges and creases are never flipped. Returns the number of flips.
 ///
 /// A pass finds the flips worth making on the mesh as it is, and whether they would intersect

@@ -48,12 +48,11 @@ pub fn mean_edge_length(vertices: &[Vec3], faces: &[[u32; 3]]) -> f64 {
 ///
 /// Not wider: 3 lets the crack travel farther (refined at 30,000 vertices with rock, mean over
 /// three seeds: Voronoi bunny RMS departure 0.253 → 0.276 ℓ, wavy block 0.261 → 0.311 ℓ), but
-/// on Voronoi rigid-body inputs (12 pieces, five meshes) the armadillo's refined crack then
-/// intersected itself (80 pairs of faces at junctions: two sheets exactly coplanar and
-/// overlapping after the last round's splits, which the guard let through) and the koala's could
-/// not be cut by assembly. Twice as wide rock and marble veins left the spot's crack one that
-/// assembly could not cut, even refined without travel.
-/// Both wait for a guard that keeps sheets apart.
+/// on Voronoi rigid-body inputs (12 pieces, five meshes) the koala's crack could not be cut by
+/// assembly, and the armadillo's intersected itself (a flip folding two sheets onto each other,
+/// refused since: [`crate::refine::guard`]'s `MIN_OPENING_COS`). Twice as wide rock and marble
+/// veins left the spot's crack one that assembly could not cut, even refined without travel.
+/// Both wait for a guard that keeps sheets apart (a clearance between them).
 pub const WIDTH_EDGES: f64 = 1.5;
 
 /// The default stress band width: [`WIDTH_EDGES`] × [`mean_edge_length`] of the crack.

@@ -364,9 +364,10 @@ def write_usd(
                         if nvals is not None:
                             layer.SetTimeSample(n_paths[i], tc, Vt.Vec3fArray.FromNumpy(nvals[n_slices[i]]))
                 # Saving a crate layer appends the new samples to the file and leaves them
-                # there, read back lazily: memory holds a few frames, not the whole clip.
+                # there, read back lazily: memory holds a few frames, not the whole clip. A
+                # text layer would be rewritten whole at every save, so it is saved once.
                 pending += x32.nbytes * (2 if v32 is not None else 1) + (nvals.nbytes if nvals is not None else 0)
-                if pending >= SAVE_BYTES:
+                if pending >= SAVE_BYTES and ext != ".usda":
                     if not layer.Save():
                         raise InputError(f"{target}: USD could not write the file")
                     pending = 0

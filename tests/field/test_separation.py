@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fracref import InputError
+from fracref import InputError, _core
 from fracref.field import combine, default_width, mean_edge_length, preset, separation_field
 from fracref.lowres import extract_crack
 from fieldcases import assert_gradient_matches_fd, cube
 
+WIDTH_EDGES = _core.defaults()["stress"]["width_edges"]  # the default band width in mean crack edges
 
 
 def distance_to_plane_square(p: np.ndarray) -> np.ndarray:
@@ -23,7 +24,7 @@ def test_direct_psi_is_strength_times_the_stress_proxy(two_pieces):
     s = preset("clay", seed=1)
     w = default_width(crack)
     # Legs of 0.5 and diagonals of 0.5·√2: the mean edge lies strictly between.
-    assert 1.5 * 0.5 < w < 1.5 * 0.5 * np.sqrt(2)
+    assert WIDTH_EDGES * 0.5 < w < WIDTH_EDGES * 0.5 * np.sqrt(2)
     psi = separation_field(s, crack, narrow_band=False)
     pts = np.random.default_rng(0).uniform(-0.5, 2.5, size=(1000, 3))
     d = distance_to_plane_square(pts)
@@ -85,7 +86,7 @@ def test_default_voxel_is_the_refinement_target_edge_for_fine_features(two_piece
     fine = separation_field(preset("rock", scale=1e-3), two_pieces).band_info()
     assert fine["voxel"] == pytest.approx(edge / 8, rel=1e-12)
     flat = separation_field(preset("uniform"), two_pieces).band_info()
-    assert flat["voxel"] == pytest.approx(1.5 * edge / 4, rel=1e-12)
+    assert flat["voxel"] == pytest.approx(WIDTH_EDGES * edge / 4, rel=1e-12)
 
 
 def test_psi_is_positive_and_lowest_on_the_crack(two_pieces):

@@ -529,7 +529,7 @@ fn stress_proxy_is_the_exact_distance_to_the_crack() {
     // The crack is the plane x = 1 cut into right triangles of legs 0.5.
     let mean = mean_edge_length(&crack.vertices, &crack.faces);
     assert!(mean > 0.5 && mean < 0.5 * 2f64.sqrt());
-    assert!((w - 1.5 * mean).abs() < 1e-15);
+    assert!((w - WIDTH_EDGES * mean).abs() < 1e-15);
     let strength = preset_field("clay", 3);
     let psi = StressField::from_crack(strength.clone(), &crack, &StressOptions::default()).unwrap();
     for x in points(300, [-1.0; 3], [3.0, 2.0, 2.0], 8) {

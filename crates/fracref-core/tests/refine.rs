@@ -613,6 +613,46 @@ fn guard_refuses_a_face_swinging_through_its_neighbour_around_their_edge() {
 }
 
 #[test]
+fn guard_refuses_folding_two_faces_onto_each_other_and_keeps_moves_that_open_them() {
+    use fracref_core::refine::guard::guard_step;
+    // Faces 0 and 1 on the edge (0, 1) along x; face 2 across from them.
+    let deg = std::f64::consts::PI / 180.0;
+    let at = |a: f64| [0.5, a.cos(), a.sin()];
+    let start = |opening: f64| -> Vec<Vec3> {
+        vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            at(0.0),
+            at(opening * deg),
+            at(180.0 * deg),
+        ]
+    };
+    let faces = vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]];
+    let guarded = |from: f64, to: f64| -> usize {
+        let old = start(from);
+        let mut new = old.clone();
+        new[3] = at(to * deg);
+        let refused = guard_step(&old, &mut new, &faces).refused;
+        assert_eq!(new[3], if refused > 0 { old[3] } else { at(to * deg) });
+        refused
+    };
+    // Folding a 20° opening to 5° (no intersection, no swing: the same side throughout).
+    assert_eq!(guarded(20.0, 5.0), 1);
+    // Down to 12° is not folded; opening further is always fine.
+    assert_eq!(guarded(20.0, 12.0), 0);
+    assert_eq!(guarded(20.0, 90.0), 0);
+    // A pair folded already may open, not fold further.
+    assert_eq!(guarded(5.0, 8.0), 0);
+    assert_eq!(guarded(5.0, 3.0), 1);
+    // ... and does not hold back a move elsewhere.
+    let old = start(5.0);
+    let mut new = old.clone();
+    new[4] = at(150.0 * deg);
+    assert_eq!(guard_step(&old, &mut new, &faces).refused, 0);
+    assert_eq!(new[4], at(150.0 * deg));
+}
+
+#[test]
 fn cage_curves_are_held_on_the_cage_and_outside_the_exterior_surface() {
     use fracref_core::refine::constraints::keep_cage_curves_outside;
     // The cage: the boundary of the unit cube block; E: a smaller box inside it.

@@ -20,7 +20,7 @@
 //! | `rock` | Worley cells of size `scale`; weak along the grain boundaries (F2 − F1 ≈ 0), band width 0.08 · scale / contrast | 0.25, 0.2 |
 //! | `clay` | 5-octave fBm of period `scale` through a tanh of slope 3 · contrast | 0.5, 0.3 |
 //! | `wood` | annual rings every `scale` around `axis` (weak between rings, width 0.3/contrast of a ring) times fibres: thin weak sheets, noise periods 0.3 · scale across and 12 · scale along the axis | 0.1, 0.15 |
-//! | `marble` | veins every `scale` along `axis`, turbulent (fBm displacement 1.5 · scale), width 0.08 · scale / contrast | 0.3, 0.1 |
+//! | `marble` | veins every `scale` along `axis`, turbulent (fBm displacement 1.5 · scale), width 0.16 · scale / contrast | 0.3, 0.1 |
 //! | `glass` | nearly uniform: s_min + (1 − s_min) · (½ + ½ tanh(1.5 · perlin(x / scale))) | 0.05, 0.9 |
 
 use std::f64::consts::PI;
@@ -305,14 +305,14 @@ impl StrengthField for Marble {
         let t = dot(sub(x, p.center), self.normal) / p.scale + 1.5 * n;
         let dt = add(scale(self.normal, 1.0 / p.scale), scale(dn, 1.5 / p.scale));
         let v = (PI * t).sin();
-        let (w, dw) = dip(v, 0.08 * PI / p.contrast);
+        let (w, dw) = dip(v, 0.16 * PI / p.contrast);
         p.map(1.0 - w, scale(dt, -dw * PI * (PI * t).cos()))
     }
     fn s_min(&self) -> f64 {
         self.p.s_min
     }
     fn feature_size(&self) -> f64 {
-        0.08 * self.p.scale / self.p.contrast
+        0.16 * self.p.scale / self.p.contrast
     }
     fn describe(&self) -> String {
         format!("{}, axis={:?}", self.p.describe("marble"), self.normal)

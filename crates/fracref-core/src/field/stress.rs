@@ -47,12 +47,12 @@ pub fn mean_edge_length(vertices: &[Vec3], faces: &[[u32; 3]]) -> f64 {
 /// The default stress band width in mean crack edges (see the module doc).
 ///
 /// Not wider: 3 lets the crack travel farther (refined at 30,000 vertices with rock, mean over
-/// three seeds: Voronoi bunny RMS departure 0.253 → 0.276 ℓ, wavy block 0.261 → 0.311 ℓ), but
-/// on Voronoi rigid-body inputs (12 pieces, five meshes) the koala's crack could not be cut by
-/// assembly, and the armadillo's intersected itself (a flip folding two sheets onto each other,
-/// refused since: [`crate::refine::guard`]'s `MIN_OPENING_COS`). Twice as wide rock and marble
-/// veins left the spot's crack one that assembly could not cut, even refined without travel.
-/// Both wait for a guard that keeps sheets apart (a clearance between them).
+/// three seeds: Voronoi bunny RMS departure 0.253 → 0.276 ℓ, wavy block 0.261 → 0.311 ℓ; with
+/// rock veins twice as wide, Voronoi rigid-body inputs of five meshes cut in 12 pieces reach
+/// 0.29–0.32 ℓ, all valid since the guard keeps faces from folding onto each other,
+/// [`crate::refine::guard`]'s `FOLD_COS`). But the pieces then stop being themselves: whole
+/// cut planes shift to a grain boundary, and pieces 4–5 ℓ across change their volume by up to
+/// 18 % (homer, 0.82 of its input piece; koala 1.14), against 6 % at most with this width.
 pub const WIDTH_EDGES: f64 = 1.5;
 
 /// The default stress band width: [`WIDTH_EDGES`] × [`mean_edge_length`] of the crack.

@@ -1,6 +1,7 @@
 //! The collision guard: the crack network never intersects itself, decided with the exact
 //! triangle–triangle test of [`crate::mesh::predicates`] (filtered), plus, for faces sharing
-//! an edge, the check that a move did not swing one through the other.
+//! an edge, the checks that a move did not swing one through the other nor fold one further
+//! onto the other ([`FOLD_COS`]).
 
 // Index loops over the three coordinates or corners read closest to the formulas.
 #![allow(clippy::needless_range_loop)]
@@ -15,6 +16,20 @@ use crate::mesh::vec3::{dot, scale, sub, triangle_normal2, Vec3};
 
 fn face_points(positions: &[Vec3], f: [u32; 3]) -> [Vec3; 3] {
     f.map(|v| positions[v as usize])
+}
+
+/// For faces `ti` and `ui` sharing exactly an edge: the corners `i < j` of `ti` on it, the third
+/// corner `c` of `ti` and the third corner `d` of `ui`.
+fn edge_corners(ti: [u32; 3], ui: [u32; 3]) -> Option<(usize, usize, usize, usize)> {
+    let shared: Vec<usize> = (0..3).filter(|&k| ui.contains(&ti[k])).collect();
+    if shared.len() != 2 {
+        return None;
+    }
+    let c = (0..3).find(|k| !shared.contains(k)).expect("third corner");
+    let d = (0..3)
+        .find(|&k| !ti.contains(&ui[k]))
+        .expect("third corner");
+    Some((shared[0], shared[1], c, d))
 }
 
 /// Whether two faces sharing an edge passed through each other around it in a move from
@@ -34,15 +49,9 @@ fn swung_through(
     ou: [Vec3; 3],
     nu: [Vec3; 3],
 ) -> bool {
-    let shared: Vec<usize> = (0..3).filter(|&k| ui.contains(&ti[k])).collect();
-    if shared.len() != 2 {
+    let Some((i, j, c, d)) = edge_corners(ti, ui) else {
         return false;
-    }
-    let c = (0..3).find(|k| !shared.contains(k)).expect("third corner");
-    let d = (0..3)
-        .find(|&k| !ti.contains(&ui[k]))
-        .expect("third corner");
-    let (i, j) = (shared[0], shared[1]);
+    };
     let side = |t: [Vec3; 3], u: [Vec3; 3]| orient3d(t[i], t[j], t[c], u[d]);
     let (s0, s1) = (side(ot, ou), side(nt, nu));
     if s0 == s1 && s0 != 0 {
@@ -81,7 +90,10 @@ fn pair_bad(
     let distinct = |f: [u32; 3]| f[0] != f[1] && f[1] != f[2] && f[0] != f[2];
     if !(distinct(ti) && distinct(ui)) {
         // Not a face of a valid network: the reference path, whatever it means there.
-        return triangles_intersect(ti, nt, ui, nu) || swung_through(ti, ot, nt, ui, ou, nu);
+        return triangles_intersect(ti, nt, ui, nu)
+            || swung_through(ti, ot, nt, ui, ou, nu)
+            || edge_corners(ti, ui)
+                .is_some_and(|(i, j, c, d)| folds_further(ot, nt, ou, nu, i, j, c, d));
     }
     let (shared, ns) = shared_corners(ti, ui);
     if ns != 2 {
@@ -104,6 +116,9 @@ fn pair_bad(
     if !(together(ot, ou, i, j, c, d) || together(nt, nu, i, j, c, d)) {
         return false;
     }
+    if folds_further(ot, nt, ou, nu, i, j, c, d) {
+        return true;
+    }
     let s1 = s1.unwrap_or_else(|| orient3d(nt[i], nt[j], nt[c], nu[d]));
     // Equal positions have the same exact side (signed zeros included: the sign of a zero
     // determinant is read as 0 either way).
@@ -115,36 +130,69 @@ fn pair_bad(
     !(s0 == s1 && s0 != 0)
 }
 
-/// Two faces sharing an edge and opening by less than this angle (cosine) are folded nearly
-/// onto each other: intersection-free exactly, but two sheets a rounding error apart, which a
-/// later split turns into coincident vertices and assembly cannot cut (Voronoi armadillo with a
-/// 3 ℓ stress band: a flip laid a face of the sheet of pieces 2|17 over two faces of the sheet
-/// 2|1 at their junction, and the next round's splits gave 80 intersecting pairs). Flips do not
-/// create such folds ([`super::remesh::flip_edges`]). Refusing them in the guard as well, for
-/// every move, left cracks assembly could not cut (Voronoi bunny: no travel after the retries,
-/// RMS departure 0.26 → 0.14 ℓ), so moves are not held to it. 1°.
-pub(crate) const MIN_OPENING_COS: f64 = 0.999_847_695_156_391_2;
+/// Faces sharing an edge that open by less than this angle (cosine) about it are folded onto
+/// each other: intersection-free exactly, but a fin of the fragment's surface, and two sheets a
+/// rounding error apart that assembly cannot cut. 10°.
+///
+/// Moves may not fold a pair further ([`folds_further`]). Exact intersection-freedom alone let
+/// the flow turn a face over its neighbour a little every step (each step within the
+/// turn-over test), until the two lay at hundredths of a degree: on a Voronoi spot with rock,
+/// 27–35 pairs folded under 1° after the flow, none in the low-res crack (whose faces open by
+/// 60° at least), and where such a fold crossed E the cut segments of the two faces lay on
+/// each other and assembly failed (a degenerate position against E). Only folding further is
+/// refused, so a pair folded already never blocks a move that opens it or leaves it as it is.
+///
+/// Flips may not create a folded pair ([`nearly_folded`]; [`super::remesh::flip_edges`]):
+/// before that rule, on a Voronoi armadillo with a 3 ℓ stress band, a flip laid a face of the
+/// sheet of pieces 2|17 over two faces of the sheet 2|1 at their junction, and the next round's
+/// splits gave 80 intersecting pairs.
+pub(crate) const FOLD_COS: f64 = 0.984_807_753_012_208;
 
-/// Whether triangles `(a, b, c)` and `(a, b, d)`, sharing the edge `(a, b)`, open by less than
-/// the angle of [`MIN_OPENING_COS`] about it (the angle between the half-planes through `c` and
-/// `d`; 0 when folded flat onto each other). Degenerate faces count as folded.
-pub(crate) fn nearly_folded(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> bool {
+/// The cosine of the opening angle of triangles `(a, b, c)` and `(a, b, d)` about their shared
+/// edge `(a, b)`: 1 folded flat onto each other, −1 flat open. 1 for a degenerate face.
+#[inline]
+fn opening_cos(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> f64 {
     let e = sub(b, a);
     let ee = dot(e, e);
     if !(ee > 0.0) {
-        return true;
+        return 1.0;
     }
     let perp = |p: Vec3| {
         let q = sub(p, a);
         sub(q, scale(e, dot(q, e) / ee))
     };
     let (pc, pd) = (perp(c), perp(d));
-    let (lc, ld) = (dot(pc, pc), dot(pd, pd));
-    if !(lc > 0.0 && ld > 0.0) {
-        return true;
+    let l = (dot(pc, pc) * dot(pd, pd)).sqrt();
+    if !(l > 0.0) {
+        return 1.0;
     }
-    let cos = dot(pc, pd);
-    cos > 0.0 && cos * cos > MIN_OPENING_COS * MIN_OPENING_COS * lc * ld
+    dot(pc, pd) / l
+}
+
+/// Whether triangles `(a, b, c)` and `(a, b, d)`, sharing the edge `(a, b)`, open by less than
+/// the angle of [`FOLD_COS`] about it (the angle between the half-planes through `c` and
+/// `d`; 0 when folded flat onto each other). Degenerate faces count as folded.
+pub(crate) fn nearly_folded(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> bool {
+    opening_cos(a, b, c, d) > FOLD_COS
+}
+
+/// Whether a move from (`ot`, `ou`) to (`nt`, `nu`) of faces sharing the edge (`t[i]`, `t[j]`)
+/// (third corners `t[c]`, `u[d]`) leaves them folded ([`FOLD_COS`]) and more folded than
+/// before.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn folds_further(
+    ot: [Vec3; 3],
+    nt: [Vec3; 3],
+    ou: [Vec3; 3],
+    nu: [Vec3; 3],
+    i: usize,
+    j: usize,
+    c: usize,
+    d: usize,
+) -> bool {
+    let now = opening_cos(nt[i], nt[j], nt[c], nu[d]);
+    now > FOLD_COS && now > opening_cos(ot[i], ot[j], ot[c], ou[d])
 }
 
 /// What [`guard_step`] did.
@@ -395,8 +443,11 @@ pub fn guard_step_reference(old: &[Vec3], new: &mut [Vec3], faces: &[[u32; 3]]) 
                     tested += 1;
                     let fj = faces[j as usize];
                     let pj = face_points(current, fj);
+                    let (oi, oj) = (face_points(old, fi), face_points(old, fj));
                     if triangles_intersect(fi, pi, fj, pj)
-                        || swung_through(fi, face_points(old, fi), pi, fj, face_points(old, fj), pj)
+                        || swung_through(fi, oi, pi, fj, oj, pj)
+                        || edge_corners(fi, fj)
+                            .is_some_and(|(a, b, c, d)| folds_further(oi, pi, oj, pj, a, b, c, d))
                     {
                         bad.push(i);
                         bad.push(j);
@@ -466,9 +517,10 @@ mod tests {
         // than the exact predicates need to call them disjoint (shared edge, not coplanar).
         assert!(nearly_folded(a, b, at(0.0), [0.7, 0.5, 1e-13]));
         assert!(nearly_folded(a, b, at(0.0), at(0.5 * deg)));
-        assert!(nearly_folded(a, b, at(10.0 * deg), at(10.9 * deg)));
-        // Open by more than a degree, either way round, or on opposite sides of the edge.
-        assert!(!nearly_folded(a, b, at(0.0), at(1.5 * deg)));
+        assert!(nearly_folded(a, b, at(10.0 * deg), at(19.5 * deg)));
+        assert!(nearly_folded(a, b, at(0.0), at(-9.5 * deg)));
+        // Open by more than ten degrees, either way round, or on opposite sides of the edge.
+        assert!(!nearly_folded(a, b, at(0.0), at(10.5 * deg)));
         assert!(!nearly_folded(a, b, at(0.0), at(-20.0 * deg)));
         assert!(!nearly_folded(a, b, at(0.0), at(180.0 * deg)));
         assert!(!nearly_folded(a, b, at(0.0), at(179.5 * deg)));

@@ -468,7 +468,7 @@ const FLIP_PASSES: usize = 2;
 /// summing to more than π) at almost no energy cost, and in both cases only if the new diagonal
 /// is at least the minimum edge length, the two new triangles keep the sheet's orientation, and
 /// they intersect nothing (exact test against the faces a BVH finds) nor fold nearly onto a face
-/// they share an edge with (another sheet's, at a junction: [`super::guard::MIN_OPENING_COS`]).
+/// they share an edge with (another sheet's, at a junction: [`super::guard::FOLD_COS`]).
 /// Junction, boundary and tip edges and creases are never flipped. Returns the number of flips.
 ///
 /// A pass finds the flips worth making on the mesh as it is, and whether they would intersect

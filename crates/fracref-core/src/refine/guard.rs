@@ -134,7 +134,7 @@ fn pair_bad(
 /// each other: intersection-free exactly, but a fin of the fragment's surface, and two sheets a
 /// rounding error apart that assembly cannot cut. 10°.
 ///
-/// Moves may not fold a pair further ([`folds_further`]). Exact intersection-freedom alone let
+/// Moves may not fold a pair further (`folds_further`). Exact intersection-freedom alone let
 /// the flow turn a face over its neighbour a little every step (each step within the
 /// turn-over test), until the two lay at hundredths of a degree: on a Voronoi spot with rock,
 /// 27–35 pairs folded under 1° after the flow, none in the low-res crack (whose faces open by
@@ -142,11 +142,11 @@ fn pair_bad(
 /// each other and assembly failed (a degenerate position against E). Only folding further is
 /// refused, so a pair folded already never blocks a move that opens it or leaves it as it is.
 ///
-/// Flips may not create a folded pair ([`nearly_folded`]; [`super::remesh::flip_edges`]):
+/// Flips may not create a folded pair (`nearly_folded`; [`super::remesh::flip_edges`]):
 /// before that rule, on a Voronoi armadillo with a 3 ℓ stress band, a flip laid a face of the
 /// sheet of pieces 2|17 over two faces of the sheet 2|1 at their junction, and the next round's
 /// splits gave 80 intersecting pairs.
-pub(crate) const FOLD_COS: f64 = 0.984_807_753_012_208;
+pub const FOLD_COS: f64 = 0.984_807_753_012_208;
 
 /// The cosine of the opening angle of triangles `(a, b, c)` and `(a, b, d)` about their shared
 /// edge `(a, b)`: 1 folded flat onto each other, −1 flat open. 1 for a degenerate face.

@@ -52,7 +52,8 @@ pub fn mean_edge_length(vertices: &[Vec3], faces: &[[u32; 3]]) -> f64 {
 /// 0.29–0.32 ℓ, all valid since the guard keeps faces from folding onto each other,
 /// [`crate::refine::guard`]'s `FOLD_COS`). But the pieces then stop being themselves: whole
 /// cut planes shift to a grain boundary, and pieces 4–5 ℓ across change their volume by up to
-/// 18 % (homer, 0.82 of its input piece; koala 1.14), against 6 % at most with this width.
+/// 18 % (homer, 0.82 of its input piece; koala 1.14). With this width the worst piece of four
+/// of those meshes stays within 9 % of its input, the koala's smallest (581 tets) at 1.13.
 pub const WIDTH_EDGES: f64 = 1.5;
 
 /// The default stress band width: [`WIDTH_EDGES`] × [`mean_edge_length`] of the crack.

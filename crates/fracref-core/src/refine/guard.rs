@@ -20,16 +20,12 @@ fn face_points(positions: &[Vec3], f: [u32; 3]) -> [Vec3; 3] {
 
 /// For faces `ti` and `ui` sharing exactly an edge: the corners `i < j` of `ti` on it, the third
 /// corner `c` of `ti` and the third corner `d` of `ui`.
-fn edge_corners(ti: [u32; 3], ui: [u32; 3]) -> Option<(usize, usize, usize, usize)> {
-    let shared: Vec<usize> = (0..3).filter(|&k| ui.contains(&ti[k])).collect();
-    if shared.len() != 2 {
-        return None;
-    }
-    let c = (0..3).find(|k| !shared.contains(k)).expect("third corner");
-    let d = (0..3)
-        .find(|&k| !ti.contains(&ui[k]))
-        .expect("third corner");
-    Some((shared[0], shared[1], c, d))
+pub(crate) fn edge_corners(ti: [u32; 3], ui: [u32; 3]) -> Option<(usize, usize, usize, usize)> {
+    let (shared, ns) = shared_corners(ti, ui);
+    (ns == 2).then(|| {
+        let (i, j) = (shared[0].0, shared[1].0);
+        (i, j, 3 - i - j, 3 - shared[0].1 - shared[1].1)
+    })
 }
 
 /// Whether two faces sharing an edge passed through each other around it in a move from
@@ -95,16 +91,12 @@ fn pair_bad(
             || edge_corners(ti, ui)
                 .is_some_and(|(i, j, c, d)| folds_further(ot, nt, ou, nu, i, j, c, d));
     }
-    let (shared, ns) = shared_corners(ti, ui);
-    if ns != 2 {
-        // `swung_through` is false unless exactly an edge is shared.
-        return triangles_intersect(ti, nt, ui, nu);
-    }
     // As in `triangles_intersect` and `swung_through`: shared corners i < j of t, third
     // corners c, d.
-    let (i, j) = (shared[0].0, shared[1].0);
-    let c = 3 - i - j;
-    let d = 3 - shared[0].1 - shared[1].1;
+    let Some((i, j, c, d)) = edge_corners(ti, ui) else {
+        // `swung_through` and `folds_further` are false unless exactly an edge is shared.
+        return triangles_intersect(ti, nt, ui, nu);
+    };
     // The static test's shared-edge case (its filter first: clear opposite sides need no exact
     // sign).
     let (overlap, s1) = shared_edge_overlap(nt[i], nt[j], nt[c], nu[d], true);

@@ -14,11 +14,11 @@ use rayon::prelude::*;
 
 use super::constraints::{Constraint, Surface};
 use super::flow::Samples;
-use super::guard::{guard_step, nearly_folded};
+use super::guard::{edge_corners, guard_step, nearly_folded};
 use super::network::{Network, NetworkInvariant};
 use crate::field::SeparationField;
 use crate::mesh::bvh::{Aabb, Bvh};
-use crate::mesh::predicates::{shared_corners, triangles_intersect};
+use crate::mesh::predicates::triangles_intersect;
 use crate::mesh::vec3::{add, distance, dot, norm, scale, sub, triangle_normal2, Vec3};
 
 /// Where the mesh must be fine: inside E or within `near` of its surface (everywhere without E).
@@ -438,25 +438,12 @@ fn flip_hits(net: &Network, flip: &Flip, cand: &[u32], boxes: &[Aabb]) -> bool {
         (0..2).any(|k| {
             near[k]
                 && (triangles_intersect(flip.ids[k], flip.tris[k], hf, hp)
-                    || folds_onto(flip.ids[k], flip.tris[k], hf, hp))
+                    || edge_corners(flip.ids[k], hf).is_some_and(|(i, j, c, d)| {
+                        let t = flip.tris[k];
+                        nearly_folded(t[i], t[j], t[c], hp[d])
+                    }))
         })
     })
-}
-
-/// Whether new face `t` shares an edge with face `u` and nearly folds onto it
-/// ([`nearly_folded`]).
-fn folds_onto(ti: [u32; 3], pt: [Vec3; 3], ui: [u32; 3], pu: [Vec3; 3]) -> bool {
-    let (shared, ns) = shared_corners(ti, ui);
-    if ns != 2 {
-        return false;
-    }
-    let (i, j) = (shared[0].0, shared[1].0);
-    nearly_folded(
-        pt[i],
-        pt[j],
-        pt[3 - i - j],
-        pu[3 - shared[0].1 - shared[1].1],
-    )
 }
 
 /// Passes of [`flip_edges`]: the first over every edge, the others over the edges of the faces

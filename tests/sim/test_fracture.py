@@ -92,10 +92,9 @@ def test_pieces_collide_with_each_other_and_the_ground(weak_drops):
     s = lowres_stats(weak_drops[0])
     assert s.pieces >= 4
     assert s.ground_penetration < 0.01
-    # Measured exactly on every frame (see piece_penetration). The 1 % goal of issue 14 is not
-    # reached yet: at the impact, crushed pieces overlap their neighbours by ~1.5-2.5 % for a
-    # frame or two before contact pushes them apart.
-    assert s.piece_penetration < 0.05
+    # Measured exactly on every frame (see piece_penetration): issue 14's bound, 1 % of the
+    # object's size (contact is settled on every kept frame).
+    assert s.piece_penetration < 0.01
 
 
 def test_clay_flows_with_bounded_stretch():

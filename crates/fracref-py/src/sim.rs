@@ -218,7 +218,8 @@ fn simulate<'py>(
     };
     let a = &out.animation;
     let d = fields! {
-        py, &out, pieces, separated_faces, flagged_faces, healed_faces, substeps, deepest_contact
+        py, &out, pieces, separated_faces, flagged_faces, healed_faces, substeps, deepest_contact,
+        settled_contact
     };
     d.set_item("rest_positions", rows_to_py(py, &a.rest_positions))?;
     let t: Vec<[i64; 4]> = a.tets.iter().map(|t| t.map(i64::from)).collect();

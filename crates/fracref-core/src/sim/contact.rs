@@ -3,8 +3,14 @@
 //! Pieces are the groups of tets joined through shared nodes (what a reader of the animation
 //! sees as one piece). Every substep, each node on the boundary of a piece is tested against
 //! the tets of the other pieces (the boundary nodes are binned on a uniform grid at their
-//! current positions, and each tet looks up the cells its box covers). A node found inside
-//! such a tet is pushed out through the nearest of the tet's boundary faces (for a tet with none,
+//! current positions, and each tet looks up the cells its box covers). The two sides of a
+//! crack that has not run through are one piece and are not kept apart here: doing so (for
+//! nodes away from the crack front) pushed the cracks on (the brittle pot's drop broke into 44
+//! pieces instead of 29, over the drop's 40), opened most slits past healing (323 of the rock
+//! smash's 657 healed faces were left), and when the kept frames were settled with it, inverted
+//! tets (21 in the jello tear, 34 in the clay squash). Settling uses the final pieces instead
+//! ([`super::settle`]). A node found inside such a tet is pushed out through the nearest of
+//! the tet's boundary faces (for a tet with none,
 //! deeper than the surface layer: straight to the piece's nearest boundary face), and the face's
 //! three nodes are pushed back
 //! by the opposite amount, in proportion to their inverse masses and barycentric weights (a
@@ -16,6 +22,8 @@ use crate::mesh::tri::closest_point_triangle;
 use crate::mesh::vec3::{add, dot, norm, scale, sub, Vec3};
 use crate::mesh::UnionFind;
 use rayon::prelude::*;
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use super::fracture::outward_normal;
 
@@ -46,6 +54,61 @@ pub(crate) struct Contact {
 /// See [`Contact::face_grid`].
 const FACE_GRID_AGE: usize = 8;
 
+/// See [`Contact::resolve_until`].
+const STRAIGHT_AFTER: usize = 2;
+
+/// Nodes binned on the contact grid: each cell's nodes, found by the cell's key.
+struct NodeGrid {
+    nodes: Vec<u32>,
+    cells: HashMap<u64, (u32, u32), BuildHasherDefault<CellHasher>>,
+}
+
+impl NodeGrid {
+    fn new(nodes: &[u32], x: &[Vec3], h: f64) -> Self {
+        let mut entries: Vec<(u64, u32)> = nodes
+            .iter()
+            .map(|&i| (key(x[i as usize].map(|v| (v / h).floor() as i64)), i))
+            .collect();
+        entries.sort_unstable();
+        let mut cells = HashMap::with_capacity_and_hasher(entries.len(), Default::default());
+        let mut start = 0;
+        while start < entries.len() {
+            let k = entries[start].0;
+            let end = start + entries[start..].iter().take_while(|e| e.0 == k).count();
+            cells.insert(k, (start as u32, end as u32));
+            start = end;
+        }
+        NodeGrid {
+            nodes: entries.into_iter().map(|e| e.1).collect(),
+            cells,
+        }
+    }
+
+    fn cell(&self, key: u64) -> &[u32] {
+        self.cells
+            .get(&key)
+            .map_or(&[], |&(a, b)| &self.nodes[a as usize..b as usize])
+    }
+}
+
+/// A multiplicative hash of a cell key (the keys are already well spread over 63 bits).
+#[derive(Default)]
+struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(5) ^ b as u64).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (v ^ (v >> 29)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
+}
+
 fn key(c: [i64; 3]) -> u64 {
     let f = |x: i64| ((x + (1 << 20)) as u64) & ((1 << 21) - 1);
     f(c[0]) | (f(c[1]) << 21) | (f(c[2]) << 42)
@@ -72,6 +135,17 @@ impl Contact {
     #[cfg(test)]
     pub fn pieces(&self) -> usize {
         self.pieces
+    }
+
+    /// Forget what was binned at earlier positions (before positions jump, e.g. to another
+    /// frame).
+    pub fn moved_on(&mut self) {
+        self.face_grid_age = usize::MAX;
+    }
+
+    /// The grid cell size.
+    pub fn cell(&self) -> f64 {
+        self.cell
     }
 
     /// Whether [`Contact::resolve`] has anything to do: several pieces.
@@ -152,37 +226,28 @@ impl Contact {
             .collect();
     }
 
-    /// Push nodes out of the other pieces' tets. Returns the deepest penetration resolved.
-    pub fn resolve(
-        &mut self,
-        x: &mut [Vec3],
-        x_prev: &[Vec3],
-        inv_mass: &[f64],
+    /// Every (tet, boundary node) with the node strictly inside the tet, of another piece, at
+    /// the positions `x`, in tet order.
+    pub fn intrusions(&self, x: &[Vec3], tets: &[[u32; 4]]) -> Vec<(u32, u32)> {
+        let grid = NodeGrid::new(&self.surface_nodes, x, self.cell);
+        self.intrusions_into(&grid, &self.surface_tets, x, tets)
+    }
+
+    /// [`Contact::intrusions`] of the nodes binned in `grid` into the tets in `into` (in the
+    /// order of `into`; in parallel). A node is found from the cells it was binned in.
+    fn intrusions_into(
+        &self,
+        grid: &NodeGrid,
+        into: &[u32],
+        x: &[Vec3],
         tets: &[[u32; 4]],
-        mu: f64,
-    ) -> f64 {
-        if !self.active() {
-            return 0.0;
-        }
+    ) -> Vec<(u32, u32)> {
         let h = self.cell;
-        // The boundary nodes binned at their current positions.
-        let mut grid: Vec<(u64, u32)> = self
-            .surface_nodes
-            .iter()
-            .map(|&i| (key(x[i as usize].map(|v| (v / h).floor() as i64)), i))
-            .collect();
-        grid.sort_unstable();
-        // Which boundary nodes lie inside which tets of other pieces, found for all tets at
-        // once (in parallel, at the positions the pass starts from), in tet order.
-        let this = &*self;
-        let xs = &*x;
-        let pairs: Vec<(u32, u32)> = this
-            .surface_tets
-            .par_iter()
+        into.par_iter()
             .flat_map_iter(|&t| {
                 let tet = tets[t as usize];
-                let pt = this.piece_of_tet[t as usize];
-                let p = tet.map(|v| xs[v as usize]);
+                let pt = self.piece_of_tet[t as usize];
+                let p = tet.map(|v| x[v as usize]);
                 let mut lo = [f64::INFINITY; 3];
                 let mut hi = [f64::NEG_INFINITY; 3];
                 for q in p {
@@ -200,11 +265,9 @@ impl Contact {
                 for k in a[2]..=b[2] {
                     for j in a[1]..=b[1] {
                         for i in a[0]..=b[0] {
-                            let kq = key([i, j, k]);
-                            let from = grid.partition_point(|e| e.0 < kq);
-                            for &(_, v) in grid[from..].iter().take_while(|e| e.0 == kq) {
-                                let q = xs[v as usize];
-                                if this.piece_of_node[v as usize] != pt
+                            for &v in grid.cell(key([i, j, k])) {
+                                let q = x[v as usize];
+                                if self.piece_of_node[v as usize] != pt
                                     && (0..3).all(|c| q[c] >= lo[c] && q[c] <= hi[c])
                                     && barycentric(p, q).is_some_and(|l| l.iter().all(|&l| l > 0.0))
                                 {
@@ -216,11 +279,105 @@ impl Contact {
                 }
                 near
             })
-            .collect();
-        let mut deepest: f64 = 0.0;
+            .collect()
+    }
+
+    /// Push nodes out of the tets they intrude into ([`Contact::intrusions`]), one pass.
+    /// Returns the deepest penetration resolved.
+    pub fn resolve(
+        &mut self,
+        x: &mut [Vec3],
+        x_prev: &[Vec3],
+        inv_mass: &[f64],
+        tets: &[[u32; 4]],
+        mu: f64,
+    ) -> f64 {
+        if !self.active() {
+            return 0.0;
+        }
         self.face_grid_age = self.face_grid_age.saturating_add(1);
+        let pairs = self.intrusions(x, tets);
+        self.push_out(&pairs, x, x_prev, inv_mass, tets, mu, false)
+    }
+
+    /// [`Contact::resolve`] without friction, pass after pass (at most `passes`), each followed
+    /// by `after(x, start, deepest)` (which may move nodes too, and says whether to go on).
+    /// After the first pass only what moved is looked at again (the moved nodes against every
+    /// tet, every node against the tets with a moved node): a node pushed out of one tet can
+    /// land in the next. From the [`STRAIGHT_AFTER`]th pass on, nodes go straight to the
+    /// nearest boundary face (a node in a crevice between two boundary faces went back and
+    /// forth between their tets, by micrometres a pass). Returns the deepest penetration
+    /// resolved.
+    pub fn resolve_until(
+        &mut self,
+        x: &mut [Vec3],
+        inv_mass: &[f64],
+        tets: &[[u32; 4]],
+        passes: usize,
+        mut after: impl FnMut(&mut [Vec3], &[Vec3], f64) -> bool,
+    ) -> f64 {
+        if !self.active() {
+            return 0.0;
+        }
+        self.face_grid_age = self.face_grid_age.saturating_add(1);
+        let mut pairs = self.intrusions(x, tets);
+        let mut deepest: f64 = 0.0;
+        for pass in 0..passes {
+            if pairs.is_empty() {
+                break;
+            }
+            let start = x.to_vec();
+            let d = self.push_out(
+                &pairs,
+                x,
+                &start,
+                inv_mass,
+                tets,
+                0.0,
+                pass >= STRAIGHT_AFTER,
+            );
+            deepest = deepest.max(d);
+            if !after(x, &start, d) {
+                break;
+            }
+            let moved: Vec<bool> = x.iter().zip(&start).map(|(a, b)| a != b).collect();
+            let nodes: Vec<u32> = self
+                .surface_nodes
+                .iter()
+                .copied()
+                .filter(|&v| moved[v as usize])
+                .collect();
+            let touched: Vec<u32> = (0..tets.len() as u32)
+                .filter(|&t| tets[t as usize].iter().any(|&v| moved[v as usize]))
+                .collect();
+            let all = NodeGrid::new(&self.surface_nodes, x, self.cell);
+            let again = NodeGrid::new(&nodes, x, self.cell);
+            pairs = self.intrusions_into(&again, &self.surface_tets, x, tets);
+            pairs.extend(self.intrusions_into(&all, &touched, x, tets));
+            pairs.sort_unstable();
+            pairs.dedup();
+        }
+        deepest
+    }
+
+    /// One Gauss–Seidel pass over `pairs` (tet, node), in order. A node goes out through the
+    /// nearest boundary face of the tet it is in (`nearest`: straight to the nearest boundary
+    /// face of that piece around it, as a node in a tet without boundary faces always does).
+    #[allow(clippy::too_many_arguments)]
+    fn push_out(
+        &mut self,
+        pairs: &[(u32, u32)],
+        x: &mut [Vec3],
+        x_prev: &[Vec3],
+        inv_mass: &[f64],
+        tets: &[[u32; 4]],
+        mu: f64,
+        nearest: bool,
+    ) -> f64 {
+        let h = self.cell;
+        let mut deepest: f64 = 0.0;
         let mut face_grid = std::mem::take(&mut self.face_grid);
-        for &(t, i) in &pairs {
+        for &(t, i) in pairs {
             let t = t as usize;
             let tet = tets[t];
             let pt = self.piece_of_tet[t];
@@ -239,7 +396,7 @@ impl Contact {
             // its path to the surface leads to.
             let mut best = nearest_face_behind(p, self.boundary[t], x[i]);
             let mut owner = t;
-            if self.boundary[t] == 0 {
+            if self.boundary[t] == 0 || nearest {
                 if self.face_grid_age >= FACE_GRID_AGE {
                     face_grid = self.boundary_face_grid(x, tets);
                     self.face_grid_age = 0;

@@ -9,7 +9,8 @@
 //!   at rest; see the module doc for why not stable Neo-Hookean), multiplicative plasticity,
 //!   kinematic colliders, contact between pieces ([`contact`](mod@contact)), and fracture along
 //!   tet faces by node duplication ([`fracture`](mod@fracture): nonlocal stress, crack fronts,
-//!   a minimum piece; slits that never opened are closed afterwards, [`heal`](mod@heal)). It writes a
+//!   a minimum piece; slits that never opened are closed afterwards, [`heal`](mod@heal), and
+//!   contact is settled on the kept frames, [`settle`](mod@settle)). It writes a
 //!   [`crate::lowres::LowresAnimation`].
 //!
 //! Why XPBD rather than implicit Euler: it is stable for any stiffness at a fixed step (the
@@ -25,6 +26,7 @@ mod heal;
 pub mod lattice;
 mod material;
 mod scene;
+mod settle;
 pub mod solver;
 
 use thiserror::Error;

@@ -42,6 +42,7 @@ use super::contact::Contact;
 use super::fracture::Fracture;
 use super::heal::heal_slits;
 use super::lattice::tet_components;
+use super::settle::settle_frames;
 use super::{Material, Scene, SimError};
 use crate::lowres::LowresAnimation;
 use crate::mesh::tet::{duplicate_nodes, signed_volume, RestFaces};
@@ -107,6 +108,9 @@ pub struct SimOutcome {
     /// Deepest penetration between pieces that contact resolved (before resolving), in scene
     /// units.
     pub deepest_contact: f64,
+    /// Deepest intrusion that settling the kept frames pushed out ([`super::settle`]), in
+    /// scene units.
+    pub settled_contact: f64,
 }
 
 /// The six edges of a tet, as corner pairs.
@@ -895,6 +899,39 @@ impl<'a> Run<'a> {
             &mut self.fracture.flagged,
             self.options.heal_slits * self.fracture.mean_edge,
         );
+        // Gripped and prescribed rest vertices do not move when contact is settled.
+        let mut fixed = vec![false; scene.rest.len()];
+        for (j, &r) in self.st.rest_vertex.iter().enumerate() {
+            if self.st.group[j] != u32::MAX || !(self.st.inv_mass[j] > 0.0) {
+                fixed[r as usize] = true;
+            }
+        }
+        let mut mass = vec![0.0; healed.rest_vertex.len()];
+        for (t, tet) in healed.tets.iter().enumerate() {
+            for &j in tet {
+                mass[j as usize] += self.st.tet_mass[t] / 4.0;
+            }
+        }
+        let inv_mass: Vec<f64> = mass
+            .iter()
+            .zip(&healed.rest_vertex)
+            .map(|(&m, &r)| {
+                if fixed[r as usize] || !(m > 0.0) {
+                    0.0
+                } else {
+                    1.0 / m
+                }
+            })
+            .collect();
+        let mut frames_out = healed.frames;
+        let settled = settle_frames(
+            &mut frames_out,
+            &healed.tets,
+            &healed.rest_vertex,
+            &inv_mass,
+            scene.ground,
+            self.contact.cell(),
+        );
         let tets = healed.tets;
         let n = healed.rest_vertex.len();
         let rest_positions: Vec<Vec3> = healed
@@ -926,7 +963,7 @@ impl<'a> Run<'a> {
             rest_positions,
             tets,
             times,
-            frames: healed.frames,
+            frames: frames_out,
             crack_tets: Some(crack_tets),
             crack_times: Some(crack_times),
             node_origin: Some(healed.rest_vertex),
@@ -939,6 +976,7 @@ impl<'a> Run<'a> {
             healed_faces: healed.closed,
             substeps: self.step,
             deepest_contact: self.deepest_contact,
+            settled_contact: settled,
         }
     }
 }

@@ -322,23 +322,10 @@ impl State {
     }
 
     fn update_masses(&mut self) {
-        let mut mass = vec![0.0; self.x.len()];
-        for (t, tet) in self.tets.iter().enumerate() {
-            for &n in tet {
-                mass[n as usize] += self.tet_mass[t] / 4.0;
-            }
-        }
-        self.inv_mass = mass
-            .iter()
-            .zip(&self.group)
-            .map(|(&m, &g)| {
-                if g != u32::MAX || !(m > 0.0) {
-                    0.0
-                } else {
-                    1.0 / m
-                }
-            })
-            .collect();
+        let group = &self.group;
+        self.inv_mass = inverse_masses(&self.tets, &self.tet_mass, self.x.len(), |n| {
+            group[n] != u32::MAX
+        });
     }
 
     fn deformation(&self, t: usize) -> M3 {
@@ -906,23 +893,12 @@ impl<'a> Run<'a> {
                 fixed[r as usize] = true;
             }
         }
-        let mut mass = vec![0.0; healed.rest_vertex.len()];
-        for (t, tet) in healed.tets.iter().enumerate() {
-            for &j in tet {
-                mass[j as usize] += self.st.tet_mass[t] / 4.0;
-            }
-        }
-        let inv_mass: Vec<f64> = mass
-            .iter()
-            .zip(&healed.rest_vertex)
-            .map(|(&m, &r)| {
-                if fixed[r as usize] || !(m > 0.0) {
-                    0.0
-                } else {
-                    1.0 / m
-                }
-            })
-            .collect();
+        let inv_mass = inverse_masses(
+            &healed.tets,
+            &self.st.tet_mass,
+            healed.rest_vertex.len(),
+            |j| fixed[healed.rest_vertex[j] as usize],
+        );
         let mut frames_out = healed.frames;
         let settled = settle_frames(
             &mut frames_out,
@@ -979,6 +955,26 @@ impl<'a> Run<'a> {
             settled_contact: settled,
         }
     }
+}
+
+/// Inverse mass of each of `node_count` nodes: a quarter of each of its tets' `tet_mass`, and 0
+/// for a node that is `held` (gripped, prescribed) or has no mass.
+fn inverse_masses(
+    tets: &[[u32; 4]],
+    tet_mass: &[f64],
+    node_count: usize,
+    held: impl Fn(usize) -> bool,
+) -> Vec<f64> {
+    let mut mass = vec![0.0; node_count];
+    for (tet, &m) in tets.iter().zip(tet_mass) {
+        for &n in tet {
+            mass[n as usize] += m / 4.0;
+        }
+    }
+    mass.iter()
+        .enumerate()
+        .map(|(n, &m)| if held(n) || !(m > 0.0) { 0.0 } else { 1.0 / m })
+        .collect()
 }
 
 /// The fastest any node may move: 1.5 × the fastest thing in the scene + 1 m/s. A tet crushed

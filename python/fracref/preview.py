@@ -211,21 +211,27 @@ def read_usd_animation(path: str | os.PathLike[str], frames: list[int] | None = 
         for subset in UsdGeom.Subset.GetAllGeomSubsets(UsdGeom.Imageable(prim)):
             if subset.GetPrim().GetName() == "fracture":
                 fracture_poly[np.asarray(subset.GetIndicesAttr().Get(), dtype=np.int64)] = True
-        tris, flags, offset = [], [], 0
-        for k, c in enumerate(counts):  # fan-split polygons (fracref writes triangles already)
-            poly = indices[offset : offset + c]
-            for j in range(1, c - 1):
-                tris.append((poly[0], poly[j], poly[j + 1]))
-                flags.append(fracture_poly[k])
-            offset += c
+        faces, poly_of = _fan_split(counts, indices)
         pts_attr = mesh.GetPointsAttr()
         points = [np.asarray(pts_attr.Get(Usd.TimeCode(t)), dtype=np.float64) for t in codes]
-        faces = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-        meshes.append(UsdMesh(str(prim.GetPath()), faces, np.asarray(flags, dtype=bool), points))
+        meshes.append(UsdMesh(str(prim.GetPath()), faces, fracture_poly[poly_of], points))
     if not meshes:
         raise InputError(f"{path}: has no mesh to preview")
     fps = stage.GetTimeCodesPerSecond() or 24.0
     return UsdAnimation(meshes, codes / fps, str(UsdGeom.GetStageUpAxis(stage)), float(fps))
+
+
+def _fan_split(counts: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Polygons (``counts`` corners each, ``indices`` concatenated) as triangle fans: the
+    triangles (#T × 3) and the polygon of each. fracref writes triangles; other tools may not."""
+    counts = np.asarray(counts, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    fans = np.maximum(counts - 2, 0)
+    poly_of = np.repeat(np.arange(len(counts)), fans)
+    j = np.arange(len(poly_of)) - np.repeat(np.cumsum(fans) - fans, fans) + 1  # 1 .. c-2 per polygon
+    first = starts[poly_of]
+    faces = np.stack([indices[first], indices[first + j], indices[first + j + 1]], axis=1)
+    return faces.reshape(-1, 3).astype(np.int64), poly_of
 
 
 def _pyvista():
@@ -238,17 +244,31 @@ def _pyvista():
     return pv
 
 
+def _plotter(pv, **kwargs):  # noqa: ANN001, ANN202
+    """An offscreen plotter, anti-aliased by supersampling: as smooth as pyvista's default 8×
+    MSAA and, under the software rasteriser EGL falls back to, several times faster."""
+    plotter = pv.Plotter(off_screen=True, **kwargs)
+    plotter.enable_anti_aliasing("ssaa")  # (turns the theme's MSAA off)
+    return plotter
+
+
 def _poly(pv, points: np.ndarray, faces: np.ndarray):  # noqa: ANN001, ANN202
     cells = np.hstack([np.full((len(faces), 1), 3), faces]).ravel()
     return pv.PolyData(points, cells)
 
 
 class _Scene:
-    """A plotter with a gridded ground plane and a camera that follows ``framing``."""
+    """A plotter with a gridded ground plane and a camera that follows ``framing``, drawing
+    ``size`` images supersampled ``supersample`` × (rendered that much larger without VTK's
+    anti-aliasing, then filtered down: under the software rasteriser 2× costs about 3/4 of
+    VTK's SSAA pass at the same quality, 1.5× about 3/5)."""
 
-    def __init__(self, pv, framing: Framing, up_axis: str, size: tuple[int, int], shape=(1, 1)):  # noqa: ANN001
+    def __init__(self, pv, framing: Framing, up_axis: str, size: tuple[int, int], shape=(1, 1), supersample: float = 2.0):  # noqa: ANN001, E501
         self.pv = pv
-        self.plotter = pv.Plotter(off_screen=True, window_size=size, shape=shape, border=False)
+        self.scale = supersample
+        big = (round(size[0] * supersample), round(size[1] * supersample))
+        self.plotter = pv.Plotter(off_screen=True, window_size=big, shape=shape, border=False)
+        self.plotter.disable_anti_aliasing()
         self.plotter.set_background("white")
         self.size = size
         self.framing = framing
@@ -274,7 +294,7 @@ class _Scene:
             ground = self._ground()
             for view, layer in enumerate(layers):
                 p.subplot(0, view)
-                p.add_mesh(ground, color=(0.93, 0.93, 0.92), show_edges=True, edge_color=(0.84, 0.84, 0.83), line_width=1)
+                p.add_mesh(ground, color=(0.93, 0.93, 0.92), show_edges=True, edge_color=(0.84, 0.84, 0.83), line_width=self.scale)
                 polys = []
                 for points, faces, colour in layer:
                     poly = None
@@ -284,7 +304,9 @@ class _Scene:
                     polys.append(poly)
                 self._polys.append(polys)
                 # A fixed-size text actor: a corner annotation would scale its font with the string.
-                self._texts.append(p.add_text(" ", font_size=9, color="black", position=(6, self.size[1] - 20)))
+                self._texts.append(
+                    p.add_text(" ", font_size=round(9 * self.scale), color="black", position=(round(6 * self.scale), round((self.size[1] - 20) * self.scale)))
+                )
         focus = self.framing.focus[k]
         eye = focus + self.distance * self.view
         for view, (layer, title) in enumerate(zip(layers, titles)):
@@ -297,7 +319,12 @@ class _Scene:
             p.reset_camera_clipping_range()
             self._texts[view].SetInput(title or " ")
         p.render()
-        return np.asarray(p.screenshot(return_img=True))
+        image = np.asarray(p.screenshot(return_img=True))[..., :3]
+        if image.shape[1::-1] == tuple(self.size):
+            return image
+        from PIL import Image
+
+        return np.asarray(Image.fromarray(np.ascontiguousarray(image)).resize(self.size, Image.Resampling.LANCZOS))
 
     def close(self) -> None:
         self.plotter.close()
@@ -350,7 +377,8 @@ def render_preview(
         low = frame_object(_lowres_bodies(lowres, low_frames), anim.times, up, focus=framing.focus)
         framing = replace(framing, radius=max(framing.radius, low.radius), ground_height=min(framing.ground_height, low.ground_height))
     shape = (1, 2) if low_surface is not None else (1, 1)
-    scene = _Scene(pv, framing, anim.up_axis, (size[0] * shape[1], size[1]), shape=shape)
+    # The clip's many frames at 1.5× supersampling, the contact sheet's few at 2×.
+    scene = _Scene(pv, framing, anim.up_axis, (size[0] * shape[1], size[1]), shape=shape, supersample=2.0 if suffix == ".png" else 1.5)
     images = []
     try:
         for k in range(len(frames)):
@@ -558,7 +586,7 @@ class _Panel:
 
     def __init__(self, pv, size: tuple[int, int]):  # noqa: ANN001
         self.pv = pv
-        self.plotter = pv.Plotter(off_screen=True, window_size=size, lighting="none")
+        self.plotter = _plotter(pv, window_size=size, lighting="none")
         self.plotter.set_background((0.99, 0.99, 0.98), top=(0.86, 0.89, 0.93))
         for position, intensity in (((-1.0, 1.2, 0.8), 0.8), ((1.0, -0.3, 1.0), 0.45), ((0.2, 0.5, -1.0), 0.25)):
             self.plotter.add_light(pv.Light(position=position, light_type="camera light", intensity=intensity))
@@ -827,4 +855,4 @@ def _save_png(image: np.ndarray, output: Path) -> None:
     from PIL import Image
 
     with atomic_file(output, suffix=".png") as tmp:
-        Image.fromarray(image).save(tmp, format="PNG", optimize=True)
+        Image.fromarray(image).save(tmp, format="PNG")  # optimize=True: 7 % smaller, 10× slower

@@ -62,6 +62,16 @@ def test_reads_meshes_subsets_and_time_samples(two_cubes_usd):
     assert np.allclose(anim.meshes[1].points[4] - anim.meshes[1].points[0], [0.4, 0, 0])
 
 
+def test_polygons_are_read_as_triangle_fans_keeping_their_subset():
+    from fracref.preview import _fan_split
+
+    counts = np.array([3, 4, 5])  # a triangle, a quad, a pentagon
+    indices = np.array([7, 8, 9, 0, 1, 2, 3, 10, 11, 12, 13, 14])
+    faces, poly_of = _fan_split(counts, indices)
+    assert faces.tolist() == [[7, 8, 9], [0, 1, 2], [0, 2, 3], [10, 11, 12], [10, 12, 13], [10, 13, 14]]
+    assert poly_of.tolist() == [0, 1, 1, 2, 2, 2]
+
+
 def test_contact_sheet_shows_both_exterior_and_fracture(two_cubes_usd, tmp_path):
     from PIL import Image
 

@@ -27,6 +27,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 use super::fracture::outward_normal;
 
+#[derive(Clone)]
 pub(crate) struct Contact {
     /// Piece of each tet and node (node-connected components).
     piece_of_tet: Vec<u32>,
@@ -243,6 +244,7 @@ impl Contact {
         tets: &[[u32; 4]],
     ) -> Vec<(u32, u32)> {
         let h = self.cell;
+        let reach = self.reach(grid, x);
         into.par_iter()
             .flat_map_iter(|&t| {
                 let tet = tets[t as usize];
@@ -256,9 +258,15 @@ impl Contact {
                         hi[c] = hi[c].max(q[c]);
                     }
                 }
+                let mut near: Vec<(u32, u32)> = Vec::new();
+                if !reach[pt as usize]
+                    .iter()
+                    .any(|b| (0..3).all(|c| lo[c] <= b.1[c] && b.0[c] <= hi[c]))
+                {
+                    return near; // no binned node of another piece can be in the tet's box
+                }
                 let a = lo.map(|v| (v / h).floor() as i64);
                 let b = hi.map(|v| (v / h).floor() as i64);
-                let mut near: Vec<(u32, u32)> = Vec::new();
                 if (0..3).any(|c| b[c] - a[c] > 4) {
                     return near; // a tet torn far out of shape: no contact through it
                 }
@@ -278,6 +286,47 @@ impl Contact {
                     }
                 }
                 near
+            })
+            .collect()
+    }
+
+    /// For each piece, the boxes of the nodes binned in `grid` of the other pieces that overlap
+    /// the box of its own nodes (at `x`): a tet of the piece whose box meets none of them
+    /// holds no node of another piece, and [`Contact::intrusions_into`] skips it.
+    fn reach(&self, grid: &NodeGrid, x: &[Vec3]) -> Vec<Vec<(Vec3, Vec3)>> {
+        let empty = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        let grow = |b: &mut (Vec3, Vec3), q: Vec3| {
+            for (c, &v) in q.iter().enumerate() {
+                b.0[c] = b.0[c].min(v);
+                b.1[c] = b.1[c].max(v);
+            }
+        };
+        let count = self
+            .piece_of_node
+            .iter()
+            .map(|&p| p as usize + 1)
+            .max()
+            .unwrap_or(0);
+        let mut own = vec![empty; count];
+        for (v, &p) in self.piece_of_node.iter().enumerate() {
+            grow(&mut own[p as usize], x[v]);
+        }
+        let mut binned = vec![empty; count];
+        for &v in &grid.nodes {
+            grow(
+                &mut binned[self.piece_of_node[v as usize] as usize],
+                x[v as usize],
+            );
+        }
+        let meet = |a: &(Vec3, Vec3), b: &(Vec3, Vec3)| {
+            (0..3).all(|c| a.0[c] <= b.1[c] && b.0[c] <= a.1[c])
+        };
+        (0..count)
+            .map(|p| {
+                (0..count)
+                    .filter(|&q| q != p && meet(&own[p], &binned[q]))
+                    .map(|q| binned[q])
+                    .collect()
             })
             .collect()
     }
@@ -695,6 +744,48 @@ mod tests {
                 .is_some_and(|l| l.iter().all(|&l| l > 1e-9))
         });
         assert!(!inside_b, "the node is still inside the block at {q:?}");
+    }
+
+    #[test]
+    fn intrusions_are_every_node_inside_a_tet_of_another_piece() {
+        // Three lattice blocks overlapping in part (one far off, whose box meets no other),
+        // their nodes jittered: the grid and the piece boxes must not lose a pair that
+        // testing every node against every tet finds.
+        let (v, f) = cube();
+        let block = lattice(&v, &f, LatticeSize::Cell(0.25)).unwrap();
+        let (mut x, mut tets) = (Vec::new(), Vec::new());
+        for offset in [[0.0, 0.0, 0.0], [0.37, 0.21, 0.13], [5.0, 0.0, 0.0]] {
+            let n = x.len() as u32;
+            x.extend(block.vertices.iter().map(|&p| add(p, offset)));
+            tets.extend(block.tets.iter().map(|t| t.map(|k| k + n)));
+        }
+        let mut seed = 7u64;
+        for p in &mut x {
+            for c in p.iter_mut() {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                *c += 0.02 * ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+            }
+        }
+        let mut contact = Contact::new(0.25 * 3f64.sqrt());
+        contact.refresh(&tets, x.len());
+        assert_eq!(contact.pieces(), 3);
+        let mut found = contact.intrusions(&x, &tets);
+        found.sort_unstable();
+        let mut all = Vec::new();
+        for (t, tet) in tets.iter().enumerate() {
+            let p = tet.map(|k| x[k as usize]);
+            for &v in &contact.surface_nodes {
+                if contact.piece_of_node[v as usize] != contact.piece_of_tet[t]
+                    && barycentric(p, x[v as usize]).is_some_and(|l| l.iter().all(|&l| l > 0.0))
+                {
+                    all.push((t as u32, v));
+                }
+            }
+        }
+        assert!(all.len() > 20, "the blocks overlap: {} pairs", all.len());
+        assert_eq!(found, all);
     }
 
     #[test]

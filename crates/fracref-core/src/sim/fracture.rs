@@ -260,19 +260,24 @@ impl Fracture {
         max_sep: usize,
     ) -> Vec<usize> {
         let m = stress.len();
-        // Nonlocal stress where some neighbour could reach a threshold (an upper bound test);
+        // Nonlocal stress where some neighbour could reach a threshold (an upper bound test):
+        // the neighbourhoods are symmetric, so those are the neighbours of the tets that do;
         // per tet and per face in parallel (each reads the others only), in order.
+        let mut hot = vec![false; m];
+        for (s, &ts) in tension.iter().enumerate() {
+            if ts >= self.min_threshold {
+                for &t in &self.nl[self.nl_start[s] as usize..self.nl_start[s + 1] as usize] {
+                    hot[t as usize] = true;
+                }
+            }
+        }
         let avg: Vec<Option<M3>> = (0..m)
             .into_par_iter()
             .map(|t| {
-                let range = self.nl_start[t] as usize..self.nl_start[t + 1] as usize;
-                let peak = self.nl[range.clone()]
-                    .iter()
-                    .map(|&s| tension[s as usize])
-                    .fold(0.0, f64::max);
-                if !(peak >= self.min_threshold) {
+                if !hot[t] {
                     return None;
                 }
+                let range = self.nl_start[t] as usize..self.nl_start[t + 1] as usize;
                 let mut sum = [[0.0; 3]; 3];
                 let mut wsum = 0.0;
                 for i in range {
@@ -394,7 +399,8 @@ pub(crate) fn outward_normal(p: [Vec3; 4], l: usize) -> Vec3 {
     }
 }
 
-/// For each point, the points within `radius` of it (itself included), in index order, as CSR
+/// For each point, the points within `radius` of it (itself included; symmetric: `s` is in the
+/// list of `t` exactly when `t` is in that of `s`), in index order, as CSR
 /// `(start, items, distances)`; points binned on a grid of the radius.
 fn within(centroid: &[Vec3], radius: f64) -> (Vec<u32>, Vec<u32>, Vec<f64>) {
     let key = |c: Vec3| c.map(|x| (x / radius).floor() as i64);

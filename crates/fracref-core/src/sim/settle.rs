@@ -19,6 +19,7 @@
 
 use super::contact::Contact;
 use crate::mesh::vec3::{add, sub, Vec3};
+use rayon::prelude::*;
 
 /// Contact passes per frame at most (each finds the intrusions again).
 pub(crate) const SETTLE_PASSES: usize = 12;
@@ -27,8 +28,9 @@ pub(crate) const SETTLE_PASSES: usize = 12;
 /// (about the largest rest edge). Measured on the brittle pot's drop: some 120 intrusions
 /// about 0.15 % of the object's size deep were still pushed back and forth after 16 passes.
 /// Passes cost: on the rock smash (2,800 tets, 61 frames) the 12 passes leave 0.78 % of the
-/// object's size at most (8 left 1.00 %), for a simulation 2.6 s longer than without settling
-/// (21.7 s against 19.1 s, one session).
+/// object's size at most (8 left 1.00 %). Healing and settling its frames took 6.6 s of a
+/// 24 s simulation one frame after the other, 2.9 s of 19.8 s with the frames in parallel on
+/// two cores (one session, the same output).
 const SETTLED: f64 = 0.02;
 
 /// Settle the contact in every frame of `frames` (frame-major, `rest_vertex.len()` nodes per
@@ -54,68 +56,85 @@ pub(crate) fn settle_frames(
     if !contact.active() {
         return 0.0;
     }
-    let mut deepest: f64 = 0.0;
-    for x in frames.chunks_mut(n) {
-        contact.moved_on();
-        // The frame's classes: copies of a rest vertex that coincide (only those with more
-        // than one member are listed).
-        let mut order: Vec<u32> = (0..n as u32).collect();
-        let bits = |x: &[Vec3], j: u32| x[j as usize].map(f64::to_bits);
-        order.sort_unstable_by_key(|&j| (rest_vertex[j as usize], bits(x, j), j));
-        let mut classes: Vec<Vec<u32>> = Vec::new();
-        let mut k = 0;
-        while k < order.len() {
-            let i = order[k];
-            let mut e = k + 1;
-            while e < order.len()
-                && rest_vertex[order[e] as usize] == rest_vertex[i as usize]
-                && bits(x, order[e]) == bits(x, i)
-            {
-                e += 1;
-            }
-            if e - k > 1 {
-                classes.push(order[k..e].to_vec());
-            }
-            k = e;
+    // Frames are independent: settled in parallel, each on its own copy of the contact state.
+    frames
+        .par_chunks_mut(n)
+        .map_init(
+            || contact.clone(),
+            |contact, x| settle_frame(contact, x, tets, rest_vertex, inv_mass, ground, cell),
+        )
+        .reduce(|| 0.0, f64::max)
+}
+
+/// [`settle_frames`] on one frame `x`, with `contact` refreshed on its topology.
+fn settle_frame(
+    contact: &mut Contact,
+    x: &mut [Vec3],
+    tets: &[[u32; 4]],
+    rest_vertex: &[u32],
+    inv_mass: &[f64],
+    ground: Option<f64>,
+    cell: f64,
+) -> f64 {
+    let n = rest_vertex.len();
+    contact.moved_on();
+    // The frame's classes: copies of a rest vertex that coincide (only those with more
+    // than one member are listed).
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    let bits = |x: &[Vec3], j: u32| x[j as usize].map(f64::to_bits);
+    order.sort_unstable_by_key(|&j| (rest_vertex[j as usize], bits(x, j), j));
+    let mut classes: Vec<Vec<u32>> = Vec::new();
+    let mut k = 0;
+    while k < order.len() {
+        let i = order[k];
+        let mut e = k + 1;
+        while e < order.len()
+            && rest_vertex[order[e] as usize] == rest_vertex[i as usize]
+            && bits(x, order[e]) == bits(x, i)
+        {
+            e += 1;
         }
-        // Coincident copies are one node of this frame, with their summed mass (none moves
-        // when one is held); each push on one of them moves them all.
-        let mut w = inv_mass.to_vec();
-        for c in &classes {
-            let held = c.iter().any(|&j| !(inv_mass[j as usize] > 0.0));
-            let mass: f64 = c.iter().map(|&j| 1.0 / inv_mass[j as usize]).sum();
-            for &j in c {
-                w[j as usize] = if held { 0.0 } else { 1.0 / mass };
-            }
+        if e - k > 1 {
+            classes.push(order[k..e].to_vec());
         }
-        let d = contact.resolve_until(x, &w, tets, SETTLE_PASSES, |x, start, d| {
-            for c in &classes {
-                let origin = start[c[0] as usize];
-                let mut p = origin;
-                for &j in c {
-                    p = add(p, sub(x[j as usize], origin));
-                }
-                for &j in c {
-                    x[j as usize] = p;
-                }
-            }
-            // Shallow pushes go on between pieces pressed together (each pass pushes some
-            // faces into the next piece by a little): those are left.
-            let mut go_on = d > SETTLED * cell;
-            if let Some(y) = ground {
-                // Coincident copies are at one height, so they stay together.
-                for (q, &w) in x.iter_mut().zip(&w) {
-                    if w > 0.0 && q[1] < y {
-                        q[1] = y;
-                        go_on = true;
-                    }
-                }
-            }
-            go_on
-        });
-        deepest = deepest.max(d);
+        k = e;
     }
-    deepest
+    // Coincident copies are one node of this frame, with their summed mass (none moves
+    // when one is held); each push on one of them moves them all.
+    let mut w = inv_mass.to_vec();
+    for c in &classes {
+        let held = c.iter().any(|&j| !(inv_mass[j as usize] > 0.0));
+        let mass: f64 = c.iter().map(|&j| 1.0 / inv_mass[j as usize]).sum();
+        for &j in c {
+            w[j as usize] = if held { 0.0 } else { 1.0 / mass };
+        }
+    }
+    let d = contact.resolve_until(x, &w, tets, SETTLE_PASSES, |x, start, d| {
+        for c in &classes {
+            let origin = start[c[0] as usize];
+            let mut p = origin;
+            for &j in c {
+                p = add(p, sub(x[j as usize], origin));
+            }
+            for &j in c {
+                x[j as usize] = p;
+            }
+        }
+        // Shallow pushes go on between pieces pressed together (each pass pushes some
+        // faces into the next piece by a little): those are left.
+        let mut go_on = d > SETTLED * cell;
+        if let Some(y) = ground {
+            // Coincident copies are at one height, so they stay together.
+            for (q, &w) in x.iter_mut().zip(&w) {
+                if w > 0.0 && q[1] < y {
+                    q[1] = y;
+                    go_on = true;
+                }
+            }
+        }
+        go_on
+    });
+    d
 }
 
 #[cfg(test)]

@@ -244,12 +244,26 @@ def _pyvista():
     return pv
 
 
-def _plotter(pv, **kwargs):  # noqa: ANN001, ANN202
-    """An offscreen plotter, anti-aliased by supersampling: as smooth as pyvista's default 8×
-    MSAA and, under the software rasteriser EGL falls back to, several times faster."""
-    plotter = pv.Plotter(off_screen=True, **kwargs)
-    plotter.enable_anti_aliasing("ssaa")  # (turns the theme's MSAA off)
+def _plotter(pv, size: tuple[int, int], supersample: float, **kwargs):  # noqa: ANN001, ANN202
+    """An offscreen plotter for ``size`` images supersampled ``supersample`` × (see
+    :func:`_shot`): its window that much larger, VTK's anti-aliasing off. Under the software
+    rasteriser EGL falls back to, pyvista's default 8× MSAA took several times longer; 2×
+    supersampling costs about 3/4 of VTK's SSAA pass at the same smoothness, 1.5× about 3/5."""
+    big = (round(size[0] * supersample), round(size[1] * supersample))
+    plotter = pv.Plotter(off_screen=True, window_size=big, **kwargs)
+    plotter.disable_anti_aliasing()
     return plotter
+
+
+def _shot(plotter, size: tuple[int, int]) -> np.ndarray:  # noqa: ANN001
+    """Render ``plotter`` (from :func:`_plotter`) and filter the picture down to ``size``: RGB."""
+    plotter.render()
+    image = np.asarray(plotter.screenshot(return_img=True))[..., :3]
+    if image.shape[1::-1] == tuple(size):
+        return image
+    from PIL import Image
+
+    return np.asarray(Image.fromarray(np.ascontiguousarray(image)).resize(size, Image.Resampling.LANCZOS))
 
 
 def _poly(pv, points: np.ndarray, faces: np.ndarray):  # noqa: ANN001, ANN202
@@ -259,16 +273,12 @@ def _poly(pv, points: np.ndarray, faces: np.ndarray):  # noqa: ANN001, ANN202
 
 class _Scene:
     """A plotter with a gridded ground plane and a camera that follows ``framing``, drawing
-    ``size`` images supersampled ``supersample`` × (rendered that much larger without VTK's
-    anti-aliasing, then filtered down: under the software rasteriser 2× costs about 3/4 of
-    VTK's SSAA pass at the same quality, 1.5× about 3/5)."""
+    ``size`` images supersampled ``supersample`` × (:func:`_plotter`)."""
 
     def __init__(self, pv, framing: Framing, up_axis: str, size: tuple[int, int], shape=(1, 1), supersample: float = 2.0):  # noqa: ANN001, E501
         self.pv = pv
         self.scale = supersample
-        big = (round(size[0] * supersample), round(size[1] * supersample))
-        self.plotter = pv.Plotter(off_screen=True, window_size=big, shape=shape, border=False)
-        self.plotter.disable_anti_aliasing()
+        self.plotter = _plotter(pv, size, supersample, shape=shape, border=False)
         self.plotter.set_background("white")
         self.size = size
         self.framing = framing
@@ -318,13 +328,7 @@ class _Scene:
             p.camera_position = [tuple(eye), tuple(focus), tuple(self.up)]
             p.reset_camera_clipping_range()
             self._texts[view].SetInput(title or " ")
-        p.render()
-        image = np.asarray(p.screenshot(return_img=True))[..., :3]
-        if image.shape[1::-1] == tuple(self.size):
-            return image
-        from PIL import Image
-
-        return np.asarray(Image.fromarray(np.ascontiguousarray(image)).resize(self.size, Image.Resampling.LANCZOS))
+        return _shot(p, self.size)
 
     def close(self) -> None:
         self.plotter.close()
@@ -586,7 +590,8 @@ class _Panel:
 
     def __init__(self, pv, size: tuple[int, int]):  # noqa: ANN001
         self.pv = pv
-        self.plotter = _plotter(pv, window_size=size, lighting="none")
+        self.size = size
+        self.plotter = _plotter(pv, size, 2.0, lighting="none")
         self.plotter.set_background((0.99, 0.99, 0.98), top=(0.86, 0.89, 0.93))
         for position, intensity in (((-1.0, 1.2, 0.8), 0.8), ((1.0, -0.3, 1.0), 0.45), ((0.2, 0.5, -1.0), 0.25)):
             self.plotter.add_light(pv.Light(position=position, light_type="camera light", intensity=intensity))
@@ -631,8 +636,7 @@ class _Panel:
         self.plotter.reset_camera_clipping_range()
 
     def image(self) -> np.ndarray:
-        self.plotter.render()
-        img = np.asarray(self.plotter.screenshot(return_img=True))[..., :3]
+        img = _shot(self.plotter, self.size)
         self.plotter.close()
         return img
 

@@ -17,6 +17,7 @@
 //! positional point–triangle constraint, as for the ground), with Coulomb friction on the
 //! tangential slip.
 
+use crate::mesh::bvh::Aabb;
 use crate::mesh::tet::{barycentric, RestFaces, TET_FACES};
 use crate::mesh::tri::closest_point_triangle;
 use crate::mesh::vec3::{add, dot, norm, scale, sub, Vec3};
@@ -259,10 +260,8 @@ impl Contact {
                     }
                 }
                 let mut near: Vec<(u32, u32)> = Vec::new();
-                if !reach[pt as usize]
-                    .iter()
-                    .any(|b| (0..3).all(|c| lo[c] <= b.1[c] && b.0[c] <= hi[c]))
-                {
+                let tet_box = Aabb { lo, hi };
+                if !reach[pt as usize].iter().any(|b| b.overlaps(&tet_box)) {
                     return near; // no binned node of another piece can be in the tet's box
                 }
                 let a = lo.map(|v| (v / h).floor() as i64);
@@ -293,38 +292,25 @@ impl Contact {
     /// For each piece, the boxes of the nodes binned in `grid` of the other pieces that overlap
     /// the box of its own nodes (at `x`): a tet of the piece whose box meets none of them
     /// holds no node of another piece, and [`Contact::intrusions_into`] skips it.
-    fn reach(&self, grid: &NodeGrid, x: &[Vec3]) -> Vec<Vec<(Vec3, Vec3)>> {
-        let empty = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        let grow = |b: &mut (Vec3, Vec3), q: Vec3| {
-            for (c, &v) in q.iter().enumerate() {
-                b.0[c] = b.0[c].min(v);
-                b.1[c] = b.1[c].max(v);
-            }
-        };
+    fn reach(&self, grid: &NodeGrid, x: &[Vec3]) -> Vec<Vec<Aabb>> {
         let count = self
             .piece_of_node
             .iter()
             .map(|&p| p as usize + 1)
             .max()
             .unwrap_or(0);
-        let mut own = vec![empty; count];
+        let mut own = vec![Aabb::EMPTY; count];
         for (v, &p) in self.piece_of_node.iter().enumerate() {
-            grow(&mut own[p as usize], x[v]);
+            own[p as usize].grow(x[v]);
         }
-        let mut binned = vec![empty; count];
+        let mut binned = vec![Aabb::EMPTY; count];
         for &v in &grid.nodes {
-            grow(
-                &mut binned[self.piece_of_node[v as usize] as usize],
-                x[v as usize],
-            );
+            binned[self.piece_of_node[v as usize] as usize].grow(x[v as usize]);
         }
-        let meet = |a: &(Vec3, Vec3), b: &(Vec3, Vec3)| {
-            (0..3).all(|c| a.0[c] <= b.1[c] && b.0[c] <= a.1[c])
-        };
         (0..count)
             .map(|p| {
                 (0..count)
-                    .filter(|&q| q != p && meet(&own[p], &binned[q]))
+                    .filter(|&q| q != p && own[p].overlaps(&binned[q]))
                     .map(|q| binned[q])
                     .collect()
             })

@@ -28,9 +28,7 @@ pub(crate) const SETTLE_PASSES: usize = 12;
 /// (about the largest rest edge). Measured on the brittle pot's drop: some 120 intrusions
 /// about 0.15 % of the object's size deep were still pushed back and forth after 16 passes.
 /// Passes cost: on the rock smash (2,800 tets, 61 frames) the 12 passes leave 0.78 % of the
-/// object's size at most (8 left 1.00 %). Healing and settling its frames took 6.6 s of a
-/// 24 s simulation one frame after the other, 2.9 s of 19.8 s with the frames in parallel on
-/// two cores (one session, the same output).
+/// object's size at most (8 left 1.00 %).
 const SETTLED: f64 = 0.02;
 
 /// Settle the contact in every frame of `frames` (frame-major, `rest_vertex.len()` nodes per

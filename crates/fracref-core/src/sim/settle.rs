@@ -18,126 +18,145 @@
 //! mass, and move together, so no gap opens before a crack's time.
 
 use super::contact::Contact;
+use super::solver::{keep_volume, M3};
 use crate::mesh::vec3::{add, sub, Vec3};
 use rayon::prelude::*;
 
-/// Contact passes per frame at most (each finds the intrusions again).
-pub(crate) const SETTLE_PASSES: usize = 12;
+/// Contact passes per frame at most (each finds the intrusions again). Most frames settle in
+/// a few; with 12, one frame of the armadillo drop kept a node 1.03 % of the object's size
+/// deep (0.30 % with 20). Frames that settle early stop early, so the bound costs little.
+pub(crate) const SETTLE_PASSES: usize = 20;
 
 /// A frame is settled when a pass pushes nothing deeper than this fraction of the grid cell
 /// (about the largest rest edge). Measured on the brittle pot's drop: some 120 intrusions
 /// about 0.15 % of the object's size deep were still pushed back and forth after 16 passes.
-/// Passes cost: on the rock smash (2,800 tets, 61 frames) the 12 passes leave 0.78 % of the
+/// Passes cost: on the rock smash (2,800 tets, 61 frames) 12 passes left 0.78 % of the
 /// object's size at most (8 left 1.00 %).
 const SETTLED: f64 = 0.02;
 
-/// Settle the contact in every frame of `frames` (frame-major, `rest_vertex.len()` nodes per
-/// frame) on the topology `tets`: push out the nodes that intrude into tets of other pieces,
-/// and keep nodes above the `ground`. Pushes share the depth
-/// by `inv_mass` (per node; 0 for gripped and prescribed nodes, which do not move), as in the
-/// simulation, so the centre of mass of two pieces pushed apart stays where it was. Returns the
-/// deepest intrusion found, in scene units.
-pub(crate) fn settle_frames(
-    frames: &mut [Vec3],
-    tets: &[[u32; 4]],
-    rest_vertex: &[u32],
-    inv_mass: &[f64],
-    ground: Option<f64>,
-    cell: f64,
-) -> f64 {
-    let n = rest_vertex.len();
-    if n == 0 {
-        return 0.0;
-    }
-    let mut contact = Contact::new(cell);
-    contact.refresh(tets, n);
-    if !contact.active() {
-        return 0.0;
-    }
-    // Frames are independent: settled in parallel, each on its own copy of the contact state.
-    frames
-        .par_chunks_mut(n)
-        .map_init(
-            || contact.clone(),
-            |contact, x| settle_frame(contact, x, tets, rest_vertex, inv_mass, ground, cell),
-        )
-        .reduce(|| 0.0, f64::max)
+/// While settling, a tet squeezed below this fraction of its rest volume is pushed back to it.
+/// Lower than the simulation's limit ([`super::solver::MIN_VOLUME`], 0.3): settling has only
+/// to keep its pushes from flattening or inverting a tet, and each volume push undoes part of
+/// a contact push, so it acts on nearly flat tets alone.
+const SETTLE_MIN_VOLUME: f64 = 0.1;
+
+/// What settling needs of the final topology.
+pub(crate) struct Settling<'a> {
+    /// The tets, and the rest vertex of each node.
+    pub tets: &'a [[u32; 4]],
+    pub rest_vertex: &'a [u32],
+    /// Per node: 0 for gripped and prescribed nodes, which do not move. Pushes share the
+    /// depth by it, as in the simulation, so the centre of mass of two pieces pushed apart
+    /// stays where it was.
+    pub inv_mass: &'a [f64],
+    /// Nodes are kept above it.
+    pub ground: Option<f64>,
+    /// The contact grid's cell (about the largest rest edge).
+    pub cell: f64,
+    /// For elastic materials, per tet: `Dm⁻¹` of its rest shape and its mean rest edge; a
+    /// volume limit ([`SETTLE_MIN_VOLUME`]) then holds after every pass, as in the simulation
+    /// (a push out of another piece inverted a tet of a flying piece for the rest of a clip).
+    /// `None` for plastic materials, whose rest shapes flow.
+    pub rest_shapes: Option<&'a [(M3, f64)]>,
 }
 
-/// [`settle_frames`] on one frame `x`, with `contact` refreshed on its topology.
-fn settle_frame(
-    contact: &mut Contact,
-    x: &mut [Vec3],
-    tets: &[[u32; 4]],
-    rest_vertex: &[u32],
-    inv_mass: &[f64],
-    ground: Option<f64>,
-    cell: f64,
-) -> f64 {
-    let n = rest_vertex.len();
-    contact.moved_on();
-    // The frame's classes: copies of a rest vertex that coincide (only those with more
-    // than one member are listed).
-    let mut order: Vec<u32> = (0..n as u32).collect();
-    let bits = |x: &[Vec3], j: u32| x[j as usize].map(f64::to_bits);
-    order.sort_unstable_by_key(|&j| (rest_vertex[j as usize], bits(x, j), j));
-    let mut classes: Vec<Vec<u32>> = Vec::new();
-    let mut k = 0;
-    while k < order.len() {
-        let i = order[k];
-        let mut e = k + 1;
-        while e < order.len()
-            && rest_vertex[order[e] as usize] == rest_vertex[i as usize]
-            && bits(x, order[e]) == bits(x, i)
-        {
-            e += 1;
+impl Settling<'_> {
+    /// Settle the contact in every frame of `frames` (frame-major, `rest_vertex.len()` nodes
+    /// per frame): push out the nodes that intrude into tets of other pieces, and keep nodes
+    /// above the ground. Returns the deepest intrusion found, in scene units.
+    pub(crate) fn frames(&self, frames: &mut [Vec3]) -> f64 {
+        let n = self.rest_vertex.len();
+        if n == 0 {
+            return 0.0;
         }
-        if e - k > 1 {
-            classes.push(order[k..e].to_vec());
+        let mut contact = Contact::new(self.cell);
+        contact.refresh(self.tets, n);
+        if !contact.active() {
+            return 0.0;
         }
-        k = e;
+        // Frames are independent: settled in parallel, each on its own copy of the contact
+        // state.
+        frames
+            .par_chunks_mut(n)
+            .map_init(|| contact.clone(), |contact, x| self.frame(contact, x))
+            .reduce(|| 0.0, f64::max)
     }
-    // Coincident copies are one node of this frame, with their summed mass (none moves
-    // when one is held); each push on one of them moves them all.
-    let mut w = inv_mass.to_vec();
-    for c in &classes {
-        let held = c.iter().any(|&j| !(inv_mass[j as usize] > 0.0));
-        let mass: f64 = c.iter().map(|&j| 1.0 / inv_mass[j as usize]).sum();
-        for &j in c {
-            w[j as usize] = if held { 0.0 } else { 1.0 / mass };
+
+    /// [`Settling::frames`] on one frame `x`, with `contact` refreshed on its topology.
+    fn frame(&self, contact: &mut Contact, x: &mut [Vec3]) -> f64 {
+        let (tets, rest_vertex, inv_mass) = (self.tets, self.rest_vertex, self.inv_mass);
+        let n = rest_vertex.len();
+        contact.moved_on();
+        // The frame's classes: copies of a rest vertex that coincide (only those with more
+        // than one member are listed).
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        let bits = |x: &[Vec3], j: u32| x[j as usize].map(f64::to_bits);
+        order.sort_unstable_by_key(|&j| (rest_vertex[j as usize], bits(x, j), j));
+        let mut classes: Vec<Vec<u32>> = Vec::new();
+        let mut k = 0;
+        while k < order.len() {
+            let i = order[k];
+            let mut e = k + 1;
+            while e < order.len()
+                && rest_vertex[order[e] as usize] == rest_vertex[i as usize]
+                && bits(x, order[e]) == bits(x, i)
+            {
+                e += 1;
+            }
+            if e - k > 1 {
+                classes.push(order[k..e].to_vec());
+            }
+            k = e;
         }
-    }
-    let d = contact.resolve_until(x, &w, tets, SETTLE_PASSES, |x, start, d| {
+        // Coincident copies are one node of this frame, with their summed mass (none moves
+        // when one is held); each push on one of them moves them all.
+        let mut w = inv_mass.to_vec();
         for c in &classes {
-            let origin = start[c[0] as usize];
-            let mut p = origin;
+            let held = c.iter().any(|&j| !(inv_mass[j as usize] > 0.0));
+            let mass: f64 = c.iter().map(|&j| 1.0 / inv_mass[j as usize]).sum();
             for &j in c {
-                p = add(p, sub(x[j as usize], origin));
-            }
-            for &j in c {
-                x[j as usize] = p;
+                w[j as usize] = if held { 0.0 } else { 1.0 / mass };
             }
         }
-        // Shallow pushes go on between pieces pressed together (each pass pushes some
-        // faces into the next piece by a little): those are left.
-        let mut go_on = d > SETTLED * cell;
-        if let Some(y) = ground {
-            // Coincident copies are at one height, so they stay together.
-            for (q, &w) in x.iter_mut().zip(&w) {
-                if w > 0.0 && q[1] < y {
-                    q[1] = y;
-                    go_on = true;
+        contact.resolve_until(x, &w, tets, SETTLE_PASSES, |x, start, d| {
+            // Shallow pushes go on between pieces pressed together (each pass pushes some
+            // faces into the next piece by a little): those are left.
+            let mut go_on = d > SETTLED * self.cell;
+            if let Some(shapes) = self.rest_shapes {
+                for (t, tet) in tets.iter().enumerate() {
+                    if tet.iter().any(|&j| x[j as usize] != start[j as usize]) {
+                        let (b, edge) = &shapes[t];
+                        keep_volume(x, &w, *tet, b, *edge, SETTLE_MIN_VOLUME, self.ground);
+                    }
                 }
             }
-        }
-        go_on
-    });
-    d
+            for c in &classes {
+                let origin = start[c[0] as usize];
+                let mut p = origin;
+                for &j in c {
+                    p = add(p, sub(x[j as usize], origin));
+                }
+                for &j in c {
+                    x[j as usize] = p;
+                }
+            }
+            if let Some(y) = self.ground {
+                // Coincident copies are at one height, so they stay together.
+                for (q, &w) in x.iter_mut().zip(&w) {
+                    if w > 0.0 && q[1] < y {
+                        q[1] = y;
+                        go_on = true;
+                    }
+                }
+            }
+            go_on
+        })
+    }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{settle_frames, SETTLED};
+    use super::{Settling, SETTLED};
     use crate::mesh::tet::barycentric;
     use crate::mesh::vec3::{dot, norm, sub, Vec3};
 
@@ -174,7 +193,15 @@ mod tests {
         let untouched = frames.clone();
         frames.extend(frame(tip));
         let inv_mass = vec![1.0; rest_vertex.len()];
-        let deepest = settle_frames(&mut frames, &tets, &rest_vertex, &inv_mass, Some(-1.0), 1.0);
+        let settling = Settling {
+            tets: &tets,
+            rest_vertex: &rest_vertex,
+            inv_mass: &inv_mass,
+            ground: Some(-1.0),
+            cell: 1.0,
+            rest_shapes: None,
+        };
+        let deepest = settling.frames(&mut frames);
         assert!(deepest > 0.0);
         let n = rest_vertex.len();
         assert_eq!(

@@ -42,7 +42,7 @@ use super::contact::Contact;
 use super::fracture::Fracture;
 use super::heal::heal_slits;
 use super::lattice::tet_components;
-use super::settle::settle_frames;
+use super::settle::Settling;
 use super::{Material, Scene, SimError};
 use crate::lowres::LowresAnimation;
 use crate::mesh::tet::{duplicate_nodes, signed_volume, RestFaces};
@@ -125,8 +125,22 @@ const PLASTIC_EVERY: usize = 4;
 /// between a plate and the ground fought the flow and stretched edges past `max_stretch`.
 pub const MIN_VOLUME: f64 = 0.3;
 
+/// The volume limit moves a node by at most this fraction of its tet's mean rest edge per
+/// call (see [`keep_volume`]).
+const VOLUME_STEP: f64 = 0.5;
+
 /// Smallest mass and stiffness weight of a tet, however little of it lies inside the surface.
 pub const MIN_WEIGHT: f64 = 0.05;
+
+/// The edge matrix `[p1 − p0, p2 − p0, p3 − p0]` (edges as columns) of a tet's corners `p`.
+fn edge_matrix(p: [Vec3; 4]) -> M3 {
+    let (e1, e2, e3) = (sub(p[1], p[0]), sub(p[2], p[0]), sub(p[3], p[0]));
+    [
+        [e1[0], e2[0], e3[0]],
+        [e1[1], e2[1], e3[1]],
+        [e1[2], e2[2], e3[2]],
+    ]
+}
 
 fn mat_mul(a: &M3, b: &M3) -> M3 {
     let mut c = [[0.0; 3]; 3];
@@ -275,13 +289,7 @@ impl State {
         for (t, tet) in scene.tets.iter().enumerate() {
             let p = tet.map(|v| scene.rest[v as usize]);
             rest_edges.push(EDGES.map(|(a, c)| distance(p[a], p[c])));
-            let (e1, e2, e3) = (sub(p[1], p[0]), sub(p[2], p[0]), sub(p[3], p[0]));
-            let dm = [
-                [e1[0], e2[0], e3[0]],
-                [e1[1], e2[1], e3[1]],
-                [e1[2], e2[2], e3[2]],
-            ];
-            b.push(inverse(&dm).expect("checked non-degenerate"));
+            b.push(inverse(&edge_matrix(p)).expect("checked non-degenerate"));
             let w = signed_volume(p[0], p[1], p[2], p[3])
                 * scene.inside_fraction[t].clamp(MIN_WEIGHT, 1.0);
             tet_weight.push(w);
@@ -334,13 +342,7 @@ impl State {
 
     /// The deformed edge matrix `Ds` of tet `t`.
     fn shape(&self, t: usize) -> M3 {
-        let [i0, i1, i2, i3] = self.tets[t].map(|n| self.x[n as usize]);
-        let (e1, e2, e3) = (sub(i1, i0), sub(i2, i0), sub(i3, i0));
-        [
-            [e1[0], e2[0], e3[0]],
-            [e1[1], e2[1], e3[1]],
-            [e1[2], e2[2], e3[2]],
-        ]
+        edge_matrix(self.tets[t].map(|n| self.x[n as usize]))
     }
 
     /// One XPBD update of the constraint with value `c` and `∂C/∂F = g` on tet `t`.
@@ -381,7 +383,8 @@ impl State {
 
 impl State {
     /// A tet squeezed below `j_min` of its (plastic) rest volume, or inverted, is pushed back
-    /// to `j_min` at once: a hard constraint on det F, after the ground has pushed its nodes
+    /// to `j_min` (within a bounded move per call, below): a hard constraint on det F, after
+    /// the ground has pushed its nodes
     /// up and before contact between pieces (which can still squeeze a tet again: 0–3 tets
     /// per scenario in `bench/simulate.py`; run last instead, it fought the ground and left
     /// nodes 12 % of the object's size below it on the bunny smash). Nodes resting on the
@@ -389,24 +392,77 @@ impl State {
     /// did: 47 tets of the dropped pot had zero volume on impact); a tet lying with all four
     /// nodes on the ground is left as it is.
     fn keep_volume(&mut self, t: usize, j_min: f64, ground: Option<f64>) {
-        let f = self.deformation(t);
-        let j = det(&f);
-        if !(j < j_min) {
-            return;
+        let mean_edge = self.rest_edges[t].iter().sum::<f64>() / 6.0;
+        keep_volume(
+            &mut self.x,
+            &self.inv_mass,
+            self.tets[t],
+            &self.b[t],
+            mean_edge,
+            j_min,
+            ground,
+        );
+    }
+}
+
+/// [`State::keep_volume`] on positions `x` with inverse masses `inv_mass`, for the tet `tet`
+/// with `B = Dm⁻¹` (of its rest shape) and mean rest edge `mean_edge`: the volume limit of the
+/// simulation, and of settling ([`super::settle`]).
+pub(crate) fn keep_volume(
+    x: &mut [Vec3],
+    inv_mass: &[f64],
+    tet: [u32; 4],
+    b: &M3,
+    mean_edge: f64,
+    j_min: f64,
+    ground: Option<f64>,
+) {
+    let shape = |x: &[Vec3]| mat_mul(&edge_matrix(tet.map(|n| x[n as usize])), b);
+    let f = shape(x);
+    let j = det(&f);
+    if !(j < j_min) {
+        return;
+    }
+    // Nodes resting on the ground are held.
+    let w = tet.map(|n| {
+        let n = n as usize;
+        if ground.is_some_and(|y| x[n][1] <= y) {
+            0.0
+        } else {
+            inv_mass[n]
         }
-        let tet = self.tets[t];
-        let saved = tet.map(|n| self.inv_mass[n as usize]);
-        if let Some(y) = ground {
-            for &n in &tet {
-                if self.x[n as usize][1] <= y {
-                    self.inv_mass[n as usize] = 0.0;
-                }
-            }
-        }
-        // Hard (no compliance, no damping): the time step does not enter.
-        self.project(t, j - j_min, &cofactor(&f), 0.0, 0.0, 1.0);
-        for (k, &n) in tet.iter().enumerate() {
-            self.inv_mass[n as usize] = saved[k];
+    });
+    // Hard, and bounded: det F is cubic in the positions, and one linearised step from a
+    // crushed tet, where its gradient is small, can throw a node several edges (measured on a
+    // dropped penguin: 0.42 units, two edges, in one call, which stretched the 32-tet piece
+    // breaking off there 5.7 × for a frame; a smashed boot, 33 ×). So the step is shortened
+    // to move no node more than VOLUME_STEP × the mean rest edge; a tet that needs more is
+    // pushed on in the next iteration. (Steps of a quarter edge re-linearised up to 8 or 32
+    // times, or of a whole edge, left more inverted tets or larger stretches over ten drops
+    // and smashes of real meshes.)
+    let cap = VOLUME_STEP * mean_edge;
+    // ∂C/∂x_i of C = det F − j_min: the columns of cof(F) Bᵀ, minus their sum for node 0.
+    let gb = mat_mul(&cofactor(&f), &transpose(b));
+    let (g1, g2, g3) = (col(&gb, 0), col(&gb, 1), col(&gb, 2));
+    let grads = [scale(add(add(g1, g2), g3), -1.0), g1, g2, g3];
+    let wsum: f64 = (0..4).map(|k| w[k] * dot(grads[k], grads[k])).sum();
+    if !(wsum > 1e-30) {
+        return;
+    }
+    let mut dlambda = (j_min - j) / wsum;
+    let longest = (0..4)
+        .map(|k| w[k] * norm(grads[k]) * dlambda)
+        .fold(0.0, f64::max);
+    if longest > cap {
+        dlambda *= cap / longest;
+    }
+    if !dlambda.is_finite() {
+        return;
+    }
+    for k in 0..4 {
+        if w[k] > 0.0 {
+            let n = tet[k] as usize;
+            x[n] = add(x[n], scale(grads[k], w[k] * dlambda));
         }
     }
 }
@@ -900,14 +956,35 @@ impl<'a> Run<'a> {
             |j| fixed[healed.rest_vertex[j] as usize],
         );
         let mut frames_out = healed.frames;
-        let settled = settle_frames(
-            &mut frames_out,
-            &healed.tets,
-            &healed.rest_vertex,
-            &inv_mass,
-            scene.ground,
-            self.contact.cell(),
-        );
+        // The volume limit holds while settling, on the rest shapes, as in the simulation
+        // (elastic materials only: it is not applied to plastic flow).
+        let rest_shapes: Option<Vec<(M3, f64)>> = self.plastic.is_none().then(|| {
+            healed
+                .tets
+                .iter()
+                .map(|tet| {
+                    let p = tet.map(|j| scene.rest[healed.rest_vertex[j as usize] as usize]);
+                    let edge = EDGES
+                        .iter()
+                        .map(|&(a, c)| distance(p[a], p[c]))
+                        .sum::<f64>()
+                        / 6.0;
+                    (
+                        inverse(&edge_matrix(p)).expect("checked non-degenerate"),
+                        edge,
+                    )
+                })
+                .collect()
+        });
+        let settled = Settling {
+            tets: &healed.tets,
+            rest_vertex: &healed.rest_vertex,
+            inv_mass: &inv_mass,
+            ground: scene.ground,
+            cell: self.contact.cell(),
+            rest_shapes: rest_shapes.as_deref(),
+        }
+        .frames(&mut frames_out);
         let tets = healed.tets;
         let n = healed.rest_vertex.len();
         let rest_positions: Vec<Vec3> = healed
@@ -1216,4 +1293,88 @@ fn split(st: &mut State, faces: &RestFaces, flagged: &[bool]) {
     st.tets = tets;
     st.rest_vertex = rest_vertex;
     st.update_masses();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{
+        cofactor, det, distance, edge_matrix, inverse, keep_volume, mat_mul, transpose, EDGES,
+        MIN_VOLUME, VOLUME_STEP,
+    };
+    use crate::mesh::vec3::{norm, Vec3};
+
+    const REST: [Vec3; 4] = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+
+    /// The volume limit on one free tet of rest corners [`REST`] deformed to `x`: the new
+    /// corners, det F after, and the largest move of a corner.
+    fn limited(x: [Vec3; 4]) -> ([Vec3; 4], f64, f64) {
+        let b = inverse(&edge_matrix(REST)).unwrap();
+        let edge = EDGES
+            .map(|(a, c)| distance(REST[a], REST[c]))
+            .iter()
+            .sum::<f64>()
+            / 6.0;
+        let mut y = x.to_vec();
+        keep_volume(&mut y, &[1.0; 4], [0, 1, 2, 3], &b, edge, MIN_VOLUME, None);
+        let y: [Vec3; 4] = [y[0], y[1], y[2], y[3]];
+        let j = det(&mat_mul(&edge_matrix(y), &b));
+        let moved = (0..4).map(|k| distance(y[k], x[k])).fold(0.0, f64::max);
+        (y, j, moved)
+    }
+
+    #[test]
+    fn a_squeezed_tet_is_pushed_back_to_the_volume_limit_in_one_call() {
+        // Flattened to 20 % of its height: the push is short, so it is taken whole (one
+        // linearised step of the cubic det F: to the limit within a little).
+        let (_, j, moved) = limited([REST[0], REST[1], REST[2], [0.0, 0.0, 0.2]]);
+        assert!((j - MIN_VOLUME).abs() < 0.01, "det F {j}");
+        assert!(moved < 0.2);
+    }
+
+    #[test]
+    fn a_crushed_tet_never_throws_a_node_further_than_the_step_bound() {
+        // Crushed almost onto a line, where the gradient of det F nearly vanishes: one
+        // linearised step from here would move a node by tens of edges.
+        let x = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.5, 1e-3, 0.0],
+            [0.5, 0.0, 1e-3],
+        ];
+        let b = inverse(&edge_matrix(REST)).unwrap();
+        let f = mat_mul(&edge_matrix(x), &b);
+        let gb = mat_mul(&cofactor(&f), &transpose(&b));
+        let cols: Vec<Vec3> = (0..3).map(|c| [gb[0][c], gb[1][c], gb[2][c]]).collect();
+        let g0: Vec3 = [0, 1, 2].map(|r| -(cols[0][r] + cols[1][r] + cols[2][r]));
+        let grads = [g0, cols[0], cols[1], cols[2]];
+        let wsum: f64 = grads
+            .iter()
+            .map(|g| g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+            .sum();
+        let linear =
+            grads.iter().map(|g| norm(*g)).fold(0.0, f64::max) * (MIN_VOLUME - det(&f)) / wsum;
+        let edge = EDGES
+            .map(|(a, c)| distance(REST[a], REST[c]))
+            .iter()
+            .sum::<f64>()
+            / 6.0;
+        assert!(
+            linear > 10.0 * edge,
+            "the case must be one that throws ({linear})"
+        );
+
+        let (_, j, moved) = limited(x);
+        let bound = VOLUME_STEP * edge;
+        assert!(moved <= bound + 1e-12, "moved {moved}, bound {bound}");
+        assert!(
+            j > det(&f),
+            "the push must still restore volume ({} → {j})",
+            det(&f)
+        );
+    }
 }

@@ -4,7 +4,8 @@
 use std::path::PathBuf;
 
 use fracref_core::export::{
-    move_normals as core_move_normals, write_frames, FrameJob, SequenceMesh, Topology,
+    move_normals as core_move_normals, smooth_fans as core_smooth_fans, write_frames, FrameJob,
+    SequenceMesh, Topology,
 };
 use numpy::{
     PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods,
@@ -252,8 +253,31 @@ fn move_normals(
         .map_err(input_error)
 }
 
+/// The smooth fan of every face corner, (3m,) uint32: see
+/// `fracref_core::export::smooth_fans`. `faces` (m, 3) uint32 (global vertex ids), `kind`
+/// (m,) uint8, `unit_normals` (m, 3) float64.
+#[pyfunction]
+fn smooth_fans<'py>(
+    py: Python<'py>,
+    faces: PyReadonlyArray2<'py, u32>,
+    kind: PyReadonlyArray1<'py, u8>,
+    unit_normals: PyReadonlyArray2<'py, f64>,
+    cos_crease: f64,
+) -> PyResult<Bound<'py, numpy::PyArray1<u32>>> {
+    let (f, k, n) = (
+        rows::<u32, 3>("faces", &faces)?,
+        flat("kind", &kind)?,
+        rows::<f64, 3>("unit_normals", &unit_normals)?,
+    );
+    let fan = py
+        .detach(|| core_smooth_fans(f, k, n, cos_crease))
+        .map_err(input_error)?;
+    Ok(numpy::PyArray1::from_vec(py, fan))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySequenceWriter>()?;
     m.add_function(wrap_pyfunction!(move_normals, m)?)?;
+    m.add_function(wrap_pyfunction!(smooth_fans, m)?)?;
     Ok(())
 }

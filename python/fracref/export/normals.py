@@ -1,6 +1,7 @@
 """Face-corner normals of exported fragments, for every frame.
 
-Corners are grouped once, at rest, into **smooth fans**: two faces around a vertex share a
+Corners are grouped once, at rest, into **smooth fans** (in the core,
+``_core.smooth_fans``): two faces around a vertex share a
 normal when they meet along an edge of the same face kind whose dihedral angle is below the
 crease angle, so the crack edges (where an exterior face meets a fracture face) and E's own
 sharp features stay sharp. Each fan's rest normal is the area-weighted mean of its faces'
@@ -51,44 +52,6 @@ def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 def _unit(x: np.ndarray) -> np.ndarray:
     n = np.sqrt((x * x).sum(axis=-1))[..., None]
     return x / np.where(n > 0, n, 1.0)
-
-
-def _components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Labels 0..k-1 of the connected components of ``count`` nodes joined by pairs (a, b),
-    numbered in order of their smallest node (deterministic). SciPy's union-find when it is
-    installed, else label propagation with pointer jumping (the same labels)."""
-    try:
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-    except ImportError:
-        return _components_numpy(count, a, b)
-    graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(count, count))
-    _, label = connected_components(graph, directed=False)
-    # Renumber by smallest node: the first occurrence of each label in node order.
-    _, first, inverse = np.unique(label, return_index=True, return_inverse=True)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
-    return rank[inverse.reshape(-1)]
-
-
-def _components_numpy(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """:func:`_components` without SciPy."""
-    label = np.arange(count)
-    while True:
-        lo = np.minimum(label[a], label[b])
-        new = label.copy()
-        np.minimum.at(new, a, lo)
-        np.minimum.at(new, b, lo)
-        while True:  # pointer jumping to the root
-            jumped = new[new]
-            if np.array_equal(jumped, new):
-                break
-            new = jumped
-        if np.array_equal(new, label):
-            break
-        label = new
-    _, dense = np.unique(label, return_inverse=True)
-    return dense.reshape(-1)
 
 
 def _cofactors(D: np.ndarray) -> np.ndarray:
@@ -162,34 +125,14 @@ class CornerNormals:
         Gn = np.concatenate(gn_parts) if gn_parts else np.zeros((0, 3))
         del gi_parts, gn_parts
 
-        # Smooth edges: the two faces of an edge, same kind, angle below the crease.
+        # Smooth fans (in the core): corners around a vertex joined through edges whose two
+        # faces are of one kind and meet below the crease angle, numbered by first corner.
         a = F.reshape(-1)
-        b = F[:, [1, 2, 0]].reshape(-1)
-        del F
-        key = np.minimum(a, b) * (len(V) + 1) + np.maximum(a, b)
-        order = np.argsort(key, kind="stable").astype(np.int32)
-        ks = key[order]
-        del key
-        pair = np.flatnonzero(ks[1:] == ks[:-1])
-        del ks
-        h1, h2 = order[pair], order[pair + 1]  # the two half-edges of an edge
-        del order, pair
-        f1, f2 = h1 // 3, h2 // 3
-        cos = np.einsum("ij,ij->i", fn[f1], fn[f2])
-        smooth = (kind[f1] == kind[f2]) & (cos >= np.cos(np.radians(crease_degrees)))
-        del f1, f2, cos, fn
-        h1, h2 = h1[smooth], h2[smooth]
-        del smooth
-        # Join the corners of each of the edge's two vertices in its two faces (matched by
-        # vertex, so this holds whatever the faces' orientation). The corner of a half-edge's
-        # start vertex is the half-edge itself; that of its end vertex is the next one.
-        nxt = lambda h: h - h % 3 + (h % 3 + 1) % 3  # noqa: E731
-        x, y = a[h1], b[h1]
-        ua = np.concatenate([h1, nxt(h1)])
-        ub = np.concatenate([np.where(a[h2] == x, h2, nxt(h2)), np.where(a[h2] == y, h2, nxt(h2))])
-        del x, y, h1, h2, b
-        fan = _components(3 * m, ua, ub) if m else np.zeros(0, dtype=np.int64)
-        del ua, ub
+        fan = np.asarray(
+            _core.smooth_fans(np.ascontiguousarray(F, dtype=np.uint32), np.ascontiguousarray(kind, dtype=np.uint8), fn, float(np.cos(np.radians(crease_degrees)))),
+            dtype=np.int64,
+        )
+        del F, fn
 
         # Corners with E's normal get one value per (vertex, normal), apart from the fans.
         flat_given = np.zeros(3 * m, dtype=bool)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import os
 import re
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -225,6 +226,22 @@ def frames_with_velocity(rig: Rig, anim: LowresAnimation) -> Iterator[tuple[int,
         prev, cur = cur, nxt
 
 
+def _computed_ahead(it: Iterator) -> Iterator:
+    """The items of ``it``, each computed on a worker thread while the caller still handles
+    the one before: the frame's positions and normals (Rust, without the GIL) then overlap
+    the USD writes of the previous frame (which hold it). The item before the one handed out
+    must stay valid while the next is computed (double buffers)."""
+    end = object()
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="fracref-usd") as pool:
+        ahead = pool.submit(next, it, end)
+        while True:
+            item = ahead.result()
+            if item is end:
+                return
+            ahead = pool.submit(next, it, end)
+            yield item
+
+
 def _lookahead(it: Iterator) -> Iterator:
     """``it`` followed by one ``None``."""
     yield from it
@@ -343,7 +360,11 @@ def write_usd(
                     for k, t, x, v in frames_with_velocity(rig, anim)
                 )
             else:
-                stream = ((k, t, x, e, None) for k, t, x, e in rig.frames_f32(anim))
+                stream = ((k, t, x, e, None) for k, t, x, e in rig.frames_f32(anim, buffers=2))
+            # Each frame's normals are computed with its positions, ahead of its writes.
+            stream = _computed_ahead(
+                (k, t, x, e, v, motion.values(anim.frames[k], anim.times[k]) if motion is not None else None) for k, t, x, e, v in stream
+            )
             # Time samples go straight into the layer (Sdf), which skips the Usd layer
             # resolution per call; the arrays are copied into Vt arrays, so reusing the
             # evaluation buffer is safe.
@@ -351,9 +372,8 @@ def write_usd(
             n_paths = [a.GetPath() for a in normal_attrs]
             n_slices = corner_normals.fragment_slices if corner_normals is not None else []
             pending = 0
-            for k, _t, x32, extents, v32 in stream:
+            for k, _t, x32, extents, v32, nvals in stream:
                 tc = codes[k]
-                nvals = motion.values(anim.frames[k], anim.times[k]) if motion is not None else None
                 with Sdf.ChangeBlock():
                     for i, sl in enumerate(slices):
                         p_path, e_path, v_path = paths[i]

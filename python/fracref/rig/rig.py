@@ -123,20 +123,21 @@ class Rig:
             t = float(anim.times[k])
             yield k, t, self.evaluate(anim.frames[k], t)
 
-    def frames_f32(self, anim: LowresAnimation) -> Iterator[tuple[int, float, np.ndarray, np.ndarray]]:
+    def frames_f32(self, anim: LowresAnimation, buffers: int = 1) -> Iterator[tuple[int, float, np.ndarray, np.ndarray]]:
         """Stream ``(frame index, time, positions (n, 3) float32, extents (P, 2, 3) float32)``
-        for export: positions are rounded to float32 in Rust and written into **one buffer
-        reused for every frame** (copy it to keep it); ``extents[i]`` is the (min, max) corner
-        of fragment ``i``."""
+        for export: positions are rounded to float32 in Rust and written into **buffers reused
+        in turn** (``buffers`` of them: a frame stays valid until ``buffers`` more are taken;
+        copy it to keep it); ``extents[i]`` is the (min, max) corner of fragment ``i``."""
         if anim.node_count != self.node_count:
             raise InputError(
                 f"the animation has {anim.node_count} nodes but the rig was bound to one with "
                 f"{self.node_count}; bind again for this animation"
             )
-        out = np.empty((len(self), 3), dtype=np.float32)
+        outs = [np.empty((len(self), 3), dtype=np.float32) for _ in range(max(1, int(buffers)))]
         for k in range(anim.frame_count):
             t = float(anim.times[k])
             frame = np.ascontiguousarray(anim.frames[k], dtype=np.float64)
+            out = outs[k % len(outs)]
             bounds = self._native.evaluate_f32(frame, t, out, self.offsets)  # type: ignore[attr-defined]
             yield k, t, out, bounds
 

@@ -17,6 +17,9 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
+mod normals;
+pub use normals::{move_normals, smooth_fans};
+
 /// Names of the face kind codes, as in the MTL file and the PLY header comments.
 pub const MATERIALS: [&str; 2] = ["exterior", "fracture"];
 
@@ -347,90 +350,6 @@ pub fn push_usize(out: &mut Vec<u8>, mut v: usize) {
         }
     }
     out.extend_from_slice(&digits[i..]);
-}
-
-/// Normals moved by the rig (see `fracref.export.normals`): value `i` follows tet
-/// `quads[q_before[i]]` before `switch[i]` and `quads[q_after[i]]` from then on; its normal is
-/// `cof(Ds) m` normalised, with `Ds` the tet's edge matrix at `frame` (the sign of its
-/// determinant taken out) and `m` the value's precomputed rest term for that side. Parallel
-/// over values; `out` has one row per value.
-#[allow(clippy::too_many_arguments)]
-pub fn move_normals(
-    frame: &[[f64; 3]],
-    quads: &[[i64; 4]],
-    q_before: &[i64],
-    q_after: &[i64],
-    m_before: &[[f64; 3]],
-    m_after: &[[f64; 3]],
-    switch: &[f64],
-    time: f64,
-    out: &mut [[f32; 3]],
-) -> Result<(), ExportError> {
-    let k = out.len();
-    if [
-        q_before.len(),
-        q_after.len(),
-        m_before.len(),
-        m_after.len(),
-        switch.len(),
-    ]
-    .iter()
-    .any(|&n| n != k)
-    {
-        return Err(ExportError::Shape(
-            "move_normals: one entry per value in every array".into(),
-        ));
-    }
-    let node = |i: i64| -> Result<[f64; 3], ExportError> {
-        frame
-            .get(usize::try_from(i).unwrap_or(usize::MAX))
-            .copied()
-            .ok_or_else(|| {
-                ExportError::Shape(format!(
-                    "node {i} is outside the frame of {} nodes",
-                    frame.len()
-                ))
-            })
-    };
-    let cof: Vec<[[f64; 3]; 3]> = quads
-        .par_iter()
-        .map(|q| {
-            let p0 = node(q[0])?;
-            let e = |i: usize| -> Result<[f64; 3], ExportError> {
-                let p = node(q[i])?;
-                Ok([p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]])
-            };
-            let (a, b, c) = (e(1)?, e(2)?, e(3)?);
-            let cross = |u: [f64; 3], v: [f64; 3]| {
-                [
-                    u[1] * v[2] - u[2] * v[1],
-                    u[2] * v[0] - u[0] * v[2],
-                    u[0] * v[1] - u[1] * v[0],
-                ]
-            };
-            let (bc, ca, ab) = (cross(b, c), cross(c, a), cross(a, b));
-            let det = a[0] * bc[0] + a[1] * bc[1] + a[2] * bc[2];
-            let s = if det < 0.0 { -1.0 } else { 1.0 };
-            // Columns b×c, c×a, a×b, stored as columns: cof[col][row].
-            Ok([bc.map(|x| s * x), ca.map(|x| s * x), ab.map(|x| s * x)])
-        })
-        .collect::<Result<_, _>>()?;
-    let u = cof.len();
-    let pick = |q: i64| usize::try_from(q).ok().filter(|&q| q < u);
-    out.par_iter_mut().enumerate().try_for_each(|(i, o)| {
-        let (q, m) = if time >= switch[i] {
-            (q_after[i], m_after[i])
-        } else {
-            (q_before[i], m_before[i])
-        };
-        let c = &cof[pick(q)
-            .ok_or_else(|| ExportError::Shape(format!("value {i} names tet {q} of {u}")))?];
-        let n = [0, 1, 2].map(|r| c[0][r] * m[0] + c[1][r] * m[1] + c[2][r] * m[2]);
-        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-        let s = if len > 0.0 { 1.0 / len } else { 0.0 };
-        *o = n.map(|x| (x * s) as f32);
-        Ok(())
-    })
 }
 
 #[cfg(test)]

@@ -175,6 +175,9 @@ class Rig:
     def __len__(self) -> int: ...
 
 def move_normals(frame: F64, motion: NormalMotion, time: float, out: npt.NDArray[np.float32]) -> None: ...
+def smooth_fans(faces: npt.NDArray[np.uint32], kind: npt.NDArray[np.uint8], unit_normals: F64, cos_crease: float) -> npt.NDArray[np.uint32]:
+    """(3m,) the smooth fan of every face corner, numbered by first corner: corners of a vertex
+    joined through edges whose faces are of one ``kind`` and meet at a cosine ≥ ``cos_crease``."""
 
 class SequenceWriter:
     """The static parts of an OBJ or PLY frame sequence; writes batches of frames in parallel

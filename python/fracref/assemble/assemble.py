@@ -141,7 +141,8 @@ def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np
     vertex when there is one, so the copies of crack vertices in neighbouring fragments stay
     where they are (an E vertex moves by the edge's length, far below float32 resolution).
     Collapses that would pinch the surface (link condition), fold a face over or make another
-    sliver are not done. Returns (V, F, kind, source, crack_face, the input faces kept, the
+    sliver are not done; an edge whose ends are both crack vertices (or neither) is tried both
+    ways. Returns (V, F, kind, source, crack_face, the input faces kept, the
     kept faces whose corners moved).
     """
     V32 = V.astype(np.float32).astype(np.float64)
@@ -170,10 +171,18 @@ def _collapse_needles(V: np.ndarray, F: np.ndarray, kind: np.ndarray, source: np
                 continue
             tri = F[f].tolist()
             lengths = [np.linalg.norm(V[tri[(k + 1) % 3]] - V[tri[k]]) for k in range(3)]
+            # Shortest edge first; the end kept is the crack vertex when only one is, else
+            # either (the other way round when one way would fold a face or make a sliver: a
+            # tiny fracture triangle whose three corners are crack vertices on a cut curve).
+            ends = []
             for k in np.argsort(lengths).tolist():
                 a, b = tri[k], tri[(k + 1) % 3]
                 if crack_face[a] < 0 <= crack_face[b]:
                     a, b = b, a  # keep the crack vertex, remove the other
+                ends.append((a, b))
+                if (crack_face[a] < 0) == (crack_face[b] < 0):
+                    ends.append((b, a))
+            for a, b in ends:
                 shared = faces_of[a] & faces_of[b]
                 if len(shared) != 2:
                     continue

@@ -958,22 +958,13 @@ impl<'a> Run<'a> {
         let mut frames_out = healed.frames;
         // The volume limit holds while settling, on the rest shapes, as in the simulation
         // (elastic materials only: it is not applied to plastic flow).
+        // Healing keeps the tets (and their order), so their rest shapes are the simulation's.
         let rest_shapes: Option<Vec<(M3, f64)>> = self.plastic.is_none().then(|| {
-            healed
-                .tets
+            let st = &self.st;
+            st.b0
                 .iter()
-                .map(|tet| {
-                    let p = tet.map(|j| scene.rest[healed.rest_vertex[j as usize] as usize]);
-                    let edge = EDGES
-                        .iter()
-                        .map(|&(a, c)| distance(p[a], p[c]))
-                        .sum::<f64>()
-                        / 6.0;
-                    (
-                        inverse(&edge_matrix(p)).expect("checked non-degenerate"),
-                        edge,
-                    )
-                })
+                .zip(&st.rest_edges)
+                .map(|(b, e)| (*b, e.iter().sum::<f64>() / 6.0))
                 .collect()
         });
         let settled = Settling {

@@ -142,6 +142,19 @@ fn edge_matrix(p: [Vec3; 4]) -> M3 {
     ]
 }
 
+/// `∂C/∂x_i` of a tet's four nodes for a constraint with `∂C/∂F = g` and `F = Ds B`: the
+/// columns of `g Bᵀ` for nodes 1..3, minus their sum for node 0.
+fn node_gradients(g: &M3, b: &M3) -> [Vec3; 4] {
+    let gb = mat_mul(g, &transpose(b));
+    let (g1, g2, g3) = (col(&gb, 0), col(&gb, 1), col(&gb, 2));
+    [scale(add(add(g1, g2), g3), -1.0), g1, g2, g3]
+}
+
+/// The mean of a tet's six rest edge lengths.
+fn mean_edge(rest_edges: &[f64; 6]) -> f64 {
+    rest_edges.iter().sum::<f64>() / 6.0
+}
+
 fn mat_mul(a: &M3, b: &M3) -> M3 {
     let mut c = [[0.0; 3]; 3];
     for i in 0..3 {
@@ -348,13 +361,7 @@ impl State {
     /// One XPBD update of the constraint with value `c` and `∂C/∂F = g` on tet `t`.
     fn project(&mut self, t: usize, c: f64, g: &M3, compliance: f64, damping: f64, dt: f64) {
         let tet = self.tets[t];
-        // ∂C/∂x_i, i = 1..3, are the columns of g Bᵀ; ∂C/∂x_0 is minus their sum.
-        let gb = mat_mul(g, &transpose(&self.b[t]));
-        let g1 = col(&gb, 0);
-        let g2 = col(&gb, 1);
-        let g3 = col(&gb, 2);
-        let g0 = scale(add(add(g1, g2), g3), -1.0);
-        let grads = [g0, g1, g2, g3];
+        let grads = node_gradients(g, &self.b[t]);
         let mut wsum = 0.0;
         let mut rate = 0.0;
         for k in 0..4 {
@@ -383,22 +390,20 @@ impl State {
 
 impl State {
     /// A tet squeezed below `j_min` of its (plastic) rest volume, or inverted, is pushed back
-    /// to `j_min` (within a bounded move per call, below): a hard constraint on det F, after
-    /// the ground has pushed its nodes
-    /// up and before contact between pieces (which can still squeeze a tet again: 0–3 tets
-    /// per scenario in `bench/simulate.py`; run last instead, it fought the ground and left
+    /// to `j_min` (within a bounded move per call, see [`keep_volume`]): a hard constraint on
+    /// det F, after the ground has pushed its nodes up and before contact between pieces
+    /// (which can still squeeze a tet again; run last instead, it fought the ground and left
     /// nodes 12 % of the object's size below it on the bunny smash). Nodes resting on the
     /// ground stay where they are, so a landing cannot flatten a tet against the ground (it
     /// did: 47 tets of the dropped pot had zero volume on impact); a tet lying with all four
     /// nodes on the ground is left as it is.
     fn keep_volume(&mut self, t: usize, j_min: f64, ground: Option<f64>) {
-        let mean_edge = self.rest_edges[t].iter().sum::<f64>() / 6.0;
         keep_volume(
             &mut self.x,
             &self.inv_mass,
             self.tets[t],
             &self.b[t],
-            mean_edge,
+            mean_edge(&self.rest_edges[t]),
             j_min,
             ground,
         );
@@ -417,8 +422,7 @@ pub(crate) fn keep_volume(
     j_min: f64,
     ground: Option<f64>,
 ) {
-    let shape = |x: &[Vec3]| mat_mul(&edge_matrix(tet.map(|n| x[n as usize])), b);
-    let f = shape(x);
+    let f = mat_mul(&edge_matrix(tet.map(|n| x[n as usize])), b);
     let j = det(&f);
     if !(j < j_min) {
         return;
@@ -441,10 +445,7 @@ pub(crate) fn keep_volume(
     // times, or of a whole edge, left more inverted tets or larger stretches over ten drops
     // and smashes of real meshes.)
     let cap = VOLUME_STEP * mean_edge;
-    // ∂C/∂x_i of C = det F − j_min: the columns of cof(F) Bᵀ, minus their sum for node 0.
-    let gb = mat_mul(&cofactor(&f), &transpose(b));
-    let (g1, g2, g3) = (col(&gb, 0), col(&gb, 1), col(&gb, 2));
-    let grads = [scale(add(add(g1, g2), g3), -1.0), g1, g2, g3];
+    let grads = node_gradients(&cofactor(&f), b);
     let wsum: f64 = (0..4).map(|k| w[k] * dot(grads[k], grads[k])).sum();
     if !(wsum > 1e-30) {
         return;
@@ -964,7 +965,7 @@ impl<'a> Run<'a> {
             st.b0
                 .iter()
                 .zip(&st.rest_edges)
-                .map(|(b, e)| (*b, e.iter().sum::<f64>() / 6.0))
+                .map(|(b, e)| (*b, mean_edge(e)))
                 .collect()
         });
         let settled = Settling {

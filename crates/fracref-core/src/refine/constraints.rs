@@ -197,3 +197,62 @@ pub fn keep_cage_curves_outside(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{keep_cage_curves_outside, Surface};
+    use crate::mesh::vec3::Vec3;
+
+    /// The box [lo, hi]³ as a closed, outward triangle surface.
+    fn cube(lo: f64, hi: f64) -> Surface {
+        let v: Vec<Vec3> = (0..8)
+            .map(|i| [i & 1, (i >> 1) & 1, (i >> 2) & 1].map(|b| if b == 1 { hi } else { lo }))
+            .collect();
+        let f = [
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        Surface::new(&v, &f)
+    }
+
+    /// One cage curve edge (a, b), moved from a chord on the cage face x = 1 to `to`: whether
+    /// the move is held back.
+    fn held(to: [Vec3; 2], exterior: Option<&Surface>) -> bool {
+        let cage = cube(0.0, 1.0);
+        let old = vec![[1.0, 0.5, 0.4], [1.0, 0.5, 0.6]];
+        let mut new = to.to_vec();
+        let n = keep_cage_curves_outside(&[[0, 1]], &cage, exterior, &old, &mut new);
+        assert_eq!(
+            n > 0,
+            new == old,
+            "held vertices go back to where they were"
+        );
+        n > 0
+    }
+
+    #[test]
+    fn a_cage_curve_stays_on_the_cage_and_out_of_e() {
+        let e = cube(0.1, 0.9);
+        // Along the cage face: free.
+        for exterior in [Some(&e), None] {
+            assert!(!held([[1.0, 0.6, 0.4], [1.0, 0.6, 0.6]], exterior));
+        }
+        // Across the crease x = y = 1, its chord through the material: held, even where it
+        // misses E.
+        for exterior in [Some(&e), None] {
+            assert!(held([[1.0, 0.95, 0.5], [0.95, 1.0, 0.5]], exterior));
+        }
+        // On the cage but across E? Not possible on a convex cage; through E: held.
+        assert!(held([[1.0, 0.5, 0.5], [0.5, 1.0, 0.5]], Some(&e)));
+    }
+}

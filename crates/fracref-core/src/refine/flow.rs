@@ -301,7 +301,11 @@ pub fn flow(
             .collect();
         // The τ at which the median vertex moves its full allowance: where a flow starts, and
         // (times two) the most τ may grow to. Past it the moves are capped, so a larger τ only
-        // takes more backtracking to come back from when a step fails.
+        // takes more backtracking to come back from when a step fails. Nor does τ start a step
+        // below 1/64 of it: τ is carried from phase to phase (a quarter of it each round), and
+        // a phase that backtracked far left the next ones a τ whose predicted decrease fell
+        // short of the tolerance, so they took no step at all (seen on a bunny drop at 30,000
+        // vertices with the cage curves let off the cage: the last five rounds took none).
         let mut ratios: Vec<f64> = (0..dir.len())
             .filter(|&v| norm(dir[v]) > 0.0)
             .map(|v| options.max_move * terms[v].2 / norm(dir[v]))
@@ -311,7 +315,11 @@ pub fn flow(
         }
         let mid = ratios.len() / 2;
         let full = *ratios.select_nth_unstable_by(mid, f64::total_cmp).1;
-        tau = if tau > 0.0 { tau.min(2.0 * full) } else { full };
+        tau = if tau > 0.0 {
+            tau.clamp(full / 64.0, 2.0 * full)
+        } else {
+            full
+        };
         let mut go_on = false;
         for _ in 0..=options.backtracks {
             let mut proposed: Vec<Vec3> = (0..net.vertex_count())
@@ -324,10 +332,17 @@ pub fn flow(
                     if len > cap {
                         step = scale(step, cap / len);
                     }
-                    match net.constraint[v] {
+                    let to = match net.constraint[v] {
                         Constraint::Fixed => x,
                         Constraint::Free => add(x, step),
                         Constraint::Cage => cage.project(add(x, step)),
+                    };
+                    // A projection onto the cage can turn a step uphill (at a crease of the
+                    // cage the closest point jumps): such a vertex stays for this step.
+                    if dot(terms[v].0, sub(to, x)) > 0.0 {
+                        x
+                    } else {
+                        to
                     }
                 })
                 .collect();

@@ -38,6 +38,13 @@ pub use network::{Network, NetworkInvariant};
 /// the flow alone, now 1.3 ×, each measured against it in the same run).
 pub const TRAVEL_ROUNDS: f64 = 0.2;
 
+/// The last this many rounds (the finest) take a quarter of the flow steps (at least one): there
+/// a step costs the most (the collision guard tests every moved face) and moves a vertex least.
+/// Bunny drop to 100,000 vertices (bench/refine.py, one run each, same run): 8 steps there
+/// 9.6 s (guard 4.4 s), 2 steps 7.6 s (guard 2.0 s); departure and mean strength at 30,000
+/// vertices on the bunny and the rock smash within 0.005 of each other.
+pub const FINE_ROUNDS: usize = 2;
+
 /// The role of a refined crack vertex, which decides how it may move.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u8)]
@@ -149,7 +156,7 @@ pub struct RefineOptions {
     /// Rounds of remeshing, each followed by flow steps, coarse to fine: round r splits edges
     /// down to `max_edge` × 2^(iterations − 1 − r). Default 6.
     pub iterations: usize,
-    /// Flow steps per round. Default 8.
+    /// Flow steps per round (a quarter of them on the last [`FINE_ROUNDS`]). Default 8.
     pub flow_steps: usize,
     /// Sweeps of per-vertex line searches per round, before the flow steps (see
     /// [`travel`]; on the rounds of [`TRAVEL_ROUNDS`]): how far the crack may travel toward weak
@@ -504,13 +511,21 @@ pub fn refine_crack(
         // Keep τ on the scale of the new, finer edges.
         tau *= 0.25;
         let t = Instant::now();
+        let steps = if round + FINE_ROUNDS >= options.iterations {
+            options.flow_steps.div_ceil(4)
+        } else {
+            options.flow_steps
+        };
         let report = flow::flow(
             &mut net,
             field,
             &mut samples,
             &cage,
             exterior,
-            &flow_options,
+            &flow::FlowOptions {
+                steps,
+                ..flow_options
+            },
             tau,
         )?;
         tau = report.tau;

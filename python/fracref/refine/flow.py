@@ -97,7 +97,7 @@ def refine_crack(
       ``max_edge``: longer edges are split (0: 3 × ``target_edge``; at least 2 × ``target_edge``).
     - ``vertex_budget``: at most this many vertices; ``iterations`` rounds of remeshing, each
       followed by ``travel_sweeps`` sweeps of per-vertex line searches (how far the crack
-      travels toward weak material) and ``flow_steps`` flow steps; ``candidates`` random points per face per round;
+      travels toward weak material) and ``flow_steps`` flow steps (a quarter of them on the last two rounds); ``candidates`` random points per face per round;
       a point is inserted where |ψ − ψ interpolated| × area / target_edge² > ``resolve_tolerance``.
     - ``cage_margin``: push the cage (the low-res tet boundary the crack's boundary slides on)
       outward by this distance; use it when E is the tet boundary itself, so the crack ends

@@ -40,7 +40,7 @@ pub const TRAVEL_ROUNDS: f64 = 0.2;
 
 /// The last this many rounds (the finest) take a quarter of the flow steps (at least one): there
 /// a step costs the most (the collision guard tests every moved face) and moves a vertex least.
-/// Bunny drop to 100,000 vertices (bench/refine.py, one run each, same run): 8 steps there
+/// Bunny drop to 100,000 vertices (bench/refine.py, one run each, in one sitting): 8 steps there
 /// 9.6 s (guard 4.4 s), 2 steps 7.6 s (guard 2.0 s); departure and mean strength at 30,000
 /// vertices on the bunny and the rock smash within 0.005 of each other.
 pub const FINE_ROUNDS: usize = 2;

@@ -1290,8 +1290,8 @@ fn split(st: &mut State, faces: &RestFaces, flagged: &[bool]) {
 #[cfg(test)]
 mod tests {
     use super::{
-        cofactor, det, distance, edge_matrix, inverse, keep_volume, mat_mul, transpose, EDGES,
-        MIN_VOLUME, VOLUME_STEP,
+        cofactor, det, distance, edge_matrix, inverse, keep_volume, mat_mul, mean_edge,
+        node_gradients, EDGES, MIN_VOLUME, VOLUME_STEP,
     };
     use crate::mesh::vec3::{norm, Vec3};
 
@@ -1306,11 +1306,7 @@ mod tests {
     /// corners, det F after, and the largest move of a corner.
     fn limited(x: [Vec3; 4]) -> ([Vec3; 4], f64, f64) {
         let b = inverse(&edge_matrix(REST)).unwrap();
-        let edge = EDGES
-            .map(|(a, c)| distance(REST[a], REST[c]))
-            .iter()
-            .sum::<f64>()
-            / 6.0;
+        let edge = mean_edge(&EDGES.map(|(a, c)| distance(REST[a], REST[c])));
         let mut y = x.to_vec();
         keep_volume(&mut y, &[1.0; 4], [0, 1, 2, 3], &b, edge, MIN_VOLUME, None);
         let y: [Vec3; 4] = [y[0], y[1], y[2], y[3]];
@@ -1340,21 +1336,11 @@ mod tests {
         ];
         let b = inverse(&edge_matrix(REST)).unwrap();
         let f = mat_mul(&edge_matrix(x), &b);
-        let gb = mat_mul(&cofactor(&f), &transpose(&b));
-        let cols: Vec<Vec3> = (0..3).map(|c| [gb[0][c], gb[1][c], gb[2][c]]).collect();
-        let g0: Vec3 = [0, 1, 2].map(|r| -(cols[0][r] + cols[1][r] + cols[2][r]));
-        let grads = [g0, cols[0], cols[1], cols[2]];
-        let wsum: f64 = grads
-            .iter()
-            .map(|g| g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-            .sum();
+        let grads = node_gradients(&cofactor(&f), &b);
+        let wsum: f64 = grads.iter().map(|g| norm(*g) * norm(*g)).sum();
         let linear =
             grads.iter().map(|g| norm(*g)).fold(0.0, f64::max) * (MIN_VOLUME - det(&f)) / wsum;
-        let edge = EDGES
-            .map(|(a, c)| distance(REST[a], REST[c]))
-            .iter()
-            .sum::<f64>()
-            / 6.0;
+        let edge = mean_edge(&EDGES.map(|(a, c)| distance(REST[a], REST[c])));
         assert!(
             linear > 10.0 * edge,
             "the case must be one that throws ({linear})"
